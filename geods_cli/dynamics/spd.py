@@ -1,0 +1,81 @@
+"""Symmetric positive definite matrices (stiffness K, damping D) with a deterministic parameterisation.
+
+* ``spherical``: M = e^ξ I                       (1 parameter)
+* ``diagonal``:  M = diag(e^ξ_1, …, e^ξ_d)        (d parameters)
+* ``full``:      M = L Lᵀ, L lower triangular with diagonal e^ξ_i   (d(d+1)/2 parameters)
+
+Unlike the paper's "QR of a matrix whose first column is α" (underdetermined for d ≥ 3; the
+authors' code completes it with fresh random columns on every call), M is a fixed function of
+its parameters, so K does not change from call to call.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+STRUCTURES = ("spherical", "diagonal", "full")
+
+
+class SPDMatrix(nn.Module):
+    """A d×d SPD matrix, fixed or learned.
+
+    Parameters
+    ----------
+    dim : int
+    structure : {"spherical", "diagonal", "full"}
+    init : float or Tensor (d, d)
+        Initial value: a scalar s gives s·I; a matrix must be SPD (and diagonal/spherical to
+        match the structure; off-diagonal terms are dropped otherwise).
+    learnable : bool
+        Learned parameters or a fixed buffer.
+    """
+
+    def __init__(self, dim: int, structure: str = "full", init: float | Tensor = 1.0, learnable: bool = True):
+        super().__init__()
+        if structure not in STRUCTURES:
+            raise ValueError(f"unknown SPD structure {structure!r}; choose one of {STRUCTURES}")
+        self.dim, self.structure, self.learnable = dim, structure, learnable
+        m = torch.as_tensor(init)
+        if not m.is_floating_point():
+            m = m.to(torch.get_default_dtype())
+        if m.ndim == 0:
+            m = m * torch.eye(dim, dtype=m.dtype)
+        if m.shape != (dim, dim):
+            raise ValueError(f"SPD init has shape {tuple(m.shape)}, expected ({dim}, {dim})")
+        if structure == "spherical":
+            raw = torch.log(torch.diagonal(m).mean()).reshape(1)
+        elif structure == "diagonal":
+            raw = torch.log(torch.diagonal(m))
+        else:
+            chol = torch.linalg.cholesky(m)
+            raw = chol.clone()
+            raw.diagonal().copy_(torch.log(torch.diagonal(chol)))
+            raw = raw[torch.tril_indices(dim, dim).unbind()]
+        if learnable:
+            self.raw = nn.Parameter(raw)
+        else:
+            self.register_buffer("raw", raw)
+        if structure == "full":
+            self.register_buffer("_tril", torch.tril_indices(dim, dim), persistent=False)
+
+    def forward(self) -> Tensor:
+        """The matrix M, shape (d, d)."""
+        if self.structure == "spherical":
+            return torch.exp(self.raw) * torch.eye(self.dim, dtype=self.raw.dtype, device=self.raw.device)
+        if self.structure == "diagonal":
+            return torch.diag(torch.exp(self.raw))
+        lower = self.raw.new_zeros(self.dim, self.dim)
+        lower = lower.index_put((self._tril[0], self._tril[1]), self.raw)
+        diag = torch.diagonal(lower)
+        lower = lower - torch.diag(diag) + torch.diag(torch.exp(diag))
+        return lower @ lower.t()
+
+    def extra_repr(self) -> str:
+        return f"dim={self.dim}, structure={self.structure!r}, learnable={self.learnable}"
+
+
+def spd_sqrt(m: Tensor) -> Tensor:
+    """Principal square root of an SPD matrix (for the critically damped D = 2√K)."""
+    evals, evecs = torch.linalg.eigh(m)
+    return (evecs * evals.clamp_min(0).sqrt()) @ evecs.t()

@@ -1,0 +1,133 @@
+"""Dynamical systems that are linear on the manifold Ψ(x) = [x, f(x)] (DESIGN.md §1).
+
+* :class:`FirstOrderDS`  — gradient flow   ẋ = −G⁻¹K(x − x*)
+* :class:`SecondOrderDS` — damped harmonic ẍ = −G⁻¹(K(x − x*) + Dẋ) − Ξẋ   (paper, Theorem 1)
+  or, with ``damping_mode="euclidean"`` (the authors' code since Dec 2023),
+  ẍ = −G⁻¹K(x − x*) − Dẋ − Ξẋ
+* :class:`GeodesicDS`    — geodesic flow  ẍ = −Ξẋ
+
+Lyapunov function of the second-order system: V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*),
+V̇ = −ẋᵀDẋ ≤ 0 (paper damping). Shapes: x, v (B, d); outputs (B, d).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+
+import torch
+from torch import Tensor, nn
+
+from geods_cli.geometry import closed_form as gm
+from geods_cli.geometry.embedding import Embedding
+from geods_cli.dynamics.spd import SPDMatrix
+
+DAMPING_MODES = ("riemannian", "euclidean")
+
+
+class DynamicalSystem(nn.Module, ABC):
+    """A time-invariant DS of order 1 (``forward(x)``) or 2 (``forward(x, v)``)."""
+
+    order: int
+    dim: int
+
+    def __init__(self, dim: int, attractor: Tensor | None = None):
+        super().__init__()
+        self.dim = dim
+        a = torch.zeros(dim) if attractor is None else torch.as_tensor(attractor)
+        if not a.is_floating_point():
+            a = a.to(torch.get_default_dtype())
+        self.register_buffer("attractor", a.reshape(dim).clone())
+
+    @abstractmethod
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        """Velocity (order 1) or acceleration (order 2), shape (B, d)."""
+
+
+class ManifoldDS(DynamicalSystem):
+    """Common part of the systems defined on the graph of an :class:`Embedding`."""
+
+    def __init__(self, embedding: Embedding, stiffness: SPDMatrix, attractor: Tensor | None = None):
+        super().__init__(embedding.dim, attractor)
+        self.embedding = embedding
+        self.stiffness = stiffness
+
+    def psi(self, x: Tensor) -> Tensor:
+        """Graph components f(x), shape (B, n)."""
+        return self.embedding(x)
+
+    def metric(self, x: Tensor) -> Tensor:
+        """G(x), shape (B, d, d)."""
+        return gm.metric(self.embedding.jet(x).grad)
+
+    def metric_det(self, x: Tensor) -> Tensor:
+        """det G(x), shape (B,)."""
+        return gm.metric_det(self.embedding.jet(x).grad)
+
+    def potential(self, x: Tensor) -> Tensor:
+        """φ = ½(x − x*)ᵀK(x − x*), shape (B,)."""
+        e = x - self.attractor
+        return 0.5 * ((e @ self.stiffness()) * e).sum(-1)
+
+
+class FirstOrderDS(ManifoldDS):
+    """Gradient flow on the manifold: ẋ = −G⁻¹K(x − x*)."""
+
+    order = 1
+
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        grad = self.embedding.jet(x).grad
+        return -gm.solve_metric(grad, (x - self.attractor) @ self.stiffness().t())
+
+
+class SecondOrderDS(ManifoldDS):
+    """Damped harmonic oscillator on the manifold (paper, Theorem 1)."""
+
+    order = 2
+
+    def __init__(
+        self,
+        embedding: Embedding,
+        stiffness: SPDMatrix,
+        damping: SPDMatrix,
+        attractor: Tensor | None = None,
+        damping_mode: str = "riemannian",
+    ):
+        super().__init__(embedding, stiffness, attractor)
+        if damping_mode not in DAMPING_MODES:
+            raise ValueError(f"unknown damping_mode {damping_mode!r}; choose one of {DAMPING_MODES}")
+        self.damping = damping
+        self.damping_mode = damping_mode
+
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        if v is None:
+            raise ValueError("a second-order DS needs the velocity v")
+        jet = self.embedding.jet(x, v)
+        kx = (x - self.attractor) @ self.stiffness().t()
+        dv = v @ self.damping().t()
+        if self.damping_mode == "riemannian":
+            rhs = kx + dv + (jet.grad * jet.hvv.unsqueeze(-1)).sum(-2)
+            return -gm.solve_metric(jet.grad, rhs)
+        rhs = kx + (jet.grad * jet.hvv.unsqueeze(-1)).sum(-2)
+        return -gm.solve_metric(jet.grad, rhs) - dv
+
+    def lyapunov(self, x: Tensor, v: Tensor) -> Tensor:
+        """V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*), shape (B,). Uses |v|² + Σ_a (∇f_a·v)²."""
+        grad = self.embedding.jet(x).grad
+        kinetic = 0.5 * ((v * v).sum(-1) + ((grad @ v.unsqueeze(-1)).squeeze(-1) ** 2).sum(-1))
+        return kinetic + self.potential(x)
+
+
+class GeodesicDS(DynamicalSystem):
+    """Geodesic flow ẍ = −Ξ(x, ẋ)ẋ (no potential, no dissipation)."""
+
+    order = 2
+
+    def __init__(self, embedding: Embedding, attractor: Tensor | None = None):
+        super().__init__(embedding.dim, attractor)
+        self.embedding = embedding
+
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        if v is None:
+            raise ValueError("the geodesic flow needs the velocity v")
+        jet = self.embedding.jet(x, v)
+        return -gm.christoffel_acceleration(jet.grad, jet.hvv)
