@@ -1,0 +1,6 @@
+# DESIGN §4. paper_text: the paper's formulas; paper_code: what the authors' code computed.
+convention: paper_code     # paper_code | paper_text
+dt: 0.01                   # rollout step for DTWD
+horizon: 20.0              # rollout length in seconds
+figures: true
+grid: 25                   # streamline/heat-map grid resolution per axis

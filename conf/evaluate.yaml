@@ -1,0 +1,10 @@
+# geods evaluate run=<train run dir> [eval.convention=paper_text]
+defaults:
+  - eval: default
+  - hydra: geods
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+run: ???                   # the train run directory to evaluate
+run_dir: null              # null: runs/evaluate/<timestamp>_<train run name>
+name: ""

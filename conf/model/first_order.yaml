@@ -1,0 +1,15 @@
+# Gradient flow on the learned manifold: xdot = -G^-1 K (x - x*)
+kind: first_order
+psi:
+  hidden: [64, 64]         # the paper's stored results; its text says [32, 32]
+  activation: tanh
+  init: default            # default | near_zero
+stiffness:
+  structure: full          # spherical | diagonal | full
+  init: 1.0
+  learnable: true
+damping:                   # unused by first order (kept so incremental learning shares one schema)
+  structure: full
+  init: null
+  learnable: true
+damping_mode: riemannian

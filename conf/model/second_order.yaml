@@ -1,0 +1,16 @@
+# Damped harmonic oscillator on the learned manifold (paper, Theorem 1):
+#   xddot = -G^-1 (K (x - x*) + D xdot) - Xi xdot
+kind: second_order
+psi:
+  hidden: [64, 64]         # the paper's stored results; its text says [32, 32]
+  activation: tanh
+  init: default            # default | near_zero
+stiffness:
+  structure: full          # spherical | diagonal | full
+  init: 1.0
+  learnable: true
+damping:
+  structure: full
+  init: null               # null: critically damped in flat space, D = 2 sqrt(K)
+  learnable: true
+damping_mode: riemannian   # riemannian (paper: damping inside G^-1) | euclidean (authors' code)

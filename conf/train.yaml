@@ -1,0 +1,23 @@
+# geods train — learn a DS from demonstrations. Example:
+#   geods train dataset=arm2_demo1 model=second_order seed=3
+defaults:
+  - model: second_order
+  - train: paper
+  - hydra: geods
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+dataset: arm2_demo1        # a registered name (arm2_demo1, lasa/Angle, franka_demos, ...) or a folder/CSV path
+seed: 0                    # torch seed; also the split seed and the arm2_random seed unless set below
+data:
+  root: datasets           # where named datasets are generated/loaded
+  n_points: 1000           # arc-length subsampling per demonstration (DESIGN §4)
+  n_train: 4               # demonstrations used for training; the rest are the test set
+  split_seed: null         # null: use `seed`
+  dataset_seed: null       # seed of arm2_random (null: use `seed`)
+  dt: null                 # sampling period for headerless CSV import
+init_from: null            # a first-order train run: start second order from its psi and K (incremental learning)
+resume: null               # an interrupted train run to continue (same result as an uninterrupted run)
+run_dir: null              # null: runs/train/<timestamp>_<dataset>_<model>_s<seed>
+name: ""                   # optional tag appended to the run directory name

@@ -1,0 +1,13 @@
+# DESIGN §4: the settings behind the paper's tables.
+lr: 0.01
+weight_decay: 1.0e-6       # the paper's only regulariser (lambda |w|^2)
+max_epochs: 5000           # full-batch iterations
+tol: 1.0e-10               # stop when |loss_k - loss_{k-1}| <= tol
+plateau_factor: 0.5
+plateau_patience: 200
+plateau_threshold: 1.0e-3  # relative
+dtype: float32
+checkpoint_every: 500
+divergence_factor: 1.0e6   # loss above factor x initial loss (or NaN) stops training
+grad_clip: null            # max gradient norm, null: off
+threads: null              # torch threads, null: torch default

@@ -1,0 +1,199 @@
+"""The paper's preprocessing, train/test split and stacking (DESIGN.md §4).
+
+- :func:`subsample_arclength`: keep about ``n_points`` samples evenly spaced in arc length;
+- :func:`center_on_end`: shift a demonstration so that its own last point is the origin and set
+  its last velocity and acceleration to zero;
+- :func:`preprocess`: both, for every demonstration (the attractor becomes the origin);
+- :func:`split`: seeded random permutation of the demonstrations, ``n_train`` / rest;
+- :func:`stack`: concatenated training arrays.
+
+Shapes: ``T`` samples of a demonstration, ``d`` the dimension, ``N`` the total number of samples
+of a dataset. Subsampled demonstrations keep the time stamps of the kept samples, so the
+per-step Δt (``Trajectory.dt``) after subsampling is available, as the authors' second-order
+metric uses it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from geods_cli.data.dataset import Dataset, Trajectory
+from geods_cli.errors import DataError
+
+__all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "stack", "N_POINTS"]
+
+N_POINTS = 1000
+"""Target number of samples per demonstration after arc-length subsampling (paper)."""
+
+
+def _arclength_indices(x: np.ndarray, n_points: int) -> np.ndarray:
+    seg = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    step = float(seg.sum()) / (n_points - 1)
+    keep = [0]
+    last = x[0]
+    # the distance is measured to the last *kept* point, so the loop is sequential
+    for i in range(1, x.shape[0] - 1):
+        diff = x[i] - last
+        if float(np.sqrt(diff @ diff)) >= step:
+            keep.append(i)
+            last = x[i]
+    keep.append(x.shape[0] - 1)
+    return np.asarray(keep, dtype=np.int64)
+
+
+def subsample_arclength(traj: Trajectory, n_points: int = N_POINTS) -> Trajectory:
+    """Subsample a demonstration evenly in arc length.
+
+    With ``L`` the total path length, a sample is kept when its Euclidean distance to the last
+    kept sample reaches ``L / (n_points − 1)``; the first and the last sample are always kept.
+    The result has at most about ``n_points`` samples (fewer where the path curves, since a chord
+    is shorter than the arc).
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Shape (T, d).
+    n_points : int
+        Target number of samples (≥ 2).
+
+    Returns
+    -------
+    Trajectory
+        Shape (M, d) with M ≈ ``n_points`` (M ≤ T); ``t``, ``v``, ``a`` of the kept samples.
+
+    Raises
+    ------
+    DataError
+        If ``n_points`` < 2 or the demonstration does not move.
+    """
+    if int(n_points) < 2:
+        raise DataError(f"n_points must be at least 2, got {n_points}; use e.g. 1000")
+    length = float(np.linalg.norm(np.diff(traj.x, axis=0), axis=1).sum())
+    if not length > 0:
+        raise DataError(
+            f"demonstration '{traj.name}' has zero path length; remove it from the dataset"
+        )
+    idx = _arclength_indices(traj.x, int(n_points))
+    return Trajectory(
+        t=traj.t[idx], x=traj.x[idx], v=traj.v[idx],
+        a=None if traj.a is None else traj.a[idx], name=traj.name,
+    )
+
+
+def center_on_end(traj: Trajectory) -> Trajectory:
+    """Shift a demonstration so that its last point is the origin; zero its last v and a.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Shape (T, d).
+
+    Returns
+    -------
+    Trajectory
+        ``x − x[-1]``, with ``v[-1] = 0`` and ``a[-1] = 0``.
+    """
+    v = traj.v.copy()
+    v[-1] = 0.0
+    a = None
+    if traj.a is not None:
+        a = traj.a.copy()
+        a[-1] = 0.0
+    return Trajectory(t=traj.t, x=traj.x - traj.x[-1], v=v, a=a, name=traj.name)
+
+
+def preprocess(ds: Dataset, n_points: int = N_POINTS) -> Dataset:
+    """Arc-length subsampling and centring of every demonstration (the paper's protocol).
+
+    Parameters
+    ----------
+    ds : Dataset
+    n_points : int
+        Target samples per demonstration.
+
+    Returns
+    -------
+    Dataset
+        Same name and units; every demonstration ends at the origin with zero velocity (and
+        acceleration); attractor = origin. ``meta["preprocess"]`` records the settings and the
+        original attractor and end points.
+    """
+    trajs = [center_on_end(subsample_arclength(tr, n_points)) for tr in ds.trajectories]
+    meta = dict(ds.meta)
+    meta["preprocess"] = {
+        "subsample": "arc length",
+        "n_points": int(n_points),
+        "centre": "each demonstration on its own last point",
+        "original_attractor": [float(v) for v in ds.attractor],
+        "original_end_points": [[float(v) for v in tr.x[-1]] for tr in ds.trajectories],
+    }
+    return Dataset(
+        name=ds.name, dim=ds.dim, trajectories=trajs, attractor=np.zeros(ds.dim),
+        units=ds.units, source=ds.source, meta=meta,
+    )
+
+
+def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
+    """Random train/test split of the demonstrations.
+
+    ``perm = numpy.random.default_rng(seed).permutation(len(ds))``; the first ``n_train``
+    demonstrations of ``perm`` train, the rest test, in permutation order.
+
+    Parameters
+    ----------
+    ds : Dataset
+    seed : int
+        Seed of the permutation (deterministic).
+    n_train : int
+        Number of training demonstrations (4 of 7 in the paper).
+
+    Returns
+    -------
+    train, test : Dataset
+        Named ``<name>`` each; ``meta["split"]`` holds ``seed``, ``role`` and the ``train`` and
+        ``test`` indices into ``ds.trajectories``.
+
+    Raises
+    ------
+    DataError
+        If ``n_train`` is not between 1 and ``len(ds) − 1``.
+    """
+    n = len(ds)
+    if not 1 <= int(n_train) <= n - 1:
+        raise DataError(
+            f"n_train={n_train} leaves no train or no test demonstration out of {n}; "
+            f"choose 1 to {n - 1}"
+        )
+    perm = np.random.default_rng(int(seed)).permutation(n)
+    train_idx = [int(i) for i in perm[: int(n_train)]]
+    test_idx = [int(i) for i in perm[int(n_train):]]
+
+    def part(idx: list[int], role: str) -> Dataset:
+        meta = dict(ds.meta)
+        meta["split"] = {"seed": int(seed), "role": role, "train": train_idx, "test": test_idx}
+        return Dataset(
+            name=ds.name, dim=ds.dim, trajectories=[ds.trajectories[i] for i in idx],
+            attractor=ds.attractor.copy(), units=ds.units, source=ds.source, meta=meta,
+        )
+
+    return part(train_idx, "train"), part(test_idx, "test")
+
+
+def stack(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """Concatenate the samples of all demonstrations for training.
+
+    Parameters
+    ----------
+    ds : Dataset
+
+    Returns
+    -------
+    X, V : ndarray, shape (N, d)
+        Positions and velocities, demonstrations one after the other.
+    A : ndarray, shape (N, d), or None
+        Accelerations, None when the dataset has none.
+    """
+    X = np.concatenate([tr.x for tr in ds.trajectories], axis=0)
+    V = np.concatenate([tr.v for tr in ds.trajectories], axis=0)
+    A = np.concatenate([tr.a for tr in ds.trajectories], axis=0) if ds.has_acceleration else None
+    return X, V, A

@@ -1,0 +1,283 @@
+"""The run directory: the only code that knows its layout (DESIGN.md §7).
+
+::
+
+    runs/<command>/<timestamp>_<tag>/
+        config.yaml        resolved configuration (plain YAML, read with a safe loader)
+        provenance.json    git commit, package versions, seed, host, command line
+        log.txt            the run's log
+        metrics.json       flat numbers
+        checkpoint.pt      (train) model, optimiser, scheduler, epoch, history, RNG state
+        history.csv        (train) epoch, loss, lr, seconds
+        data/train, data/test   (train) the preprocessed split, in the dataset folder format
+        figures/           PNG + PDF
+
+A run directory is never overwritten: creating one that exists is an error.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from geods_cli.errors import RunError
+
+RUNS_ROOT = Path("runs")
+CONFIG, PROVENANCE, LOG, METRICS, CHECKPOINT, HISTORY = (
+    "config.yaml", "provenance.json", "log.txt", "metrics.json", "checkpoint.pt", "history.csv",
+)
+FIGURES, DATA = "figures", "data"
+
+log = logging.getLogger("geods")
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in text).strip("-")
+
+
+def create_run_dir(command: str, explicit: str | None = None, tag: str = "", root: Path | None = None) -> Path:
+    """Create a new run directory and return it.
+
+    ``explicit`` (the user's ``run_dir=``) must not exist yet; otherwise the directory is
+    ``<root>/<command>/<YYYY-mm-dd_HH-MM-SS>_<tag>`` with a numeric suffix on a collision.
+    """
+    if explicit:
+        path = Path(explicit)
+        if path.exists():
+            raise RunError(f"run directory {path} already exists; choose another run_dir or leave it unset")
+        path.mkdir(parents=True)
+        return path
+    base = (root or RUNS_ROOT) / command
+    base.mkdir(parents=True, exist_ok=True)
+    stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    name = f"{stamp}_{_slug(tag)}" if tag else stamp
+    for i in range(1000):
+        path = base / (name if i == 0 else f"{name}_{i}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise RunError(f"could not create a fresh run directory under {base}")
+
+
+def setup_logging(run_dir: Path) -> logging.Logger:
+    """Log to ``run_dir/log.txt`` (everything) and stderr (warnings)."""
+    log.setLevel(logging.INFO)
+    for h in list(log.handlers):
+        if getattr(h, "_geods", False):
+            log.removeHandler(h)
+            h.close()
+    fh = logging.FileHandler(run_dir / LOG)
+    fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+    fh._geods = True  # type: ignore[attr-defined]
+    log.addHandler(fh)
+    log.propagate = False
+    return log
+
+
+def write_yaml(path: Path, data: dict) -> None:
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise RunError(f"{path} is missing; is {path.parent} a geods run directory?") from None
+    except yaml.YAMLError as err:
+        raise RunError(f"{path} is not valid YAML ({str(err).splitlines()[0]}); restore or re-create the run") from None
+    if not isinstance(data, dict):
+        raise RunError(f"{path} does not hold a mapping; restore or re-create the run")
+    return data
+
+
+def _git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        )
+        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "") if out.returncode == 0 else "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def provenance(seed: int | None = None) -> dict:
+    from importlib import metadata
+
+    versions = {}
+    for pkg in ("geods", "torch", "numpy", "hydra-core", "tslearn", "pin", "pybullet", "osqp"):
+        try:
+            versions[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            versions[pkg] = None
+    return {
+        "git_commit": _git_commit(),
+        "versions": versions,
+        "python": sys.version.split()[0],
+        "seed": seed,
+        "host": platform.node(),
+        "machine": f"{platform.system()} {platform.machine()}, {os.cpu_count()} cores, torch threads {torch.get_num_threads()}",
+        "argv": sys.argv,
+        "started": datetime.now().isoformat(timespec="seconds"),
+    }
+
+
+def start_run(command: str, config: dict, explicit: str | None, tag: str, seed: int | None) -> Path:
+    """Create the directory and write config, provenance and the log header."""
+    run_dir = create_run_dir(command, explicit, tag)
+    write_yaml(run_dir / CONFIG, {"command": command, **config})
+    (run_dir / PROVENANCE).write_text(json.dumps(provenance(seed), indent=2))
+    setup_logging(run_dir).info("geods %s: %s", command, run_dir)
+    return run_dir
+
+
+def write_metrics(run_dir: Path, metrics: dict) -> None:
+    """metrics.json: flat keys, JSON numbers (NaN written as null)."""
+    clean = {k: (None if isinstance(v, float) and v != v else v) for k, v in metrics.items()}
+    tmp = run_dir / (METRICS + ".tmp")
+    tmp.write_text(json.dumps(clean, indent=2, sort_keys=True))
+    os.replace(tmp, run_dir / METRICS)
+
+
+def read_metrics(run_dir: Path) -> dict:
+    try:
+        return json.loads((Path(run_dir) / METRICS).read_text())
+    except FileNotFoundError:
+        raise RunError(f"{Path(run_dir) / METRICS} is missing; the run did not finish") from None
+
+
+# --------------------------------------------------------------------------- checkpoints
+
+
+def save_checkpoint(run_dir: Path, state: dict) -> Path:
+    """Atomically write ``checkpoint.pt`` (tensors, numbers, strings, lists and dicts only)."""
+    path = Path(run_dir) / CHECKPOINT
+    tmp = path.with_suffix(".pt.tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(run_dir: Path) -> dict:
+    """Load ``checkpoint.pt`` safely (``weights_only=True``)."""
+    path = Path(run_dir) / CHECKPOINT
+    if not path.is_file():
+        raise RunError(f"checkpoint {path} is missing; train the run first (geods train) or pick another run")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as err:  # corrupt, truncated or not a checkpoint at all
+        raise RunError(f"checkpoint {path} is corrupt or unreadable ({type(err).__name__}); retrain or restore it") from None
+    if not isinstance(state, dict) or "model" not in state:
+        raise RunError(f"checkpoint {path} has no model state; retrain or restore it")
+    return state
+
+
+# --------------------------------------------------------------------------- loading runs
+
+
+@dataclass
+class LoadedRun:
+    """A trained run rebuilt from its directory alone.
+
+    Attributes
+    ----------
+    path : Path
+    config : TrainConfig
+    model : DynamicalSystem
+        In eval mode, float64.
+    train, test : Dataset
+        The preprocessed split the model was trained and is evaluated on.
+    metrics : dict
+    """
+
+    path: Path
+    config: Any
+    model: Any
+    train: Any
+    test: Any
+    metrics: dict
+
+    # Convenience accessors for Python users -------------------------------------------------
+    def field(self, x, v=None):
+        """Evaluate the DS at a batch of states (numpy or torch, (B, d)); returns numpy."""
+        import numpy as np
+
+        xt = torch.as_tensor(np.asarray(x), dtype=torch.float64)
+        with torch.no_grad():
+            if self.model.order == 1:
+                return self.model(xt).numpy()
+            vt = torch.zeros_like(xt) if v is None else torch.as_tensor(np.asarray(v), dtype=torch.float64)
+            return self.model(xt, vt).numpy()
+
+    @property
+    def attractor(self):
+        return self.model.attractor.detach().numpy()
+
+    @property
+    def K(self):
+        return self.model.stiffness().detach().numpy() if hasattr(self.model, "stiffness") else None
+
+    @property
+    def D(self):
+        return self.model.damping().detach().numpy() if hasattr(self.model, "damping") else None
+
+    def psi(self, x):
+        import numpy as np
+
+        with torch.no_grad():
+            return self.model.psi(torch.as_tensor(np.asarray(x), dtype=torch.float64)).numpy()
+
+    def metric(self, x):
+        import numpy as np
+
+        with torch.no_grad():
+            return self.model.metric(torch.as_tensor(np.asarray(x), dtype=torch.float64)).numpy()
+
+
+def load_run(run_dir: str | Path) -> LoadedRun:
+    """Rebuild a trained run (model, split, metrics) from its directory."""
+    from geods_cli.config import TrainConfig, typed
+    from geods_cli.data.dataset import load_dataset
+    from geods_cli.models import build_model
+
+    path = Path(run_dir)
+    if not path.is_dir():
+        raise RunError(f"run directory {path} does not exist; pass the directory printed by geods train")
+    raw = read_yaml(path / CONFIG)
+    if raw.get("command") != "train":
+        raise RunError(f"{path} is a '{raw.get('command')}' run, not a train run; pass a train run directory")
+    raw.pop("command")
+    cfg = typed(TrainConfig, raw)
+    state = load_checkpoint(path)
+    train = load_dataset(path / DATA / "train")
+    test = load_dataset(path / DATA / "test")
+    model = build_model(cfg.model, train.dim, train.attractor)
+    try:
+        model.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in state["model"].items()})
+    except (RuntimeError, KeyError) as err:
+        raise RunError(f"checkpoint of {path} does not match its config.yaml ({str(err).splitlines()[0]}); retrain") from None
+    model.eval()
+    metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).is_file() else {}
+    return LoadedRun(path, cfg, model, train, test, metrics)
+
+
+def timer() -> float:
+    return time.perf_counter()

@@ -1,0 +1,272 @@
+"""The commands as plain functions of a typed config: generate, train, evaluate.
+
+Each ``run_<command>(cfg)`` creates its run directory (:mod:`geods_cli.runs`), does the work,
+writes metrics and figures, and returns the run directory. The CLI only parses and reports.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from geods_cli import runs
+from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, to_dict, typed
+from geods_cli.errors import ConfigError, DataError, RunError, TrainingDiverged
+from geods_cli.training import DTYPES, History, TrainData, TrainState, fit
+
+# --------------------------------------------------------------------------- generate
+
+
+def run_generate(cfg: GenerateConfig) -> Path:
+    from geods_cli.data import generate_dataset, load_dataset
+    from geods_cli.plots import demonstrations
+
+    seed = cfg.seed if cfg.dataset == "arm2_random" else None
+    tag = cfg.dataset.replace("/", "-") + (f"_s{cfg.seed}" if seed is not None else "")
+    t0 = time.perf_counter()
+    folder = generate_dataset(cfg.dataset, Path(cfg.root), seed=seed, overwrite=cfg.overwrite)
+    run_dir = runs.start_run("generate", to_dict(cfg), None, tag, cfg.seed)
+    ds = load_dataset(folder)
+    runs.write_metrics(run_dir, {
+        "dataset": ds.name, "folder": str(folder), "trajectories": len(ds),
+        "rows": int(sum(len(t) for t in ds.trajectories)), "dim": ds.dim, "seconds": time.perf_counter() - t0,
+    })
+    demonstrations(ds, run_dir / runs.FIGURES)
+    runs.log.info("wrote %s", folder)
+    print(f"dataset: {folder}")
+    return run_dir
+
+
+# --------------------------------------------------------------------------- train
+
+
+def _prepare_data(cfg: TrainConfig):
+    from geods_cli.data import preprocess, resolve_dataset, split
+
+    kw = {"dt": cfg.data.dt} if cfg.data.dt is not None else {}
+    name = cfg.dataset
+    seed = cfg.dataset_seed if name == "arm2_random" else None
+    ds = resolve_dataset(name, Path(cfg.data.root), seed=seed, **kw)
+    ds = preprocess(ds, cfg.data.n_points)
+    train, test = split(ds, cfg.split_seed, cfg.data.n_train)
+    return train, test
+
+
+def _train_data(model, train) -> TrainData:
+    from geods_cli.data import stack
+
+    x, v, a = stack(train)
+    if model.order == 2 and a is None:
+        raise DataError(
+            f"dataset '{train.name}' has no accelerations, which second-order training needs; "
+            "add a1..ad columns or train model=first_order"
+        )
+    t = lambda arr: None if arr is None else torch.as_tensor(arr, dtype=torch.float64)  # noqa: E731
+    return TrainData(t(x), t(v), t(a) if model.order == 2 else None)
+
+
+def _init_from(model, source: str, cfg: TrainConfig) -> None:
+    """Incremental learning: start from a trained first-order run's ψ and K."""
+    src = runs.load_run(source)
+    if src.model.dim != model.dim:
+        raise ConfigError(
+            f"init_from run {source} has dimension {src.model.dim}, the dataset {model.dim}; use a run trained on this dataset"
+        )
+    if not hasattr(src.model, "embedding") or not hasattr(model, "embedding"):
+        raise ConfigError("init_from needs manifold models on both sides (first_order/second_order)")
+    try:
+        dtype = next(model.parameters()).dtype
+        model.embedding.load_state_dict({k: v.to(dtype) for k, v in src.model.embedding.state_dict().items()})
+        model.stiffness.load_state_dict({k: v.to(dtype) for k, v in src.model.stiffness.state_dict().items()})
+    except RuntimeError as err:
+        raise ConfigError(
+            f"init_from run {source} has another psi/stiffness architecture ({str(err).splitlines()[0][:80]}); "
+            "use the same model.psi and model.stiffness settings"
+        ) from None
+    if hasattr(model, "damping"):
+        from geods_cli.dynamics.spd import SPDMatrix, spd_sqrt
+
+        with torch.no_grad():
+            crit = 2.0 * spd_sqrt(model.stiffness().double())
+        if model.damping.learnable and cfg.model.damping.init is None:
+            fresh = SPDMatrix(model.dim, model.damping.structure, crit.to(dtype), True)
+            model.damping.load_state_dict(fresh.state_dict())
+
+
+def _history_csv(path: Path, history: History) -> None:
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["epoch", "loss", "lr", "seconds"])
+        for i, (l, lr, s) in enumerate(zip(history.loss, history.lr, history.seconds), 1):
+            w.writerow([i, repr(l), repr(lr), f"{s:.6f}"])
+
+
+def _state_dict(state: TrainState) -> dict:
+    return {
+        "format": 1, "model": state.model, "optimizer": state.optimizer, "scheduler": state.scheduler,
+        "epoch": state.epoch, "history": state.history, "rng": state.rng,
+    }
+
+
+def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
+    from geods_cli.data.dataset import load_dataset, save_dataset
+    from geods_cli.models import build_model
+
+    state = None
+    if cfg.resume:
+        run_dir = Path(cfg.resume)
+        saved = runs.read_yaml(run_dir / runs.CONFIG)
+        if saved.pop("command", None) != "train":
+            raise RunError(f"{run_dir} is not a train run; pass the directory of an interrupted geods train")
+        cfg = typed(TrainConfig, saved)
+        ck = runs.load_checkpoint(run_dir)
+        hist = ck["history"]
+        if hist.get("stop_reason") in ("converged", "max_epochs") and ck["epoch"] >= 1:
+            raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
+        state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"])
+        train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
+        runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
+    else:
+        train, test = _prepare_data(cfg)
+        tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
+        run_dir = runs.start_run("train", to_dict(cfg), cfg.run_dir, tag, cfg.seed)
+        save_dataset(train, run_dir / runs.DATA / "train")
+        save_dataset(test, run_dir / runs.DATA / "test")
+
+    torch.manual_seed(cfg.seed)
+    model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
+    if cfg.init_from and state is None:
+        _init_from(model, cfg.init_from, cfg)
+    if state is None:
+        torch.manual_seed(cfg.seed)
+    data = _train_data(model, train)
+    settings = cfg.train
+    if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
+        settings = _rana_settings(model, settings, data)
+
+    def checkpoint(s: TrainState) -> None:
+        runs.save_checkpoint(run_dir, _state_dict(s))
+
+    t0 = time.perf_counter()
+    try:
+        history = _fit_with_progress(model, data, settings, state, checkpoint, progress)
+    except KeyboardInterrupt:
+        ck = runs.load_checkpoint(run_dir)
+        runs.log.warning("interrupted at epoch %d", ck["epoch"])
+        raise RunError(
+            f"training interrupted at epoch {ck['epoch']}; state saved in {run_dir}; "
+            f"continue with: geods train resume={run_dir}"
+        ) from None
+    except TrainingDiverged as err:
+        ck = runs.load_checkpoint(run_dir)
+        runs.write_metrics(run_dir, {"diverged": True, "epochs": int(ck["epoch"]), "final_loss": float("nan")})
+        raise TrainingDiverged(f"{err} (run: {run_dir})") from None
+    wall = time.perf_counter() - t0
+    n_epochs = len(history.loss)
+    train_seconds = history.seconds[-1] if history.seconds else 0.0
+    metrics = {
+        "final_loss": history.loss[-1] if history.loss else float("nan"),
+        "epochs": n_epochs,
+        "train_seconds": train_seconds,
+        "seconds_per_epoch": train_seconds / max(n_epochs, 1),
+        "stop_reason": history.stop_reason,
+        "diverged": False,
+        "n_train_points": int(data.x.shape[0]),
+        "n_parameters": int(sum(p.numel() for p in model.parameters())),
+        "dataset": cfg.dataset,
+        "model": cfg.model.kind,
+        "order": int(model.order),
+        "dim": int(train.dim),
+        "seed": cfg.seed,
+        "wall_seconds": wall,
+    }
+    runs.write_metrics(run_dir, metrics)
+    _history_csv(run_dir / runs.HISTORY, history)
+    from geods_cli.plots import loss_curve
+
+    loss_curve(history.as_dict(), run_dir / runs.FIGURES)
+    runs.log.info("trained %d epochs in %.1f s, final loss %.3g (%s)", n_epochs, train_seconds, metrics["final_loss"], history.stop_reason)
+    return run_dir
+
+
+def _rana_settings(model, settings, data):
+    from geods_cli.dynamics.flows import box_normalisation
+
+    rec = model.recommended_optimizer()
+    offset, scale = box_normalisation(data.x)
+    model.set_normalisation(offset, scale)
+    return replace(settings, lr=rec.get("lr", settings.lr), grad_clip=rec.get("grad_clip_norm", settings.grad_clip),
+                   loss=rec.get("loss", settings.loss))
+
+
+def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool) -> History:
+    if not progress:
+        return fit(model, data, settings, state=state, on_checkpoint=checkpoint)
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    cols = (TextColumn("[bold]train"), BarColumn(), MofNCompleteColumn(), TextColumn("loss {task.fields[loss]:.3e}"),
+            TextColumn("lr {task.fields[lr]:.1e}"), TimeElapsedColumn(), TimeRemainingColumn())
+    with Progress(*cols, console=Console(stderr=True), transient=False) as bar:
+        start = 0 if state is None else state.epoch
+        task = bar.add_task("train", total=settings.max_epochs, completed=start, loss=float("nan"), lr=settings.lr)
+
+        def on_epoch(epoch: int, loss: float, lr: float) -> None:
+            if epoch % 10 == 0 or epoch == settings.max_epochs:
+                bar.update(task, completed=epoch, loss=loss, lr=lr)
+
+        hist = fit(model, data, settings, state=state, on_epoch=on_epoch, on_checkpoint=checkpoint)
+        bar.update(task, completed=len(hist.loss), total=len(hist.loss) if hist.stop_reason == "converged" else settings.max_epochs)
+        return hist
+
+
+# --------------------------------------------------------------------------- evaluate
+
+
+def _table(rows: list[dict], keys: list[str]) -> tuple[str, str]:
+    md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    tex = ["\\begin{tabular}{" + "l" * len(keys) + "}", " & ".join(k.replace("_", "\\_") for k in keys) + " \\\\ \\hline"]
+    for r in rows:
+        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys]
+        md.append("| " + " | ".join(cells) + " |")
+        tex.append(" & ".join(c.replace("_", "\\_") for c in cells) + " \\\\")
+    tex.append("\\end{tabular}")
+    return "\n".join(md) + "\n", "\n".join(tex) + "\n"
+
+
+def run_evaluate(cfg: EvaluateConfig) -> Path:
+    from geods_cli.evaluation import evaluate
+    from geods_cli.plots import model_figures
+
+    loaded = runs.load_run(cfg.run)
+    tag = Path(cfg.run).name + (f"_{cfg.name}" if cfg.name else "")
+    run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
+    res = evaluate(loaded.model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon)
+    s, c = res["summary"], cfg.eval.convention
+    metrics = {
+        "convention": c, "rmse": s[f"rmse_{c}"], "cs": s[f"cs_{c}"], "dtwd": s[f"dtwd_{c}"],
+        "rmse_std": s[f"rmse_{c}_std"], "cs_std": s[f"cs_{c}_std"], "dtwd_std": s[f"dtwd_{c}_std"],
+        "train_run": str(loaded.path), "model": loaded.config.model.kind, "dataset": loaded.config.dataset,
+        "n_test": len(loaded.test), **{k: v for k, v in s.items()},
+    }
+    runs.write_metrics(run_dir, metrics)
+    rows = res["per_trajectory"]
+    keys = list(rows[0])
+    with (run_dir / "per_trajectory.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+    md, tex = _table(rows + [{"trajectory": "mean", **{k: s[k] for k in keys[1:]}}], keys)
+    (run_dir / "metrics.md").write_text(md)
+    (run_dir / "metrics.tex").write_text(tex)
+    np.savez_compressed(run_dir / "rollouts.npz", x=res["rollouts"], dt=cfg.eval.dt)
+    if cfg.eval.figures:
+        model_figures(loaded.model, loaded.train, loaded.test, res["rollouts"], run_dir / runs.FIGURES, n=cfg.eval.grid)
+    runs.log.info("%s", json.dumps({k: metrics[k] for k in ("rmse", "cs", "dtwd", "convention")}))
+    return run_dir

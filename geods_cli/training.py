@@ -1,0 +1,208 @@
+"""Full-batch training of a dynamical system on demonstrations: ``fit(model, data, settings)``.
+
+Writes no files: checkpointing goes through the ``on_checkpoint`` callback, so the caller (the
+run layer) decides where state lands. Losses (the paper's, DESIGN §4):
+
+* first order:  MSE(f(x_m), ẋ_m)
+* second order: MSE(f(x_m, ẋ_m), ẍ_m)
+
+with Adam (weight decay λ = 1e-6, the paper's only regulariser) and ReduceLROnPlateau stepped
+every iteration; training stops after ``max_epochs`` iterations or when |Δloss| ≤ ``tol``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import torch
+from torch import Tensor
+
+from geods_cli.config import TrainSettings
+from geods_cli.errors import TrainingDiverged
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+@dataclass
+class TrainData:
+    """Stacked training samples: x, v (and a for second order), each (M, d)."""
+
+    x: Tensor
+    v: Tensor
+    a: Tensor | None = None
+
+    def to(self, dtype: torch.dtype) -> "TrainData":
+        return TrainData(self.x.to(dtype), self.v.to(dtype), None if self.a is None else self.a.to(dtype))
+
+
+@dataclass
+class History:
+    """Per-iteration loss, learning rate and wall time (seconds since the start of fit)."""
+
+    loss: list[float] = field(default_factory=list)
+    lr: list[float] = field(default_factory=list)
+    seconds: list[float] = field(default_factory=list)
+    stop_reason: str = ""
+
+    def as_dict(self) -> dict:
+        return {"loss": self.loss, "lr": self.lr, "seconds": self.seconds, "stop_reason": self.stop_reason}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "History":
+        return cls(list(d["loss"]), list(d["lr"]), list(d["seconds"]), str(d.get("stop_reason", "")))
+
+
+@dataclass
+class TrainState:
+    """Everything needed to continue training bit-for-bit: see :func:`fit`'s ``state``."""
+
+    model: dict
+    optimizer: dict
+    scheduler: dict
+    epoch: int
+    history: dict
+    rng: Tensor
+
+
+LOSSES = {"mse": torch.nn.functional.mse_loss, "smooth_l1": torch.nn.functional.smooth_l1_loss}
+
+
+def loss_fn(model: torch.nn.Module, data: TrainData, kind: str = "mse") -> Tensor:
+    """MSE (or SmoothL1) of the predicted velocity (order 1) or acceleration (order 2)."""
+    crit = LOSSES[kind]
+    if model.order == 1:
+        return crit(model(data.x), data.v)
+    if data.a is None:
+        raise ValueError("second-order training needs accelerations")
+    return crit(model(data.x, data.v), data.a)
+
+
+def make_optimizer(model: torch.nn.Module, s: TrainSettings):
+    opt = torch.optim.Adam(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
+        opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience, threshold=s.plateau_threshold
+    )
+    return opt, sched
+
+
+def fit(
+    model: torch.nn.Module,
+    data: TrainData,
+    settings: TrainSettings,
+    *,
+    state: TrainState | None = None,
+    on_epoch: Callable[[int, float, float], None] | None = None,
+    on_checkpoint: Callable[[TrainState], None] | None = None,
+) -> History:
+    """Train ``model`` in place and return the loss history.
+
+    Parameters
+    ----------
+    model : DynamicalSystem
+        Trained in ``settings.dtype``.
+    data : TrainData
+    settings : TrainSettings
+    state : TrainState, optional
+        Resume from a saved state (model, optimiser, scheduler, epoch, history, RNG): the
+        continued run reproduces the uninterrupted one.
+    on_epoch : callable(epoch, loss, lr), optional
+        Progress hook, called after every iteration.
+    on_checkpoint : callable(TrainState), optional
+        Called every ``settings.checkpoint_every`` iterations, at the end, on divergence (with the
+        last good state) and on KeyboardInterrupt (then the interrupt is re-raised).
+
+    Raises
+    ------
+    TrainingDiverged
+        The loss became NaN/inf or exceeded ``divergence_factor`` × its initial value; the model
+        holds the last good parameters and ``on_checkpoint`` has received them.
+    """
+    dtype = DTYPES[settings.dtype]
+    if settings.threads:
+        torch.set_num_threads(settings.threads)
+    model.to(dtype)
+    model.train()
+    data = data.to(dtype)
+    opt, sched = make_optimizer(model, settings)
+    history = History()
+    epoch = 0
+    if state is not None:
+        model.load_state_dict(state.model)
+        opt.load_state_dict(state.optimizer)
+        sched.load_state_dict(state.scheduler)
+        history = History.from_dict(state.history)
+        epoch = state.epoch
+        torch.set_rng_state(state.rng)
+
+    def snapshot() -> TrainState:
+        return TrainState(
+            model={k: v.detach().clone() for k, v in model.state_dict().items()},
+            optimizer=_clone(opt.state_dict()),
+            scheduler=dict(sched.state_dict()),
+            epoch=epoch,
+            history=history.as_dict(),
+            rng=torch.get_rng_state(),
+        )
+
+    good = snapshot()
+    t0 = time.perf_counter() - (history.seconds[-1] if history.seconds else 0.0)
+    reference = history.loss[0] if history.loss else None
+    try:
+        while epoch < settings.max_epochs:
+            opt.zero_grad(set_to_none=True)
+            loss = loss_fn(model, data, settings.loss)
+            value = float(loss.detach())
+            if reference is None:
+                reference = value
+            if not math.isfinite(value) or value > settings.divergence_factor * max(reference, 1e-30):
+                model.load_state_dict(good.model)
+                history.stop_reason = "diverged"
+                good.history = history.as_dict()
+                if on_checkpoint:
+                    on_checkpoint(good)
+                raise TrainingDiverged(
+                    f"training diverged at epoch {epoch} (loss {value:.3g}); kept the last good state of epoch "
+                    f"{good.epoch}; lower train.lr or set train.grad_clip"
+                )
+            loss.backward()
+            if settings.grad_clip:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
+            opt.step()
+            sched.step(value)
+            epoch += 1
+            history.loss.append(value)
+            history.lr.append(opt.param_groups[0]["lr"])
+            history.seconds.append(time.perf_counter() - t0)
+            if on_epoch:
+                on_epoch(epoch, value, history.lr[-1])
+            if len(history.loss) > 1 and abs(history.loss[-1] - history.loss[-2]) <= settings.tol:
+                history.stop_reason = "converged"
+                break
+            if settings.checkpoint_every and epoch % settings.checkpoint_every == 0:
+                good = snapshot()
+                if on_checkpoint:
+                    on_checkpoint(good)
+    except KeyboardInterrupt:
+        history.stop_reason = "interrupted"
+        if on_checkpoint:
+            on_checkpoint(snapshot())
+        raise
+    if not history.stop_reason:
+        history.stop_reason = "max_epochs"
+    if on_checkpoint:
+        on_checkpoint(snapshot())
+    model.eval()
+    return history
+
+
+def _clone(obj):
+    if isinstance(obj, Tensor):
+        return obj.detach().clone()
+    if isinstance(obj, dict):
+        return {k: _clone(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_clone(v) for v in obj]
+    return obj

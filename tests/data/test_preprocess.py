@@ -1,0 +1,107 @@
+"""Preprocessing (DESIGN.md §4): arc-length subsampling, centring, split, stacking."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from geods_cli.data import (
+    Dataset,
+    Trajectory,
+    center_on_end,
+    preprocess,
+    split,
+    stack,
+    subsample_arclength,
+)
+from geods_cli.errors import DataError
+
+
+def spiral(T=20001, phase=0.0, acc=True, name="s") -> Trajectory:
+    t = np.linspace(0.0, 20.0, T)
+    s = (t / 20.0) ** 1.5  # non-uniform speed along the path
+    r = 2.0 - 1.5 * s
+    x = np.stack([r * np.cos(4 * s + phase) + 3.0, r * np.sin(4 * s + phase) - 1.0], axis=1)
+    v = np.gradient(x, t, axis=0)
+    return Trajectory(t=t, x=x, v=v, a=np.gradient(v, t, axis=0) if acc else None, name=name)
+
+
+def spiral_set(n=7, acc=True) -> Dataset:
+    trajs = [spiral(phase=0.1 * k, acc=acc, name=f"s{k}") for k in range(n)]
+    return Dataset(name="spirals", dim=2, trajectories=trajs, attractor=np.array([3.5, -1.0]))
+
+
+def test_subsample_arclength_spacing():
+    tr = spiral()
+    sub = subsample_arclength(tr, 1000)
+    step = np.linalg.norm(np.diff(tr.x, axis=0), axis=1).sum() / 999
+    assert 950 <= len(sub) <= 1001
+    gaps = np.linalg.norm(np.diff(sub.x, axis=0), axis=1)
+    max_seg = np.linalg.norm(np.diff(tr.x, axis=0), axis=1).max()
+    assert np.all(gaps[:-1] >= step) and np.all(gaps[:-1] <= step + max_seg)
+    assert gaps[-1] <= step + max_seg
+    np.testing.assert_array_equal(sub.x[0], tr.x[0])
+    np.testing.assert_array_equal(sub.x[-1], tr.x[-1])
+    idx = np.searchsorted(tr.t, sub.t)  # kept rows carry their own t, v, a
+    np.testing.assert_array_equal(tr.v[idx], sub.v)
+    np.testing.assert_array_equal(tr.a[idx], sub.a)
+    assert np.all(sub.dt > 0)
+
+
+def test_subsample_rejects_bad_input():
+    tr = spiral(T=50)
+    with pytest.raises(DataError, match="n_points must be at least 2"):
+        subsample_arclength(tr, 1)
+    still = Trajectory(t=tr.t, x=np.ones_like(tr.x), v=tr.v, name="still")
+    with pytest.raises(DataError, match="'still' has zero path length"):
+        subsample_arclength(still)
+
+
+def test_center_on_end():
+    tr = center_on_end(spiral(T=100))
+    np.testing.assert_array_equal(tr.x[-1], 0.0)
+    np.testing.assert_array_equal(tr.v[-1], 0.0)
+    np.testing.assert_array_equal(tr.a[-1], 0.0)
+    assert np.all(tr.v[-2] != 0.0)
+
+
+@pytest.mark.parametrize("acc", [True, False])
+def test_preprocess_ends_at_origin(acc):
+    ds = spiral_set(acc=acc)
+    out = preprocess(ds)
+    np.testing.assert_array_equal(out.attractor, 0.0)
+    assert out.meta["preprocess"]["original_attractor"] == [3.5, -1.0]
+    for tr in out.trajectories:
+        assert 950 <= len(tr) <= 1001
+        np.testing.assert_array_equal(tr.x[-1], 0.0)
+        np.testing.assert_array_equal(tr.v[-1], 0.0)
+        assert (tr.a is None) == (not acc)
+    assert len(ds.trajectories[0]) == 20001  # input untouched
+
+
+def test_split_is_deterministic_4_3():
+    ds = spiral_set()
+    tr1, te1 = split(ds, seed=5)
+    tr2, te2 = split(ds, seed=5)
+    assert len(tr1) == 4 and len(te1) == 3
+    assert tr1.meta["split"] == tr2.meta["split"] and te1.meta["split"] == te2.meta["split"]
+    assert tr1.meta["split"]["train"] == te1.meta["split"]["train"]
+    assert tr1.meta["split"]["role"] == "train" and te1.meta["split"]["role"] == "test"
+    idx_train, idx_test = tr1.meta["split"]["train"], tr1.meta["split"]["test"]
+    assert sorted(idx_train + idx_test) == list(range(7))
+    assert [t.name for t in tr1.trajectories] == [f"s{i}" for i in idx_train]
+    assert [t.name for t in te1.trajectories] == [f"s{i}" for i in idx_test]
+    assert idx_train == [int(i) for i in np.random.default_rng(5).permutation(7)[:4]]
+    others = {tuple(split(ds, seed=s)[0].meta["split"]["train"]) for s in range(6)}
+    assert len(others) > 1
+    with pytest.raises(DataError, match="n_train=7 leaves no train or no test"):
+        split(ds, seed=0, n_train=7)
+
+
+def test_stack_shapes():
+    ds = preprocess(spiral_set(n=3))
+    X, V, A = stack(ds)
+    n = sum(len(tr) for tr in ds.trajectories)
+    assert X.shape == V.shape == A.shape == (n, 2)
+    np.testing.assert_array_equal(X[: len(ds.trajectories[0])], ds.trajectories[0].x)
+    assert stack(spiral_set(n=2, acc=False))[2] is None
