@@ -17,7 +17,7 @@ from typing import Callable, Optional
 
 import typer
 
-from geods_cli.errors import ConfigError, GeodsError, TrainingDiverged
+from geods_cli.errors import ConfigError, GeodsError, Interrupted, TrainingDiverged
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 CONTEXT = {"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": ["-h", "--help"]}
@@ -129,6 +129,9 @@ def _main(command: str, ctx: typer.Context, multirun: bool) -> None:
     except TrainingDiverged as err:
         print(f"geods {command}: error: {err}", file=sys.stderr)
         raise typer.Exit(1)
+    except Interrupted as err:
+        print(f"geods {command}: {err}", file=sys.stderr)
+        raise typer.Exit(130)
     except GeodsError as err:
         print(f"geods {command}: error: {err}", file=sys.stderr)
         raise typer.Exit(2)

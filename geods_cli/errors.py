@@ -29,3 +29,7 @@ class RunError(GeodsError):
 
 class TrainingDiverged(GeodsError):
     """Training produced NaN/inf or a loss that exploded; the last good state was kept."""
+
+
+class Interrupted(GeodsError):
+    """The user interrupted the work (Ctrl-C); what was done so far is saved."""

@@ -17,7 +17,7 @@ import torch
 
 from geods_cli import runs
 from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, to_dict, typed
-from geods_cli.errors import ConfigError, DataError, RunError, TrainingDiverged
+from geods_cli.errors import ConfigError, DataError, Interrupted, RunError, TrainingDiverged
 from geods_cli.training import DTYPES, History, TrainData, TrainState, fit
 
 # --------------------------------------------------------------------------- generate
@@ -159,7 +159,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     except KeyboardInterrupt:
         ck = runs.load_checkpoint(run_dir)
         runs.log.warning("interrupted at epoch %d", ck["epoch"])
-        raise RunError(
+        raise Interrupted(
             f"training interrupted at epoch {ck['epoch']}; state saved in {run_dir}; "
             f"continue with: geods train resume={run_dir}"
         ) from None

@@ -134,6 +134,7 @@ def fit(
         opt.load_state_dict(state.optimizer)
         sched.load_state_dict(state.scheduler)
         history = History.from_dict(state.history)
+        history.stop_reason = ""
         epoch = state.epoch
         torch.set_rng_state(state.rng)
 

@@ -461,7 +461,7 @@ def _trajectory_from_columns(
     if not np.all(dt > 0):
         k = int(np.nonzero(~(dt > 0))[0][0]) + 1
         raise DataError(
-            f"{path}, line {first_line + k}: time {t[k]!r} does not increase after {t[k - 1]!r}; "
+            f"{path}, line {first_line + k}: time {float(t[k])!r} does not increase after {float(t[k - 1])!r}; "
             "sort the rows by time and drop duplicate samples"
         )
     x = data[:, :dim]

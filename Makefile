@@ -1,0 +1,40 @@
+# geods — the two set-up commands are `make run` (main job) and `make test` (tests).
+PYTHON ?= python3
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
+PROFILE ?= full
+export MPLBACKEND := Agg
+
+.PHONY: install run test test-slow bench reproduce-tables benchmark-lasa clean-runs help
+
+help:
+	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
+	@echo "make test              fast test suite (a few minutes on 2 cores)"
+	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
+	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
+	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run)"
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[test]'
+	rm -f $(VENV)/.installed-*
+	touch $@
+
+run: install
+	$(BIN)/python -m geods_cli.main_job
+
+test: install
+	$(BIN)/python -m pytest -q
+
+test-slow: install
+	$(BIN)/python -m pytest -q -m slow
+
+bench: install
+	$(BIN)/python -m geods_cli.bench
+
+clean-runs:
+	@echo "runs/ holds your results; remove it by hand if you really mean it"

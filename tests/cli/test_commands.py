@@ -1,0 +1,181 @@
+"""The command line end to end on tiny budgets, and every bad input it must reject cleanly."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from geods_cli.cli import app
+
+runner = CliRunner()
+
+
+def geods(*args):
+    res = runner.invoke(app, list(args))
+    return res
+
+
+def _ok(res) -> Path:
+    assert res.exit_code == 0, (res.stdout, res.stderr, res.exception)
+    return Path(res.stdout.strip().splitlines()[-1])
+
+
+def _one_line_error(res, code=2, contains=""):
+    assert res.exit_code == code, (res.exit_code, res.stdout, res.stderr)
+    assert "Traceback" not in res.stderr and "Traceback" not in res.stdout
+    # progress bars may precede it on stderr; the message itself is exactly one line
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.startswith("geods ")]
+    assert len(lines) == 1, res.stderr
+    err = lines[0]
+    assert contains.lower() in err.lower(), err
+    return err
+
+
+@pytest.fixture
+def trained(workdir, tiny):
+    first = _ok(geods("train", "model=first_order", *tiny))
+    return first
+
+
+def test_train_evaluate_first_and_second_order(workdir, tiny, trained):
+    m = json.loads((trained / "metrics.json").read_text())
+    for key in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch"):
+        assert key in m
+    assert (trained / "history.csv").is_file() and (trained / "checkpoint.pt").is_file()
+    assert (trained / "config.yaml").is_file() and (trained / "provenance.json").is_file()
+    # incremental learning: second order from the first-order run
+    second = _ok(geods("train", "model=second_order", f"init_from={trained}", *tiny))
+    from geods_cli.runs import load_run
+
+    a, b = load_run(trained), load_run(second)
+    assert b.model.order == 2 and a.model.order == 1
+    ev = _ok(geods("evaluate", f"run={second}", "eval.horizon=2.0", "eval.grid=8"))
+    em = json.loads((ev / "metrics.json").read_text())
+    assert em["convention"] == "paper_code" and all(np.isfinite(em[k]) for k in ("rmse", "cs", "dtwd"))
+    for fig in ("streamlines", "metric", "surface", "potential"):
+        assert (ev / "figures" / f"{fig}.png").is_file()
+    ev2 = _ok(geods("evaluate", f"run={second}", "eval.convention=paper_text", "eval.horizon=2.0", "eval.figures=false"))
+    em2 = json.loads((ev2 / "metrics.json").read_text())
+    assert em2["convention"] == "paper_text" and em2["rmse"] < em["rmse"]  # a mean, not a sum
+
+
+def test_load_api(trained):
+    import geods_cli
+
+    run = geods_cli.load(trained)
+    x = np.array([[0.1, -0.2], [0.3, 0.0]])
+    assert run.field(x).shape == (2, 2)
+    assert run.psi(x).shape == (2, 1) and run.metric(x).shape == (2, 2, 2)
+    assert run.K.shape == (2, 2) and np.allclose(run.attractor, 0)
+
+
+def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch):
+    import geods_cli.training as training
+
+    straight = _ok(geods("train", "model=first_order", *tiny))
+    real_fit = training.fit
+
+    def interrupted_fit(*args, **kw):
+        inner = kw.get("on_epoch")
+
+        def on_epoch(epoch, loss, lr):
+            if inner:
+                inner(epoch, loss, lr)
+            if epoch == 17:
+                raise KeyboardInterrupt
+
+        kw["on_epoch"] = on_epoch
+        return real_fit(*args, **kw)
+
+    monkeypatch.setattr("geods_cli.tasks.fit", interrupted_fit)
+    res = geods("train", "model=first_order", *tiny)
+    err = _one_line_error(res, code=130, contains="resume=")
+    run_dir = Path(err.split("resume=")[1].strip())
+    assert (run_dir / "checkpoint.pt").is_file()
+    monkeypatch.setattr("geods_cli.tasks.fit", real_fit)
+    resumed = _ok(geods("train", f"resume={run_dir}"))
+    assert resumed == run_dir
+    a = json.loads((straight / "metrics.json").read_text())
+    b = json.loads((resumed / "metrics.json").read_text())
+    assert a["final_loss"] == b["final_loss"] and a["epochs"] == b["epochs"]
+    _one_line_error(geods("train", f"resume={run_dir}"), contains="already finished")
+
+
+def test_unknown_key_and_wrong_type(workdir, tiny):
+    _one_line_error(geods("train", "nosuchkey=1", *tiny), contains="unknown config key")
+    _one_line_error(geods("train", "seed=abc", *tiny), contains="seed")
+    _one_line_error(geods("train", "model=nosuchmodel", *tiny))
+    _one_line_error(geods("evaluate", "eval.convention=bogus", "run=x"), contains="convention")
+    _one_line_error(geods("evaluate"), contains="run")
+
+
+def test_existing_run_dir_is_never_overwritten(workdir, tiny):
+    target = workdir / "mine"
+    target.mkdir()
+    (target / "precious.txt").write_text("keep me")
+    _one_line_error(geods("train", f"run_dir={target}", *tiny), contains="already exists")
+    assert (target / "precious.txt").read_text() == "keep me" and len(list(target.iterdir())) == 1
+
+
+def test_missing_and_corrupt_checkpoint(workdir, trained):
+    ck = trained / "checkpoint.pt"
+    backup = ck.read_bytes()
+    ck.write_bytes(b"not a checkpoint at all")
+    _one_line_error(geods("evaluate", f"run={trained}"), contains="corrupt")
+    ck.unlink()
+    _one_line_error(geods("evaluate", f"run={trained}"), contains="missing")
+    ck.write_bytes(backup[: len(backup) // 2])  # truncated
+    _one_line_error(geods("evaluate", f"run={trained}"), contains="corrupt")
+    _one_line_error(geods("evaluate", f"run={workdir / 'nope'}"), contains="does not exist")
+
+
+def _write_csv(path: Path, rows, header="t,x1,x2,v1,v2"):
+    path.write_text(header + "\n" + "\n".join(",".join(str(v) for v in r) for r in rows) + "\n")
+    return path
+
+
+def _good_rows(n=40):
+    t = np.linspace(0, 1, n)
+    return [[ti, 1 - ti, 0.5 * (1 - ti) ** 2, -1.0, -(1 - ti)] for ti in t]
+
+
+@pytest.mark.parametrize(
+    "mutate,contains",
+    [
+        (lambda rows: rows.__setitem__(5, [rows[5][0], "nan", *rows[5][2:]]), "not finite"),
+        (lambda rows: rows.__setitem__(5, rows[5][:-1]), "ragged"),
+        (lambda rows: rows.__setitem__(5, [rows[3][0], *rows[5][1:]]), "not increase"),
+        (lambda rows: rows.__delitem__(slice(4, None)), "fewer than the minimum"),
+    ],
+    ids=["nan", "ragged", "time", "too-short"],
+)
+def test_bad_csv_rejected(workdir, mutate, contains):
+    rows = _good_rows()
+    mutate(rows)
+    path = _write_csv(workdir / "demo.csv", rows)
+    original = path.read_text()
+    _one_line_error(geods("train", f"dataset={path}", "model=first_order", "data.n_train=1"), contains=contains)
+    assert path.read_text() == original
+
+
+def test_missing_column_rejected(workdir):
+    rows = [r[:-1] for r in _good_rows()]
+    path = _write_csv(workdir / "demo.csv", rows, header="t,x1,x2,v1")
+    _one_line_error(geods("train", f"dataset={path}", "model=first_order"), contains="column")
+
+
+def test_dimension_mismatch_rejected(workdir, tiny, data_root):
+    # a 3-D first-order run cannot seed a 2-D second-order model
+    three = _ok(geods("train", "dataset=franka_demos", "model=first_order", "data.n_points=50",
+                      "model.psi.hidden=[4]", "train.max_epochs=2"))
+    _one_line_error(geods("train", "model=second_order", f"init_from={three}", *tiny), contains="dimension")
+
+
+def test_second_order_without_accelerations_rejected(workdir):
+    paths = [_write_csv(workdir / f"d{i}.csv", _good_rows()) for i in range(3)]
+    _one_line_error(geods("train", f"dataset={workdir}", "model=second_order", "data.n_train=2"), contains="acceleration")
+    assert all(p.is_file() for p in paths)
