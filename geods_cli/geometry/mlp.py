@@ -99,27 +99,36 @@ class PsiMLP(Embedding):
         return self.layers[-1](h)
 
     def jet(self, x: Tensor, v: Tensor | None = None) -> Jet:
-        d = self.dim
+        # Slots are kept slot-major, (S, B, w), so every slot is a contiguous (B, w) block:
+        # value z, the d Jacobian columns ∂z/∂x_i, and along v the first (t = ∂z v) and second
+        # (s) directional derivatives. One matrix product per layer moves all of them.
+        d, b = self.dim, x.shape[0]
         first = self.layers[0]
-        w0 = first.weight  # (w, d)
         z = first(x)  # (B, w)
-        jz = w0.t().unsqueeze(0).expand(x.shape[0], d, w0.shape[0])  # (B, d, w): rows ∂z/∂x_i
-        sz = None if v is None else torch.zeros_like(z)
+        jz = first.weight.t().unsqueeze(1).expand(d, b, first.weight.shape[0])  # (d, B, w)
+        tz = None if v is None else v @ first.weight.t()
+        sz = None
         for layer in self.layers[1:]:
             y = self._sigma(z)
             d1, d2 = self._deriv(y, z)
-            jh = d1.unsqueeze(1) * jz
+            jh = d1 * jz
+            parts = [y.unsqueeze(0), jh]
+            if v is not None:
+                sh = d2 * tz * tz if sz is None else d1 * sz + d2 * tz * tz
+                parts += [(d1 * tz).unsqueeze(0), sh.unsqueeze(0)]
+            slots = torch.cat(parts, 0)
+            out = (slots.reshape(-1, slots.shape[-1]) @ layer.weight.t()).reshape(slots.shape[0], b, -1)
+            # split (not indexing): its backward concatenates instead of zero-filling `out`
             if v is None:
-                slots = torch.cat([y.unsqueeze(1), jh], dim=1)  # (B, 1 + d, w)
+                z, jz = out.split([1, d], 0)
             else:
-                t = torch.einsum("bdw,bd->bw", jz, v)
-                sh = d1 * sz + d2 * t * t
-                slots = torch.cat([y.unsqueeze(1), jh, sh.unsqueeze(1)], dim=1)
-            out = slots @ layer.weight.t()  # (B, slots, w')
-            z = out[:, 0] + layer.bias
-            jz = out[:, 1 : 1 + d]
-            sz = None if v is None else out[:, 1 + d]
-        return Jet(z, jz.transpose(1, 2), sz)
+                z, jz, tz, sz = out.split([1, d, 1, 1], 0)
+                tz, sz = tz[0], sz[0]
+            z = z[0] + layer.bias
+        grad = jz.permute(1, 2, 0)  # (B, n, d)
+        if v is not None and sz is None:  # no hidden layer: ψ is affine
+            sz = torch.zeros_like(z)
+        return Jet(z, grad, sz)
 
     def extra_repr(self) -> str:
         return f"dim={self.dim}, hidden={self.hidden}, activation={self.activation!r}, n_out={self.n_out}"

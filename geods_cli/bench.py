@@ -1,0 +1,131 @@
+"""``make bench``: measured speeds, closed form against the generic autodiff oracle, in one run.
+
+Prints, for a ψ = 2×64 tanh MLP on 3800 points (the paper's training-set size) in float32:
+milliseconds per full-batch training step (forward + backward + Adam) of the first- and
+second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form` and
+through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff, Γ by the Koszul formula), and
+their ratio; then the field-evaluation and rollout throughput, and (when the robot stack is
+installed) the per-tick control breakdown. Timings are medians over repeated runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import statistics
+import time
+
+import torch
+
+from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix, rollout
+from geods_cli.geometry import PsiMLP, oracle
+
+
+class OracleFirst(torch.nn.Module):
+    order = 1
+
+    def __init__(self, m):
+        super().__init__()
+        self.m = m
+
+    def forward(self, x):
+        return oracle.first_order_field(self.m.embedding, self.m.stiffness(), x, self.m.attractor)
+
+
+class OracleSecond(torch.nn.Module):
+    order = 2
+
+    def __init__(self, m):
+        super().__init__()
+        self.m = m
+
+    def forward(self, x, v):
+        m = self.m
+        return oracle.second_order_field(m.embedding, m.stiffness(), m.damping(), x, v, m.attractor)
+
+
+def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(times)
+
+
+def _train_step(model, x, v, a):
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+
+    def step():
+        opt.zero_grad(set_to_none=True)
+        out = model(x) if model.order == 1 else model(x, v)
+        loss = torch.nn.functional.mse_loss(out, v if model.order == 1 else a)
+        loss.backward()
+        opt.step()
+
+    return step
+
+
+def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple]:
+    g = torch.Generator().manual_seed(0)
+    x, v, a = (torch.randn(n, 2, generator=g) for _ in range(3))
+    rows = []
+    for order in (1, 2):
+        torch.manual_seed(0)
+        psi = PsiMLP(2, hidden)
+        m = FirstOrderDS(psi, SPDMatrix(2)) if order == 1 else SecondOrderDS(psi, SPDMatrix(2), SPDMatrix(2))
+        closed = _median_ms(_train_step(m, x, v, a), repeats)
+        orac = _median_ms(_train_step(OracleFirst(m) if order == 1 else OracleSecond(m), x, v, a), max(3, repeats // 4), 1)
+        rows.append((f"train step, order {order}", closed, orac))
+    return rows
+
+
+def bench_field(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple]:
+    g = torch.Generator().manual_seed(1)
+    x, v = torch.randn(n, 2, generator=g), torch.randn(n, 2, generator=g)
+    torch.manual_seed(0)
+    m = SecondOrderDS(PsiMLP(2, hidden), SPDMatrix(2), SPDMatrix(2))
+    o = OracleSecond(m)
+    with torch.no_grad():
+        closed = _median_ms(lambda: m(x, v), repeats)
+        orac = _median_ms(lambda: o(x, v), max(3, repeats // 4), 1)
+    return [("field eval, order 2 (no grad)", closed, orac)]
+
+
+def bench_rollout(batch: int = 100, steps: int = 2000) -> float:
+    torch.manual_seed(0)
+    m = SecondOrderDS(PsiMLP(2, (64, 64)), SPDMatrix(2), SPDMatrix(2)).double()
+    x0 = torch.randn(batch, 2, dtype=torch.float64)
+    t = time.perf_counter()
+    rollout(m, x0, dt=0.01, steps=steps, method="semi_implicit")
+    return time.perf_counter() - t
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
+    p.add_argument("--no-robot", action="store_true", help="skip the robot control-tick breakdown")
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    print(f"geods bench — {platform.processor() or platform.machine()}, torch {torch.__version__}, "
+          f"{torch.get_num_threads()} threads, float32, psi 2x64 tanh, 3800 points")
+    print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s}")
+    for name, c, o in bench_training(repeats=args.repeats) + bench_field(repeats=args.repeats):
+        print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
+    sec = bench_rollout()
+    print(f"rollout order 2, 100 starts x 2000 steps (float64): {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step")
+    if not args.no_robot:
+        try:
+            from geods_cli.robot.bench import bench_controllers
+        except ImportError:
+            print("robot: not installed (skipped)")
+        else:
+            bench_controllers()
+
+
+if __name__ == "__main__":
+    main()
