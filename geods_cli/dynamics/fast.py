@@ -1,0 +1,85 @@
+"""Single-state evaluation of a trained manifold DS in numpy, for control loops.
+
+A control tick queries the DS at one state; torch's per-call overhead (tens of µs per op)
+dominates there. :class:`NumpyDS` copies ψ's weights into float64 numpy arrays and evaluates the
+same closed forms (DESIGN.md §1) with a handful of small matrix-vector products:
+
+    ẋ = −G⁻¹K(x − x*),    ẍ = −G⁻¹(K(x − x*) + Dẋ + g (ẋᵀHẋ))   (n = 1, Sherman–Morrison)
+
+Only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component are supported;
+``tests/dynamics/test_fast.py`` proves equality with the torch model to 1e-6.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_ACT = {
+    "tanh": lambda z: (lambda y: (y, 1.0 - y * y, -2.0 * y * (1.0 - y * y)))(np.tanh(z)),
+    "softplus": lambda z: (np.logaddexp(0.0, z), 1.0 / (1.0 + np.exp(-z)), (lambda s: s * (1 - s))(1.0 / (1.0 + np.exp(-z)))),
+    "sigmoid": lambda z: (lambda y: (y, y * (1 - y), y * (1 - y) * (1 - 2 * y)))(1.0 / (1.0 + np.exp(-z))),
+    "sin": lambda z: (np.sin(z), np.cos(z), -np.sin(z)),
+}
+
+
+class NumpyDS:
+    """A first- or second-order manifold DS evaluated at one state at a time.
+
+    Build with :meth:`from_model`; call ``ds(x)`` (order 1) or ``ds(x, v)`` (order 2) with 1-D
+    arrays of length d.
+    """
+
+    def __init__(self, weights, biases, activation, K, D, attractor, order, damping_mode="riemannian"):
+        self.W = [np.ascontiguousarray(w, dtype=np.float64) for w in weights]
+        self.b = [np.asarray(b, dtype=np.float64) for b in biases]
+        self.act = _ACT[activation]
+        self.K = np.asarray(K, dtype=np.float64)
+        self.D = None if D is None else np.asarray(D, dtype=np.float64)
+        self.attractor = np.asarray(attractor, dtype=np.float64)
+        self.order = int(order)
+        self.damping_mode = damping_mode
+        self.dim = self.attractor.shape[0]
+
+    @classmethod
+    def from_model(cls, model) -> "NumpyDS":
+        from geods_cli.geometry.mlp import PsiMLP
+
+        emb = getattr(model, "embedding", None)
+        if not isinstance(emb, PsiMLP) or emb.n_out != 1:
+            raise TypeError("NumpyDS supports manifold systems with a one-component PsiMLP embedding")
+        det = lambda t: t.detach().cpu().double().numpy()  # noqa: E731
+        D = det(model.damping()) if hasattr(model, "damping") else None
+        return cls(
+            [det(l.weight) for l in emb.layers], [det(l.bias) for l in emb.layers], emb.activation,
+            det(model.stiffness()), D, det(model.attractor), model.order, getattr(model, "damping_mode", "riemannian"),
+        )
+
+    def jet(self, x: np.ndarray, v: np.ndarray | None = None):
+        """ψ(x), ∇ψ(x) (d,), and vᵀHv (or None)."""
+        W, b = self.W, self.b
+        z = W[0] @ x + b[0]
+        J = W[0]  # (w, d): ∂z/∂x
+        t = None if v is None else W[0] @ v
+        s = None if v is None else np.zeros_like(z)
+        for Wl, bl in zip(W[1:], b[1:]):
+            y, d1, d2 = self.act(z)
+            J = Wl @ (d1[:, None] * J)
+            if v is not None:
+                s = Wl @ (d1 * s + d2 * t * t)
+                t = Wl @ (d1 * t)
+            z = Wl @ y + bl
+        return z[0], J[0], (None if v is None else s[0])
+
+    def __call__(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
+        e = np.asarray(x, dtype=np.float64) - self.attractor
+        if self.order == 1:
+            _, g, _ = self.jet(np.asarray(x, dtype=np.float64))
+            w = self.K @ e
+            return -(w - g * (g @ w) / (1.0 + g @ g))
+        v = np.asarray(v, dtype=np.float64)
+        _, g, hvv = self.jet(np.asarray(x, dtype=np.float64), v)
+        if self.damping_mode == "riemannian":
+            w = self.K @ e + self.D @ v + g * hvv
+            return -(w - g * (g @ w) / (1.0 + g @ g))
+        w = self.K @ e + g * hvv
+        return -(w - g * (g @ w) / (1.0 + g @ g)) - self.D @ v
