@@ -126,15 +126,12 @@ def _main(command: str, ctx: typer.Context, multirun: bool) -> None:
             _multirun(command, overrides)
             return
         run_dir = run_command(command, overrides)
-    except TrainingDiverged as err:
-        print(f"geods {command}: error: {err}", file=sys.stderr)
-        raise typer.Exit(1)
-    except Interrupted as err:
-        print(f"geods {command}: {err}", file=sys.stderr)
-        raise typer.Exit(130)
     except GeodsError as err:
-        print(f"geods {command}: error: {err}", file=sys.stderr)
-        raise typer.Exit(2)
+        prefix = f"geods {command}: " if isinstance(err, Interrupted) else f"geods {command}: error: "
+        print(prefix + str(err), file=sys.stderr)
+        if err.run_dir is not None:  # the run directory stays the last line on stdout
+            print(err.run_dir)
+        raise typer.Exit(130 if isinstance(err, Interrupted) else 1 if isinstance(err, TrainingDiverged) else 2)
     except KeyboardInterrupt:
         print(f"geods {command}: interrupted", file=sys.stderr)
         raise typer.Exit(130)
@@ -152,13 +149,13 @@ def generate(ctx: typer.Context, multirun: bool = MULTI) -> None:
 
 @app.command(context_settings=CONTEXT)
 def train(ctx: typer.Context, multirun: bool = MULTI) -> None:
-    """Train a model: dataset=… model=first_order|second_order|euclideanizing_flow seed=… [init_from=… resume=…]."""
+    """Train a model: dataset=… model=first_order|second_order|euclideanizing_flow seed=…, optionally init_from=… or resume=…."""
     _main("train", ctx, multirun)
 
 
 @app.command(context_settings=CONTEXT)
 def evaluate(ctx: typer.Context, multirun: bool = MULTI) -> None:
-    """Evaluate a train run: run=<train run dir> [eval.convention=paper_code|paper_text]."""
+    """Evaluate a train run: run=<train run dir> eval.convention=paper_code|paper_text."""
     _main("evaluate", ctx, multirun)
 
 

@@ -11,8 +11,10 @@ from __future__ import annotations
 class GeodsError(Exception):
     """A user-facing error: ``str(err)`` is a single line naming the problem and the fix."""
 
-    def __init__(self, message: str):
+    def __init__(self, message: str, run_dir=None):
         super().__init__(" ".join(str(message).split()))
+        #: the run directory the failed command created (kept, never deleted), if any
+        self.run_dir = run_dir
 
 
 class DataError(GeodsError):

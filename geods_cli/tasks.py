@@ -161,12 +161,12 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         runs.log.warning("interrupted at epoch %d", ck["epoch"])
         raise Interrupted(
             f"training interrupted at epoch {ck['epoch']}; state saved in {run_dir}; "
-            f"continue with: geods train resume={run_dir}"
+            f"continue with: geods train resume={run_dir}", run_dir=run_dir
         ) from None
     except TrainingDiverged as err:
         ck = runs.load_checkpoint(run_dir)
         runs.write_metrics(run_dir, {"diverged": True, "epochs": int(ck["epoch"]), "final_loss": float("nan")})
-        raise TrainingDiverged(f"{err} (run: {run_dir})") from None
+        raise TrainingDiverged(f"{err} (run: {run_dir})", run_dir=run_dir) from None
     wall = time.perf_counter() - t0
     n_epochs = len(history.loss)
     train_seconds = history.seconds[-1] if history.seconds else 0.0
