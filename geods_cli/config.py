@@ -50,6 +50,7 @@ class TrainSettings:
     weight_decay: float = 1e-6
     max_epochs: int = 5000
     tol: float = 1e-10
+    tol_patience: int = 5
     plateau_factor: float = 0.5
     plateau_patience: int = 200
     plateau_threshold: float = 1e-3

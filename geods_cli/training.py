@@ -7,7 +7,9 @@ run layer) decides where state lands. Losses (the paper's, DESIGN §4):
 * second order: MSE(f(x_m, ẋ_m), ẍ_m)
 
 with Adam (weight decay λ = 1e-6, the paper's only regulariser) and ReduceLROnPlateau stepped
-every iteration; training stops after ``max_epochs`` iterations or when |Δloss| ≤ ``tol``.
+every iteration; training stops after ``max_epochs`` iterations or when |Δloss| ≤ ``tol`` for
+``tol_patience`` consecutive iterations (in float32 two equal losses of an oscillating run would
+otherwise stop it by chance).
 """
 
 from __future__ import annotations
@@ -149,6 +151,7 @@ def fit(
         )
 
     good = snapshot()
+    calm = 0  # consecutive iterations with |Δloss| ≤ tol
     t0 = time.perf_counter() - (history.seconds[-1] if history.seconds else 0.0)
     reference = history.loss[0] if history.loss else None
     try:
@@ -179,7 +182,8 @@ def fit(
             history.seconds.append(time.perf_counter() - t0)
             if on_epoch:
                 on_epoch(epoch, value, history.lr[-1])
-            if len(history.loss) > 1 and abs(history.loss[-1] - history.loss[-2]) <= settings.tol:
+            calm = calm + 1 if len(history.loss) > 1 and abs(history.loss[-1] - history.loss[-2]) <= settings.tol else 0
+            if calm >= settings.tol_patience:
                 history.stop_reason = "converged"
                 break
             if settings.checkpoint_every and epoch % settings.checkpoint_every == 0:

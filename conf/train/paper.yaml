@@ -2,7 +2,8 @@
 lr: 0.01
 weight_decay: 1.0e-6       # the paper's only regulariser (lambda |w|^2)
 max_epochs: 5000           # full-batch iterations
-tol: 1.0e-10               # stop when |loss_k - loss_{k-1}| <= tol
+tol: 1.0e-10               # stop when |loss_k - loss_{k-1}| <= tol ...
+tol_patience: 5            # ... for this many consecutive iterations
 plateau_factor: 0.5
 plateau_patience: 200
 plateau_threshold: 1.0e-3  # relative

@@ -29,7 +29,7 @@ class NumpyDS:
     arrays of length d.
     """
 
-    def __init__(self, weights, biases, activation, K, D, attractor, order, damping_mode="riemannian"):
+    def __init__(self, weights, biases, activation, K, D, attractor, order, damping_mode="riemannian", kernels=None):
         self.W = [np.ascontiguousarray(w, dtype=np.float64) for w in weights]
         self.b = [np.asarray(b, dtype=np.float64) for b in biases]
         self.act = _ACT[activation]
@@ -39,6 +39,15 @@ class NumpyDS:
         self.order = int(order)
         self.damping_mode = damping_mode
         self.dim = self.attractor.shape[0]
+        #: Gaussian deformations ψ̂ = ψ + Σ η_i exp(−|x − c_i|²/(2σ_i²)) (the direct obstacle method)
+        self.kernels = [] if kernels is None else [(np.asarray(c, float), float(s), float(w)) for c, s, w in kernels]
+
+    def with_kernels(self, kernels) -> "NumpyDS":
+        """A copy deformed by Gaussian kernels ``[(centre (d,), sigma, weight), ...]``."""
+        out = NumpyDS.__new__(NumpyDS)
+        out.__dict__.update(self.__dict__)
+        out.kernels = self.kernels + [(np.asarray(c, float), float(s), float(w)) for c, s, w in kernels]
+        return out
 
     @classmethod
     def from_model(cls, model) -> "NumpyDS":
@@ -68,7 +77,14 @@ class NumpyDS:
                 s = Wl @ (d1 * s + d2 * t * t)
                 t = Wl @ (d1 * t)
             z = Wl @ y + bl
-        return z[0], J[0], (None if v is None else s[0])
+        psi, g, hvv = z[0], J[0], (None if v is None else s[0])
+        for c, sig, w in self.kernels:  # k = exp(−|e|²/2σ²): ∇k = −k e/σ², vᵀHv = k((v·e)²/σ⁴ − |v|²/σ²)
+            e = x - c
+            k = w * np.exp(-(e @ e) / (2.0 * sig * sig))
+            psi, g = psi + k, g - k * e / (sig * sig)
+            if v is not None:
+                hvv = hvv + k * ((v @ e) ** 2 / sig**4 - (v @ v) / (sig * sig))
+        return psi, g, hvv
 
     def __call__(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
         e = np.asarray(x, dtype=np.float64) - self.attractor

@@ -34,3 +34,28 @@ def test_numpy_path_equals_torch(d, activation, mode):
     with torch.no_grad():
         np.testing.assert_allclose(fs(x), first(torch.tensor(x[None]))[0].numpy(), atol=1e-12, rtol=1e-10)
         np.testing.assert_allclose(ss(x, v), second(torch.tensor(x[None]), torch.tensor(v[None]))[0].numpy(), atol=1e-12, rtol=1e-10)
+
+
+def test_numpy_kernels_equal_torch_sum_of_psi_and_gaussian():
+    """ψ̂ = ψ + η k in the numpy path against autodiff of the same function."""
+    torch.manual_seed(0)
+    psi = PsiMLP(3, (8, 8)).double()
+    second = SecondOrderDS(psi, SPDMatrix(3, "full", torch.eye(3, dtype=torch.float64)),
+                           SPDMatrix(3, "full", torch.eye(3, dtype=torch.float64)))
+    centre, sigma, eta = np.array([0.1, -0.2, 0.05]), 0.07, 1.3
+    fast = NumpyDS.from_model(second).with_kernels([(centre, sigma, eta)])
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        x = centre + 0.1 * rng.normal(size=3)
+        v = rng.normal(size=3)
+
+        def f(p):
+            e = p - torch.as_tensor(centre)
+            return psi(p[None])[0, 0] + eta * torch.exp(-(e @ e) / (2 * sigma**2))
+
+        xt, vt = torch.tensor(x), torch.tensor(v)
+        g = torch.func.grad(f)(xt).detach().numpy()
+        h = torch.func.hessian(f)(xt).detach().numpy()
+        val, g2, hvv = fast.jet(x, v)
+        np.testing.assert_allclose(g2, g, atol=1e-10)
+        np.testing.assert_allclose(hvv, v @ h @ v, atol=1e-9)
