@@ -180,15 +180,18 @@ def show_config(ctx: typer.Context, command: str = typer.Argument(..., help="gen
         raise typer.Exit(2)
 
 
+OPTIONAL_HELP = {
+    "obstacles": "Obstacle-avoidance scenarios by manifold deformation (see conf/obstacles.yaml).",
+    "simulate": "Simulated Franka Panda tracking a learned DS: run=<train run dir> controller=… (see conf/simulate.yaml).",
+}
+
+
 def _register_optional() -> None:
-    for name in ("obstacles", "simulate"):
+    for name in _optional_tasks():
         def cmd(ctx: typer.Context, multirun: bool = MULTI, _name: str = name) -> None:
             _main(_name, ctx, multirun)
 
-        cmd.__doc__ = {
-            "obstacles": "Obstacle-avoidance scenarios by manifold deformation (see conf/obstacles.yaml).",
-            "simulate": "Simulated Franka Panda tracking a learned DS: run=<train run dir> controller=…",
-        }[name]
+        cmd.__doc__ = OPTIONAL_HELP.get(name, name)
         app.command(name=name, context_settings=CONTEXT)(cmd)
 
 
