@@ -1,0 +1,7 @@
+# @package _global_
+# Directional and exponential dissipation for a trained second-order field (authors' values):
+#   geods obstacles field=<second-order run> modifier=dissipation dissipation.reference=<first-order run>
+dissipation:
+  directional: 20.0
+  exponential: 150.0
+  exponential_tau: 50.0

@@ -1,0 +1,126 @@
+"""Behaviour of the obstacle scenarios: the margins hold, the paper's second-order claims are
+measured, the hybrid leaves a cavity, and a run writes its artefacts."""
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix, rollout
+from geods_cli.dynamics.modifiers import deform
+from geods_cli.geometry import FlatEmbedding, PsiMLP
+from geods_cli.geometry.kernels import ChartKernels, GaussianProfile, sigma_from_radius
+from geods_cli.obstacles import build_scenario, run_obstacles, settings_from_dict
+from geods_cli.obstacles.metrics import per_start_metrics
+from geods_cli.obstacles.runner import simulate
+from geods_cli.obstacles.suite import suite_settings
+from geods_cli.obstacles.task import run_obstacles_task
+
+F64 = torch.float64
+NO_PLOTS = {"plots": {"enabled": False}}
+
+
+def _measure(settings):
+    sc = build_scenario(settings)
+    ro = simulate(sc.system, sc.starts, settings)
+    m = per_start_metrics(ro.x, ro.v, settings.rollout.dt, sc.field.system.attractor, sc.obstacle, settings.metrics)
+    return sc, ro, m
+
+
+def test_first_order_direct_never_enters_a_ball_from_20_random_starts():
+    """20 seeded random starts in a box behind the ball; the ball lies on most straight paths."""
+    g = torch.Generator().manual_seed(0)
+    x0 = torch.stack([torch.rand(20, generator=g, dtype=F64) * 0.4 - 1.1,
+                      torch.rand(20, generator=g, dtype=F64) * 0.3 - 0.15], -1)
+    centre, radius = torch.tensor([[-0.5, 0.0]], dtype=F64), 0.1
+    ker = ChartKernels(centre, GaussianProfile(sigma_from_radius(radius, 0.5)), 2.0)
+    base = FirstOrderDS(FlatEmbedding(2), SPDMatrix(2, "spherical", 1.0, False).double())
+    ro = rollout(deform(base, ker), x0, dt=0.01, steps=1200)
+    dist = (ro.x - centre).norm(dim=-1)
+    assert dist.min() > radius  # never enters
+    assert (ro.x[-1].norm(dim=-1) < 0.02).all()  # stability kept: the attractor is still reached
+    # without the deformation most of these starts would cross the ball
+    free = rollout(base, x0, dt=0.01, steps=1200)
+    assert ((free.x - centre).norm(dim=-1).min(0).values < radius).sum() >= 10
+
+
+def test_first_order_direct_on_a_learned_field_keeps_the_margin():
+    torch.manual_seed(3)
+    psi = PsiMLP(2, hidden=(16, 16)).double()
+    with torch.no_grad():
+        for p in psi.parameters():
+            p.mul_(0.5)
+    model = FirstOrderDS(psi, SPDMatrix(2, "spherical", 1.0, False).double())
+    s = settings_from_dict({"motion": "first", "starts": {"count": 16}, "rollout": {"duration": 12.0}, **NO_PLOTS})
+    sc = build_scenario(s, field_system=model)
+    ro = simulate(sc.system, sc.starts, s)
+    m = per_start_metrics(ro.x, ro.v, s.rollout.dt, sc.field.system.attractor, sc.obstacle, s.metrics)
+    inc = sc.included
+    assert not m.penetrated[inc].any() and m.reached[inc].all()
+
+
+def test_velocity_dependent_second_order_reaches_where_static_stagnates():
+    base = {"starts": {"count": 12}, **NO_PLOTS}
+    static = suite_settings("ball_second_static", base)
+    velocity = suite_settings("ball_second_velocity", base)
+    _, _, ms = _measure(static)
+    _, _, mv = _measure(velocity)
+    assert not mv.penetrated.any() and mv.reached.all()
+    assert not ms.penetrated.any()
+    # the static deformation stalls the motion after the obstacle: measured, not assumed
+    assert ms.stagnated.sum() >= mv.stagnated.sum() + 6
+    assert np.median(ms.stagnation_time) > 3 * max(np.median(mv.stagnation_time), 0.1)
+    assert np.median(ms.t_reach) > np.median(mv.t_reach) + 3.0
+
+
+@pytest.mark.parametrize("shape", ["semicircle"])
+def test_hybrid_leaves_a_cavity_where_harmonic_motion_stagnates(shape):
+    """Starts 12° and 20° off the axis on both sides: the hybrid field leaves the cavity without
+    entering the obstacle and reaches x*; the harmonic field stays trapped in the cavity."""
+    angles = np.radians([-20.0, -12.0, 12.0, 20.0]) + math.pi
+    centre = np.array([-0.6, 0.0])
+    pts = (centre + 0.5 * np.stack([np.cos(angles), np.sin(angles)], 1)).tolist()
+    base = {"starts": {"kind": "list", "points": pts}, **NO_PLOTS}
+    _, _, mh = _measure(suite_settings(f"{shape}_hybrid", base))
+    _, _, mc = _measure(suite_settings(f"{shape}_harmonic", base))
+    assert not mh.penetrated.any() and mh.reached.all()
+    assert not mc.reached.any() and mc.stagnated.all()
+
+
+def test_run_obstacles_writes_artefacts(tmp_path):
+    s = settings_from_dict({"name": "small", "motion": "second_velocity", "starts": {"count": 4},
+                            "rollout": {"duration": 3.0}, "plots": {"resolution": 16, "formats": ["png"]}})
+    metrics = run_obstacles(s, tmp_path)
+    for key in ("reached", "penetrated", "min_clearance", "stagnated", "path_ratio", "n_starts"):
+        assert key in metrics
+    assert 0.0 <= metrics["reached"] <= 1.0 and 0.0 <= metrics["penetrated"] <= 1.0
+    rows = list(csv.DictReader((tmp_path / "starts.csv").open()))
+    assert len(rows) == 4 and {"x0_1", "v0_2", "min_clearance", "path_ratio"} <= set(rows[0])
+    assert (tmp_path / "summary.md").read_text().startswith("# Obstacle scenario `small`")
+    for fig in ("field", "metric", "surface", "ellipses"):
+        assert (tmp_path / "figures" / f"{fig}.png").stat().st_size > 0
+    assert np.load(tmp_path / "rollouts.npz")["x"].shape[1] == 4
+
+
+def test_task_runs_one_scenario_into_the_given_directory(tmp_path):
+    run_dir = run_obstacles_task({"run_dir": str(tmp_path / "run"), "name": "t", "starts": {"count": 3},
+                                  "rollout": {"duration": 1.0}, **NO_PLOTS})
+    metrics = json.loads((run_dir / "metrics.json").read_text())
+    assert metrics["n_starts"] + metrics["axis_n_starts"] == 3
+    assert (run_dir / "config.yaml").is_file() and (run_dir / "starts.csv").is_file()
+
+
+def test_trained_second_order_field_needs_a_second_order_motion():
+    torch.manual_seed(0)
+    first = FirstOrderDS(PsiMLP(2, hidden=(8,)).double(), SPDMatrix(2, "spherical", 1.0, False).double())
+    from geods_cli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="second-order field"):
+        build_scenario(settings_from_dict({"motion": "hybrid"}), field_system=first)
+    second = SecondOrderDS(FlatEmbedding(2), SPDMatrix(2, "spherical", 1.0, False).double(),
+                           SPDMatrix(2, "spherical", 2.0, False).double())
+    with pytest.raises(ConfigError, match="first-order field"):
+        build_scenario(settings_from_dict({"motion": "first"}), field_system=second)
