@@ -6,13 +6,14 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PROFILE ?= full
 export MPLBACKEND := Agg
 
-.PHONY: install run test test-slow bench reproduce-tables benchmark-lasa clean-runs help
+.PHONY: install run test test-slow bench obstacles reproduce-tables benchmark-lasa clean-runs help
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
 	@echo "make test              fast test suite (a few minutes on 2 cores)"
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
+	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
 	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run)"
 
 install: $(STAMP)
@@ -35,6 +36,10 @@ test-slow: install
 
 bench: install
 	$(BIN)/python -m geods_cli.bench
+
+obstacles: install
+	@R=$$($(BIN)/geods train dataset=arm2_demo1 model=first_order name=obstacles | tail -n 1) && \
+	  $(BIN)/geods obstacles suite=all arm2_run=$$R
 
 clean-runs:
 	@echo "runs/ holds your results; remove it by hand if you really mean it"
