@@ -1,12 +1,15 @@
 # @package _global_
 # Hybrid geodesic/harmonic motion for concave obstacles, as in the scenario suite:
 #   geods obstacles obstacle=semicircle modifier=hybrid
+# ε = 0.85: each kernel is steepest outside its disc (σ ≈ 1.24 r), so a geodesic that climbs the
+# ridge head-on lingers in front of the obstacle instead of inside it. RK4: semi-implicit Euler at
+# dt = 0.01 is not converged on the ridge's steep flanks.
 motion: hybrid
 kernel:
   weight: 2.0
-  epsilon: 0.6
+  epsilon: 0.85
 flat:
-  damping: 1.0           # under-damped, so the motion carries into the cavity
+  damping: 1.0           # under-damped, so the motion keeps the speed the geodesic phase lives on
 gate:
   tau: 50.0
   cos_ref: 0.0
@@ -14,3 +17,5 @@ hybrid:
   tau: 1000.0
   level: 0.005
   cos_ref: 0.5
+rollout:
+  method: rk4

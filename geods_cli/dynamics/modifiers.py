@@ -165,6 +165,18 @@ class HybridDS(DynamicalSystem):
     glancing angle) and off while it is driven into a *concave* one (the wall ahead is seen
     head-on), which is what lets the motion leave a cavity and then be pulled to x*.
 
+    What the geodesic phase can do (and cannot): it conserves ½ẋᵀGẋ, and where the deformation
+    is locally symmetric about a centre (a ridge on an arc about the arc's centre) also the
+    angular momentum r²θ̇, since G = I + ψ̄'(r)² r̂r̂ᵀ leaves the tangential metric unchanged. The
+    ridge therefore creates no radial turning point: it slows the motion across it by ≈ 1/|∇ψ̄|
+    while the motion along it keeps its speed. A cavity is left by that sliding, which needs
+    tangential momentum; a motion aimed (nearly) through the arc centre has (nearly) none, and
+    on the mirror axis of a symmetric scene it has none at all, so it either stalls or, given
+    enough time, climbs over the wall. Kernels whose steepest part lies outside the obstacle
+    (value ε ≳ 0.8 at its radius) make that climb stall in front of the obstacle. The flanks are
+    steep (|∇ψ̄| of order 10²): integrate with RK4 (semi-implicit Euler at dt = 0.01 is not
+    converged there).
+
     Parameters
     ----------
     embedding : Embedding

@@ -12,11 +12,29 @@ Flat-space geometry: attractor at the origin, K = I and the authors' Euclidean d
 a ball of radius 0.1 at (−0.5, 0), Gaussian kernel of weight 2 and value 0.5 at the radius,
 D = 2I (critical). Concave rows: 50 discs of radius 0.05 on an arc of radius 0.2 about (−0.6, 0)
 whose cavity opens away from the attractor (semicircle ±90°, horseshoe ±135°), kernels of
-weight 2 and value 0.6 at each disc radius, D = I (under-damped, so the motion carries into the
-cavity; the same D for the harmonic and hybrid rows). All rows: 32 seeded starts at rest on an
-arc (±30°) behind the obstacle, 0.5 from its centre — every straight path to x* is blocked —
-and 20 s at dt = 0.01 (semi-implicit Euler). Hybrid switch: τ_S = 1000, ℓ = 0.005, approach
-cone cos θ_S = 0.5 (see :class:`~geods_cli.dynamics.modifiers.HybridDS`).
+weight 2 and value ε = 0.85 at each disc radius (σ ≈ 1.24 r: the steepest part of each kernel,
+where a geodesic lingers while it climbs, lies *outside* the disc, a margin of ≈ 0.24 r),
+D = I (under-damped, so the motion keeps the speed the geodesic phase lives on; the same kernels
+and D for the harmonic and hybrid rows). All rows: 32 seeded starts at rest on an arc (±30°)
+behind the obstacle, 0.5 from its centre — every straight path to x* is blocked — and 20 s at
+dt = 0.01 (semi-implicit Euler; the hybrid rows use RK4, see below). Hybrid switch: τ_S = 1000,
+ℓ = 0.005 (0.02 for the horseshoe), approach cone cos θ_S = 0.5 (see
+:class:`~geods_cli.dynamics.modifiers.HybridDS`).
+
+Why the hybrid rows integrate with RK4: on the steep flanks of the ridge (|∇ψ̄| up to ~400) the
+semi-implicit Euler step of 0.01 s is not converged for the concave scenes — it let some starts
+through that a converged integration (RK4 at 0.01 and 0.005 s agree) stalls or drives into the
+wall, and vice versa. RK4 at 0.01 s gives the converged numbers.
+
+What the concave rows can and cannot show (measured; see also HybridDS): a geodesic on the
+deformed graph conserves ½ẋᵀGẋ and, where the ridge is locally symmetric about the arc centre,
+the angular momentum r²θ̇ — G = I + ψ̄'(r)² r̂r̂ᵀ leaves the tangential metric unchanged — so the
+ridge cannot create a radial turning point: it only slows the radial motion by 1/|∇ψ̄| while the
+tangential motion keeps its speed. The hybrid escapes a cavity by that sliding; a start whose
+line to x* passes (almost) through the arc centre has (almost) no tangential momentum, and an
+exactly on-axis start stays on the axis by the mirror symmetry of the scene (any symmetric,
+continuous field), so it can never reach x* without crossing the wall. With the margin above,
+such starts stall in front of the cavity instead of entering the obstacle.
 """
 
 from __future__ import annotations
@@ -47,12 +65,14 @@ def _concave(shape: str) -> dict:
     return {
         "obstacle": {"shape": shape, "center": [-0.6, 0.0], "size": 0.2, "radius": 0.05, "points": 50,
                      "span": 90.0 if shape == "semicircle" else 135.0},
-        "kernel": {"weight": 2.0, "epsilon": 0.6},
+        "kernel": {"weight": 2.0, "epsilon": 0.85},
         "flat": {"damping": 1.0},
     }
 
 
-_HYBRID = {"hybrid": {"tau": 1000.0, "level": 0.005, "cos_ref": 0.5}}
+def _hybrid(level: float = 0.005) -> dict:
+    """The hybrid switch of the concave rows, integrated with RK4 (see the module notes)."""
+    return {"hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5}, "rollout": {"method": "rk4"}}
 
 
 def _arm2(method: str, count: int) -> dict:
@@ -90,13 +110,14 @@ SUITE: dict[str, SuiteEntry] = {
     "semicircle_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates inside the cavity",
                                       {"motion": "second_velocity", **_concave("semicircle")}),
     "semicircle_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: leaves the cavity, reaches x*",
-                                    {"motion": "hybrid", **_concave("semicircle"), **_HYBRID}),
+                                    {"motion": "hybrid", **_concave("semicircle"), **_hybrid()}),
     "horseshoe_first": SuiteEntry("concave, first order: stagnates inside the cavity",
                                   {"motion": "first", **_concave("horseshoe")}),
     "horseshoe_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates inside the cavity",
                                      {"motion": "second_velocity", **_concave("horseshoe")}),
-    "horseshoe_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: leaves the cavity, reaches x*",
-                                   {"motion": "hybrid", **_concave("horseshoe"), **_HYBRID}),
+    "horseshoe_hybrid": SuiteEntry(
+        "concave, hybrid geodesic/harmonic: leaves the cavity, reaches x* (not reproduced: see notes)",
+        {"motion": "hybrid", **_concave("horseshoe"), **_hybrid(0.02)}),
     "arm2_direct": SuiteEntry(
         "learned field, ball on a test demonstration, direct deformation: avoids it (the 3 test starts)",
         _arm2("direct", 0), needs_run=True),
