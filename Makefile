@@ -4,6 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PROFILE ?= full
+N_JOBS  ?= 2
 export MPLBACKEND := Agg
 
 .PHONY: install run test test-slow bench obstacles reproduce-tables benchmark-lasa clean-runs help
@@ -14,7 +15,8 @@ help:
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
-	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run)"
+	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
+	@echo "make benchmark-lasa    LASA: 30 shapes x EF/1st/2nd x 3 seeds + grid stability (PROFILE=quick: 2 shapes)"
 
 install: $(STAMP)
 
@@ -40,6 +42,12 @@ bench: install
 obstacles: install
 	@R=$$($(BIN)/geods train dataset=arm2_demo1 model=first_order name=obstacles | tail -n 1) && \
 	  $(BIN)/geods obstacles suite=all arm2_run=$$R
+
+reproduce-tables: install
+	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
+
+benchmark-lasa: install
+	$(BIN)/geods lasa profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
 
 clean-runs:
 	@echo "runs/ holds your results; remove it by hand if you really mean it"

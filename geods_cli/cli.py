@@ -68,6 +68,12 @@ def _tasks() -> dict[str, tuple[type, Callable]]:
     return table
 
 
+OPTIONAL_HELP = {
+    "obstacles": "Obstacle-avoidance scenarios by manifold deformation (see conf/obstacles.yaml).",
+    "simulate": "Simulated Franka Panda tracking a learned DS: run=<train run dir> controller=… (see conf/simulate.yaml).",
+}
+
+
 def _optional_tasks() -> dict:
     """Commands whose task modules live in other packages (obstacles, simulate, tables)."""
     out = {}
@@ -81,6 +87,13 @@ def _optional_tasks() -> dict:
         from geods_cli.robot.task import SCHEMA as RS, run_simulate_task
 
         out["simulate"] = (RS, run_simulate_task)
+    except ImportError:
+        pass
+    try:  # `geods reproduce` and `geods lasa` run their own Hydra multirun inside (no -m)
+        from geods_cli.tables import COMMANDS as TABLE_COMMANDS, HELP as TABLE_HELP
+
+        out.update(TABLE_COMMANDS)
+        OPTIONAL_HELP.update(TABLE_HELP)
     except ImportError:
         pass
     return out
@@ -178,12 +191,6 @@ def show_config(ctx: typer.Context, command: str = typer.Argument(..., help="gen
     except GeodsError as err:
         print(f"geods config: error: {err}", file=sys.stderr)
         raise typer.Exit(2)
-
-
-OPTIONAL_HELP = {
-    "obstacles": "Obstacle-avoidance scenarios by manifold deformation (see conf/obstacles.yaml).",
-    "simulate": "Simulated Franka Panda tracking a learned DS: run=<train run dir> controller=… (see conf/simulate.yaml).",
-}
 
 
 def _register_optional() -> None:

@@ -1,0 +1,34 @@
+# The paper's "Evaluation results" table (DESIGN §4): six two-link-arm sets (rows a-f), five
+# repetitions each a fresh random 4/3 split of the 7 demonstrations (seed = split seed = rep),
+# EF vs first vs second order, RMSE / CS / DTWD under both conventions. The same runs give the
+# "Training results" table (final loss, seconds per epoch, epochs).
+# Every cell is `geods train <common> <row> <method> seed=<rep>` + `geods evaluate`.
+name: evaluation
+description: "Evaluation results (paper Table): rows a-f = arm2_demo1..6, 5 random 4/3 splits"
+rows:
+  a: [dataset=arm2_demo1]
+  b: [dataset=arm2_demo2]
+  c: [dataset=arm2_demo3]
+  d: [dataset=arm2_demo4]
+  e: [dataset=arm2_demo5]
+  f: [dataset=arm2_demo6]
+methods:
+  euclideanizing_flow: [model=euclideanizing_flow]   # 10 layers x 200 features, lengthscale 1.5
+  first_order: [model=first_order]                   # psi 2x64 tanh, K full SPD learned
+  second_order: [model=second_order]                 # psi 2x64 tanh, K and D full SPD learned
+reps: 5
+seed_offset: 0
+only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
+only_methods: []          # a subset of the methods (empty: all)
+common: [train=paper, train.threads=1]   # Adam 1e-2, wd 1e-6, plateau 0.5/200, <= 5000 epochs, tol 1e-10
+evaluate: true
+eval_dt: 0.01              # DTWD rollout step (authors: 20 s at dt 0.01 from rest)
+eval_horizon: 20.0
+test_mse: false
+stability:
+  enabled: false
+recovery:                  # on divergence (NaN, loss x1e6, or final loss above the initial one)
+  retries: 2               # restart with lr x 0.5^k and gradient norm clipped at 1.0
+  lr_factor: 0.5
+  grad_clip: 1.0
+  soft_factor: 1.0

@@ -1,0 +1,33 @@
+# LASA handwriting benchmark (not in the paper): all 30 shapes, EF / first / second order,
+# 3 seeds (each a fresh 4/3 split), the evaluation metrics in mm, and the CONDOR-style grid
+# stability check. Trained in centimetres (length_scale 0.1): see geods_cli/tables/lasa.py.
+name: lasa
+description: "LASA benchmark: 30 shapes x 3 seeds, trained in cm, metrics in mm"
+lasa:
+  shapes: []               # empty: all 30 (geods datasets | grep lasa)
+  length_scale: 0.1        # training units = 0.1 x mm (cm)
+methods:
+  euclideanizing_flow: [model=euclideanizing_flow]
+  first_order: [model=first_order]
+  second_order: [model=second_order]
+reps: 3
+seed_offset: 0
+only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
+only_methods: []          # a subset of the methods (empty: all)
+common: [train=paper, train.threads=1]
+evaluate: true
+eval_dt: 0.01
+eval_horizon: 20.0         # LASA demonstrations last 2-8 s
+test_mse: false
+stability:
+  enabled: true
+  grid: 10                 # 10 x 10 starts
+  margin: 0.3              # over the bounding box enlarged by 30 %
+  tol: 0.01                # fail: final distance > 1 % of the data's extent (largest box side)
+  horizon: 300.0           # seconds of rollout from each start (second order from rest); demos last 2-8 s
+  dt: 0.01
+recovery:
+  retries: 2
+  lr_factor: 0.5
+  grad_clip: 1.0
+  soft_factor: 1.0

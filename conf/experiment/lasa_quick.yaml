@@ -1,0 +1,31 @@
+# PROFILE=quick twin of lasa.yaml: two shapes, one seed, tiny budgets, a coarse stability grid.
+name: lasa_quick
+description: "smoke run of the LASA benchmark"
+lasa:
+  shapes: [Angle, Sshape]
+  length_scale: 0.1
+methods:
+  euclideanizing_flow: [model=euclideanizing_flow, model.n_layers=4, model.n_features=32]
+  first_order: [model=first_order, "model.psi.hidden=[16,16]"]
+  second_order: [model=second_order, "model.psi.hidden=[16,16]"]
+reps: 1
+seed_offset: 0
+only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
+only_methods: []          # a subset of the methods (empty: all)
+common: [train=quick, train.max_epochs=40, train.checkpoint_every=20, data.n_points=100, train.threads=1]
+evaluate: true
+eval_dt: 0.02
+eval_horizon: 10.0
+test_mse: false
+stability:
+  enabled: true
+  grid: 4
+  margin: 0.3
+  tol: 0.01
+  horizon: 20.0
+  dt: 0.02
+recovery:
+  retries: 1
+  lr_factor: 0.5
+  grad_clip: 1.0
+  soft_factor: 1.0

@@ -1,0 +1,28 @@
+# geods reproduce — the paper's tables under runs/tables/<timestamp>/ (Markdown, LaTeX, CSV, figures).
+#   geods reproduce                          # full profile (hours on 2 cores, see the README)
+#   geods reproduce profile=quick            # the same pipeline on tiny budgets (minutes)
+#   geods reproduce tables=[evaluation] evaluation.reps=3 sweep.n_jobs=4
+#   geods reproduce sweep.launcher=slurm     # conf/hydra/launcher/slurm.yaml (pip install hydra-submitit-launcher)
+# Finished jobs under jobs_dir are reused: rerunning an interrupted reproduction continues it.
+defaults:
+  - experiment@evaluation: evaluation      # rows a-f x EF/1st/2nd x 5 reps (also the training table's runs)
+  - experiment@ablation: ablation          # second order, layers x width, K and D spherical and fixed
+  - experiment@lasa: lasa                  # used by tables=[lasa] (geods lasa)
+  - experiment@training: training          # side-by-side seconds/epoch of the training table
+  - profile: full                          # full | quick (switches every experiment above to its _quick twin)
+  - hydra: geods
+  - override hydra/job_logging: disabled
+  - override hydra/hydra_logging: disabled
+  - _self_
+
+tables: [evaluation, training, ablation]   # any of evaluation, training, ablation, lasa
+sweep:
+  launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | inline (no Hydra)
+  n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)
+  extra: []                # more Hydra overrides for the launcher, e.g. [hydra.launcher.partition=cpu]
+jobs_dir: runs/tables/jobs # one deterministic folder per (experiment, row, method, rep, settings hash)
+out_dir: null              # null: runs/tables/<timestamp>[_<name>]
+data_root: datasets        # generated datasets (arm2 sets, scaled LASA)
+figures: true
+figure_rep: 0              # LASA: repetition drawn in the streamline figures
+name: ""

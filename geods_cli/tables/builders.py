@@ -1,0 +1,533 @@
+"""Tables from job records: numbers in, Markdown / LaTeX / CSV out (no training, no Hydra).
+
+Every builder takes the records of :func:`geods_cli.tables.jobs.run_job` (plain dicts, e.g. read
+back from ``metrics.json`` files, or synthetic ones in tests) and returns a :class:`Table`.
+
+Divergence is never averaged away. Per (row, method):
+
+* ``n`` — repetitions in the mean (finished, not diverged on every attempt);
+* ``diverged`` — repetitions whose training diverged at least once (detected by ``fit`` or by a
+  final loss above the initial one), whether or not a recovery attempt then succeeded;
+* ``excluded`` — repetitions that diverged on every attempt: left out of the mean;
+* ``missing`` — repetitions that did not finish (an error; rerun the command to retry them).
+
+In Markdown/LaTeX a cell with divergences carries ``†k`` (k diverged, recovered) and ``‡k``
+(k diverged and excluded); a cell without any finished run reads "—". Means and standard
+deviations are over repetitions (population std, ``ddof=0``, like the metrics' own spread).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+
+from geods_cli.tables import published as P
+
+__all__ = [
+    "Table",
+    "Cell",
+    "cell",
+    "fmt",
+    "evaluation_table",
+    "training_table",
+    "ablation_table",
+    "lasa_table",
+    "robot_table",
+    "write_table",
+    "EVAL_COLUMNS",
+]
+
+CONVENTIONS = ("paper_code", "paper_text")
+METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order": "2nd"}
+EVAL_COLUMNS = ["row", "method", "metric", "convention", "mean", "std", "published", "published_std",
+                "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset"]
+
+
+@dataclass
+class Table:
+    """One table in three renderings plus the long-format CSV rows behind it."""
+
+    name: str
+    title: str
+    columns: list[str]
+    rows: list[dict]
+    markdown: str
+    latex: str
+    notes: list[str] = field(default_factory=list)
+
+    def csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=self.columns, extrasaction="ignore", lineterminator="\n")
+        w.writeheader()
+        for r in self.rows:
+            w.writerow({k: _csv_value(r.get(k)) for k in self.columns})
+        return buf.getvalue()
+
+
+def _csv_value(v):
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        return "" if not math.isfinite(v) else repr(v)
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    return v
+
+
+def write_table(table: Table, folder: Path) -> list[Path]:
+    """Write ``<name>.md``, ``<name>.tex`` and ``<name>.csv`` into ``folder``."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = [folder / f"{table.name}.{ext}" for ext in ("md", "tex", "csv")]
+    paths[0].write_text(table.markdown)
+    paths[1].write_text(table.latex)
+    paths[2].write_text(table.csv())
+    return paths
+
+
+# --------------------------------------------------------------------------- cells
+
+
+def fmt(x: float | None) -> str:
+    """A number in 3 significant digits (scientific outside [1e-3, 1e4))."""
+    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
+        return "—"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e4:
+        return f"{x:.3g}"
+    return f"{x:.2e}"
+
+
+@dataclass
+class Cell:
+    """Aggregate of one (row, method, quantity) over repetitions."""
+
+    mean: float | None
+    std: float | None
+    n: int
+    diverged: int = 0
+    recovered: int = 0
+    excluded: int = 0
+    missing: int = 0
+
+    def text(self, latex: bool = False) -> str:
+        body = "—" if self.mean is None else f"{fmt(self.mean)} ± {fmt(self.std)}"
+        if latex:
+            body = body.replace("±", "$\\pm$")
+        marks = []
+        if self.recovered:
+            marks.append(("$^{\\dagger" + str(self.recovered) + "}$") if latex else f"†{self.recovered}")
+        if self.excluded:
+            marks.append(("$^{\\ddagger" + str(self.excluded) + "}$") if latex else f"‡{self.excluded}")
+        if self.missing:
+            marks.append(f"({self.missing} missing)")
+        return body + ("" if not marks else " " + " ".join(marks))
+
+
+def cell(records: Sequence[Mapping], key: str) -> Cell:
+    """Mean ± std of ``key`` over the finished, non-excluded records of one (row, method)."""
+    done = [r for r in records if r.get("status") == "done"]
+    vals = [float(r[key]) for r in done if r.get(key) is not None and _finite(r.get(key))]
+    return Cell(
+        mean=float(np.mean(vals)) if vals else None,
+        std=float(np.std(vals)) if vals else None,
+        n=len(vals),
+        diverged=sum(bool(r.get("diverged")) for r in records if r.get("status") in ("done", "diverged")),
+        recovered=sum(bool(r.get("recovered")) for r in done),
+        excluded=sum(r.get("status") == "diverged" for r in records),
+        missing=sum(r.get("status") not in ("done", "diverged") for r in records),
+    )
+
+
+def _finite(v) -> bool:
+    try:
+        return math.isfinite(float(v))
+    except (TypeError, ValueError):
+        return False
+
+
+def _group(records: Iterable[Mapping], *keys: str) -> dict[tuple, list[Mapping]]:
+    out: dict[tuple, list[Mapping]] = defaultdict(list)
+    for r in records:
+        out[tuple(r.get(k) for k in keys)].append(r)
+    return out
+
+
+def _md(header: list[str], body: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    return "\n".join(lines) + "\n"
+
+
+def _tex_escape(s: str) -> str:
+    return s.replace("_", "\\_").replace("%", "\\%").replace("±", "$\\pm$").replace("—", "--").replace(">", "$>$")
+
+
+def _tex(header: list[str], body: list[list[str]], caption: str, label: str, align: str | None = None) -> str:
+    align = align or ("l" + "c" * (len(header) - 1))
+    lines = ["\\begin{table}[ht]", "\\centering", "\\resizebox{\\textwidth}{!}{%", f"\\begin{{tabular}}{{{align}}}", "\\toprule",
+             " & ".join(_tex_escape(h) for h in header) + " \\\\", "\\midrule"]
+    lines += [" & ".join(r) + " \\\\" for r in body]
+    lines += ["\\bottomrule", "\\end{tabular}}", f"\\caption{{{_tex_escape(caption)}}}", f"\\label{{{label}}}", "\\end{table}"]
+    return "\n".join(lines) + "\n"
+
+
+LEGEND = ("†k: k repetitions diverged and were recovered by a retry with a lower learning rate and "
+          "clipped gradients (kept in the mean); ‡k: k repetitions diverged on every attempt (excluded "
+          "from the mean); —: no finished run.")
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def evaluation_table(
+    records: Sequence[Mapping], rows: Mapping[str, str] | None = None, methods: Sequence[str] = P.METHODS,
+    conventions: Sequence[str] = CONVENTIONS, name: str = "evaluation",
+) -> Table:
+    """The paper's "Evaluation results" table: RMSE, CS, DTWD per row and method, both conventions.
+
+    Parameters
+    ----------
+    records : job records with ``row``, ``method``, ``status`` and ``<metric>_<convention>`` keys.
+    rows : row label -> dataset (default the paper's a–f).
+    methods : method labels, in column order.
+
+    Returns
+    -------
+    Table
+        CSV columns :data:`EVAL_COLUMNS`; ``published`` holds the paper's mean (``>10`` for its
+        bounds), empty where the paper has none; ``within_published`` (DTWD under
+        ``paper_code``) is whether our mean is at most the published mean + 1 std.
+    """
+    rows = dict(P.ROWS if rows is None else rows)
+    groups = _group(records, "row", "method")
+    csv_rows: list[dict] = []
+    md_parts, tex_parts = [f"# Evaluation results\n"], []
+    for conv in conventions:
+        header = ["row", "dataset"] + [f"{m.upper()} {METHOD_LABEL.get(me, me)}" for m in P.METRICS for me in methods]
+        md_body, tex_body = [], []
+        for row, dataset in rows.items():
+            md_cells, tex_cells = [row, dataset], [row, _tex_escape(dataset)]
+            for metric in P.METRICS:
+                for method in methods:
+                    c = cell(groups.get((row, method), []), f"{metric}_{conv}")
+                    pub = P.EVALUATION.get(row, {}).get(metric, {}).get(method)
+                    within = None
+                    if (pub is not None and not pub.bound and metric == "dtwd" and conv == P.PUBLISHED_CONVENTION
+                            and c.mean is not None):
+                        within = c.mean <= pub.upper()
+                    csv_rows.append({
+                        "row": row, "method": method, "metric": metric, "convention": conv, "mean": c.mean, "std": c.std,
+                        "published": "" if pub is None else (f">{pub.mean:g}" if pub.bound else pub.mean),
+                        "published_std": None if pub is None else pub.std,
+                        "published_convention": "" if pub is None else P.PUBLISHED_CONVENTION,
+                        "n": c.n, "diverged": c.diverged, "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
+                        "within_published": "" if within is None else within, "dataset": dataset,
+                    })
+                    ptxt = "" if pub is None else f" [{pub.text()}]"
+                    check = "" if within is None else (" ✓" if within else " ✗")
+                    md_cells.append(c.text() + ptxt + check)
+                    tex_cells.append(c.text(latex=True) + ("" if pub is None else f" {{\\scriptsize [{_tex_escape(pub.text())}]}}"))
+            md_body.append(md_cells)
+            tex_body.append(tex_cells)
+        note = ("published values (in brackets) are the paper's, computed by the authors' code (paper_code); "
+                "they are repeated here for reference only" if conv != P.PUBLISHED_CONVENTION else
+                "published values in brackets; ✓/✗: our DTWD mean within the published mean + 1 std")
+        md_parts.append(f"## Convention `{conv}`\n\n{note}.\n\n" + _md(header, md_body))
+        tex_parts.append(_tex(header, tex_body, f"Evaluation results ({conv}); mean ± std over repetitions, published in brackets.",
+                              f"tab:evaluation_{conv}"))
+    md_parts.append(LEGEND + "\n")
+    return Table(name, "Evaluation results", EVAL_COLUMNS, csv_rows, "\n".join(md_parts), "\n".join(tex_parts))
+
+
+# --------------------------------------------------------------------------- training
+
+
+TRAIN_COLUMNS = ["method", "quantity", "mean", "std", "n", "diverged", "recovered", "excluded", "missing",
+                 "published", "published_std", "note"]
+
+
+def training_table(
+    records: Sequence[Mapping], timing: Mapping[str, Mapping] | None = None, machine: Mapping | None = None,
+    methods: Sequence[str] = P.METHODS, name: str = "training",
+) -> Table:
+    """The paper's "Training results": final loss, seconds per epoch, epochs to convergence.
+
+    Parameters
+    ----------
+    records : the evaluation protocol's job records (``final_loss``, ``seconds_per_epoch``,
+        ``epochs``, ``converged``).
+    timing : method -> ``{"seconds_per_epoch": median, ...}`` measured side by side in one
+        process (:func:`geods_cli.tables.timing.side_by_side`); the ratios EF / method come from it.
+    machine : a description of this machine (:func:`geods_cli.tables.timing.describe_machine`).
+    """
+    groups = _group(records, "method")
+    timing = timing or {}
+    csv_rows: list[dict] = []
+    header = ["quantity"] + [METHOD_LABEL.get(m, m) for m in methods]
+    quantities = [
+        ("final_loss", "final loss (training MSE)"),
+        ("seconds_per_epoch", "seconds / epoch (protocol runs)"),
+        ("epochs", "epochs (to convergence or the budget)"),
+        ("train_seconds", "seconds / run"),
+    ]
+    md_body, tex_body = [], []
+    for key, label in quantities:
+        md_cells, tex_cells = [label], [_tex_escape(label)]
+        for m in methods:
+            c = cell(groups.get((m,), []), key)
+            pub = P.TRAINING.get(m, {}).get(key)
+            csv_rows.append({"method": m, "quantity": key, "mean": c.mean, "std": c.std, "n": c.n, "diverged": c.diverged,
+                             "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
+                             "published": None if pub is None else pub.mean, "published_std": None if pub is None else pub.std,
+                             "note": "" if pub is None else P.TRAINING_MACHINE})
+            ptxt = "" if pub is None else f" [{fmt(pub.mean)} ± {fmt(pub.std)}]"
+            if key == "train_seconds":
+                ptxt = f" [{P.AUTHORS_RUN_SECONDS.get(m, '')} s, authors' runs]"
+            md_cells.append(c.text() + ptxt)
+            tex_cells.append(c.text(latex=True) + ("" if not ptxt else f" {{\\scriptsize {_tex_escape(ptxt.strip())}}}"))
+        md_body.append(md_cells)
+        tex_body.append(tex_cells)
+    # converged fraction
+    md_cells, tex_cells = ["converged (Δloss within tol) / finished"], ["converged / finished"]
+    for m in methods:
+        rs = [r for r in groups.get((m,), []) if r.get("status") == "done"]
+        k = sum(bool(r.get("converged")) for r in rs)
+        csv_rows.append({"method": m, "quantity": "converged_fraction", "mean": (k / len(rs)) if rs else None, "n": len(rs)})
+        md_cells.append(f"{k}/{len(rs)}")
+        tex_cells.append(f"{k}/{len(rs)}")
+    md_body.append(md_cells)
+    tex_body.append(tex_cells)
+    # side-by-side timing and ratios
+    ref = timing.get("euclideanizing_flow", {}).get("seconds_per_epoch")
+    if timing:
+        md_cells, tex_cells = ["seconds / epoch, side by side (median)"], ["s/epoch side by side"]
+        md_r, tex_r = ["EF ÷ method (side by side) [paper]"], ["EF / method [paper]"]
+        for m in methods:
+            t = timing.get(m, {}).get("seconds_per_epoch")
+            csv_rows.append({"method": m, "quantity": "seconds_per_epoch_side_by_side", "mean": t,
+                             "n": timing.get(m, {}).get("rounds"), "note": "median over rounds, one process"})
+            md_cells.append(fmt(t))
+            tex_cells.append(fmt(t))
+            ratio = (ref / t) if (ref and t and m != "euclideanizing_flow") else None
+            pub_ratio = (P.TRAINING["euclideanizing_flow"]["seconds_per_epoch"].mean / P.TRAINING[m]["seconds_per_epoch"].mean
+                         if m in P.TRAINING and m != "euclideanizing_flow" else None)
+            csv_rows.append({"method": m, "quantity": "ef_time_ratio_side_by_side", "mean": ratio, "published": pub_ratio,
+                             "note": "EF seconds/epoch divided by this method's"})
+            md_r.append(f"{fmt(ratio)} [{fmt(pub_ratio)}]")
+            tex_r.append(f"{fmt(ratio)} {{\\scriptsize [{fmt(pub_ratio)}]}}")
+        md_body += [md_cells, md_r]
+        tex_body += [tex_cells, tex_r]
+    mach = _machine_text(machine)
+    md = ("# Training results\n\n" + (f"Measured on: {mach}.\n\n" if mach else "")
+          + f"Published values in brackets ({P.TRAINING_MACHINE}).\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
+    tex = _tex(header, tex_body, f"Training results, measured on {mach or 'this machine'}; published ({P.TRAINING_MACHINE}) in brackets.",
+               "tab:training")
+    return Table(name, "Training results", TRAIN_COLUMNS, csv_rows, md, tex)
+
+
+def _machine_text(machine: Mapping | None) -> str:
+    if not machine:
+        return ""
+    parts = [machine.get("cpu", ""), f"{machine.get('cores', '?')} cores",
+             f"torch {machine.get('torch', '?')} ({machine.get('threads_per_job', '?')} thread(s) per job, "
+             f"{machine.get('n_jobs', '?')} job(s) at once)"]
+    if machine.get("load_average"):
+        parts.append(f"load average at start {machine['load_average']}")
+    return ", ".join(p for p in parts if p)
+
+
+# --------------------------------------------------------------------------- ablation
+
+
+ABL_COLUMNS = ["layers", "width", "metric", "mean", "std", "n", "diverged", "recovered", "excluded", "missing",
+               "published", "published_std", "unit"]
+
+
+def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATION_LAYERS,
+                   widths: Sequence[int] = P.ABLATION_WIDTHS, name: str = "ablation") -> Table:
+    """The appendix ablation: second-order MSE over layers × width (K, D spherical and fixed).
+
+    Records carry ``row = "L<l>-W<w>"`` (see :func:`geods_cli.tables.reproduce.expand_rows`),
+    ``final_loss`` (training MSE) and ``test_mse``. The CSV is in plain MSE units; Markdown and
+    LaTeX show MSE / 1e-3 like the paper. Which MSE the paper reports is not stated; its values
+    are printed beside the training MSE.
+    """
+    groups = _group(records, "row")
+    unit = P.ABLATION_UNIT
+    csv_rows: list[dict] = []
+    parts_md, parts_tex = ["# Ablation: second-order MSE (×1e-3), K and D spherical and fixed\n"], []
+    for key, label in (("final_loss", "training MSE"), ("test_mse", "test MSE")):
+        header = ["layers \\ width"] + [str(w) for w in widths]
+        md_body, tex_body = [], []
+        for l in layers:
+            md_cells, tex_cells = [str(l)], [str(l)]
+            for w in widths:
+                c = cell(groups.get((f"L{l}-W{w}",), []), key)
+                pub = P.ABLATION.get((l, w)) if key == "final_loss" else None
+                csv_rows.append({"layers": l, "width": w, "metric": key, "mean": c.mean, "std": c.std, "n": c.n,
+                                 "diverged": c.diverged, "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
+                                 "published": None if pub is None else pub.mean * unit,
+                                 "published_std": None if pub is None else pub.std * unit, "unit": "MSE"})
+                scaled = Cell(None if c.mean is None else c.mean / unit, None if c.std is None else c.std / unit,
+                              c.n, c.diverged, c.recovered, c.excluded, c.missing)
+                ptxt = "" if pub is None else f" [{pub.text(3)}]"
+                md_cells.append(scaled.text() + ptxt)
+                tex_cells.append(scaled.text(latex=True) + ("" if pub is None else f" {{\\scriptsize [{_tex_escape(pub.text(3))}]}}"))
+            md_body.append(md_cells)
+            tex_body.append(tex_cells)
+        note = "published (paper appendix, 10 runs) in brackets" if key == "final_loss" else "no published counterpart"
+        parts_md.append(f"## {label} ({note})\n\n" + _md(header, md_body))
+        parts_tex.append(_tex(header, tex_body, f"Ablation, {label} / 1e-3 ({note}).", f"tab:ablation_{key}"))
+    parts_md.append(LEGEND + "\n")
+    return Table(name, "Ablation", ABL_COLUMNS, csv_rows, "\n".join(parts_md), "\n".join(parts_tex))
+
+
+# --------------------------------------------------------------------------- LASA
+
+
+LASA_METRICS = ("dtwd", "rmse", "cs")  # column order of the LASA table
+LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "diverged", "recovered", "excluded",
+                "missing", "stability_failed", "stability_starts", "dtwd_rank"]
+
+
+def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Sequence[str] = P.METHODS,
+               convention: str = "paper_code", name: str = "lasa") -> Table:
+    """LASA benchmark: one row per shape; DTWD, RMSE, CS and grid-stability failures per method.
+
+    Metric values are expected in mm (the LASA task scales them back from the training units).
+    The summary line counts, per method, the shapes it wins on DTWD (lowest mean; ties shared)
+    and its mean DTWD rank (1 = best; a method without a finished run ranks last).
+    """
+    groups = _group(records, "row", "method")
+    csv_rows: list[dict] = []
+    header = ["shape"] + [f"DTWD {METHOD_LABEL.get(m, m)}" for m in methods] + \
+             [f"RMSE {METHOD_LABEL.get(m, m)}" for m in methods] + [f"CS {METHOD_LABEL.get(m, m)}" for m in methods] + \
+             [f"unstable {METHOD_LABEL.get(m, m)}" for m in methods]
+    md_body, tex_body = [], []
+    wins = {m: 0.0 for m in methods}
+    ranks: dict[str, list[float]] = {m: [] for m in methods}
+    unstable_total = {m: [0, 0] for m in methods}
+    for shape in shapes:
+        cells = {(metric, m): cell(groups.get((shape, m), []), f"{metric}_{convention}") for metric in P.METRICS for m in methods}
+        dt = {m: cells[("dtwd", m)].mean for m in methods}
+        finite = [m for m in methods if dt[m] is not None]
+        shape_rank: dict[str, float] = {}
+        if finite:
+            best = min(dt[m] for m in finite)
+            winners = [m for m in finite if dt[m] == best]
+            for m in winners:
+                wins[m] += 1.0 / len(winners)
+            vals = sorted(dt[m] for m in finite)
+            for m in methods:
+                if dt[m] is None:
+                    shape_rank[m] = float(len(methods))
+                else:  # average 1-based position of ties
+                    shape_rank[m] = vals.index(dt[m]) + 1 + (vals.count(dt[m]) - 1) / 2
+                ranks[m].append(shape_rank[m])
+        stab = {}
+        for m in methods:
+            rs = [r for r in groups.get((shape, m), []) if r.get("status") == "done" and r.get("stability_starts") is not None]
+            failed = sum(int(r["stability_failed"]) for r in rs)
+            starts = sum(int(r["stability_starts"]) for r in rs)
+            stab[m] = (failed, starts)
+            unstable_total[m][0] += failed
+            unstable_total[m][1] += starts
+        for metric in P.METRICS:
+            for m in methods:
+                c = cells[(metric, m)]
+                csv_rows.append({"shape": shape, "method": m, "metric": metric, "convention": convention, "mean": c.mean,
+                                 "std": c.std, "n": c.n, "diverged": c.diverged, "recovered": c.recovered,
+                                 "excluded": c.excluded, "missing": c.missing,
+                                 "stability_failed": stab[m][0] if stab[m][1] else None,
+                                 "stability_starts": stab[m][1] if stab[m][1] else None,
+                                 "dtwd_rank": shape_rank.get(m) if metric == "dtwd" else None})
+        md_cells = [shape]
+        for metric in LASA_METRICS:
+            best = min((cells[(metric, m)].mean for m in methods if cells[(metric, m)].mean is not None), default=None)
+            for m in methods:
+                t = cells[(metric, m)].text()
+                md_cells.append(f"**{t}**" if metric == "dtwd" and best is not None and cells[(metric, m)].mean == best else t)
+        md_cells += [f"{stab[m][0]}/{stab[m][1]}" if stab[m][1] else "—" for m in methods]
+        md_body.append(md_cells)
+        tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
+                        + [f"{stab[m][0]}/{stab[m][1]}" if stab[m][1] else "--" for m in methods])
+    mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] else None) for m in methods}
+    summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
+                 [""] * (2 * len(methods)) + [f"{unstable_total[m][0]}/{unstable_total[m][1]}" for m in methods]
+    md_body.append(summary_md)
+    tex_body.append(["summary"] + [f"wins {wins[m]:g}, rank {fmt(mean_rank[m])}" for m in methods] + [""] * (2 * len(methods))
+                    + [f"{unstable_total[m][0]}/{unstable_total[m][1]}" for m in methods])
+    for m in methods:
+        csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_wins", "convention": convention, "mean": wins[m]})
+        csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_mean_rank", "convention": convention, "mean": mean_rank[m]})
+        csv_rows.append({"shape": "summary", "method": m, "metric": "unstable_starts", "convention": convention,
+                         "stability_failed": unstable_total[m][0], "stability_starts": unstable_total[m][1]})
+    md = ("# LASA handwriting benchmark\n\n"
+          f"Mean ± std over seeds; DTWD and RMSE in mm and mm/s (`{convention}` convention), CS dimensionless; "
+          "bold: best DTWD of the row. unstable: grid starts (bounding box enlarged by 30 %) ending farther than 1 % "
+          "of the data's extent from the attractor, summed over seeds.\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
+    tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
+    t = Table(name, "LASA benchmark", LASA_COLUMNS, csv_rows, md, tex)
+    t.notes = [f"{METHOD_LABEL.get(m, m)}: {wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, "
+               f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts" for m in methods]
+    return t
+
+
+# --------------------------------------------------------------------------- robot (issue 5 hook)
+
+
+ROBOT_COLUMNS = ["controller", "order", "dtwd", "dtwd_std", "rate_hz", "n_runs", "published_real", "published_real_std",
+                 "published_sim", "published_sim_std", "published_rate_hz"]
+
+
+def robot_table(sim_metrics: Sequence[Mapping], name: str = "robot") -> Table:
+    """The robot table from ``geods simulate`` metrics, beside the paper's real-robot numbers and
+    the DTW of the authors' stored simulation runs (DESIGN §4).
+
+    Parameters
+    ----------
+    sim_metrics : one ``metrics.json`` dict per simulate run, with ``controller``
+        (``operational_space`` | ``qp_ik`` | ``qp_id``), ``dtwd`` (m, sqrt of summed squared
+        distances — the authors' DTW), ``dtwd_std`` (over demonstrations) and ``rate_hz``.
+        Several runs of one controller (e.g. seeds) are averaged; with one run the std is its
+        spread over demonstrations.
+    """
+    groups = _group(sim_metrics, "controller")
+    controllers = list(P.ROBOT_CONTROLLERS) + sorted(k[0] for k in groups if k[0] not in P.ROBOT_CONTROLLERS)
+    csv_rows, md_body, tex_body = [], [], []
+    for ctrl in controllers:
+        runs_ = groups.get((ctrl,), [])
+        vals = [float(r["dtwd"]) for r in runs_ if _finite(r.get("dtwd"))]
+        if len(vals) > 1:
+            mean, std = float(np.mean(vals)), float(np.std(vals))
+        elif vals:
+            mean, std = vals[0], (float(runs_[0]["dtwd_std"]) if _finite(runs_[0].get("dtwd_std")) else None)
+        else:
+            mean = std = None
+        rates = [float(r["rate_hz"]) for r in runs_ if _finite(r.get("rate_hz"))]
+        rate = float(np.mean(rates)) if rates else None
+        real, sim = P.ROBOT_REAL.get(ctrl), P.ROBOT_SIM.get(ctrl)
+        csv_rows.append({"controller": ctrl, "order": P.ROBOT_ORDER.get(ctrl), "dtwd": mean, "dtwd_std": std, "rate_hz": rate,
+                         "n_runs": len(runs_), "published_real": real and real.mean, "published_real_std": real and real.std,
+                         "published_sim": sim and sim.mean, "published_sim_std": sim and sim.std,
+                         "published_rate_hz": P.ROBOT_RATE_HZ.get(ctrl)})
+        ours = "—" if mean is None else f"{fmt(mean)} ± {fmt(std)}"
+        row = [ctrl, str(P.ROBOT_ORDER.get(ctrl, "")), ours, real.text() if real else "", sim.text() if sim else "",
+               fmt(rate), f"≈{P.ROBOT_RATE_HZ[ctrl]:.0f}" if ctrl in P.ROBOT_RATE_HZ else ""]
+        md_body.append(row)
+        tex_body.append([_tex_escape(c) for c in row])
+    header = ["controller", "DS order", "DTWD ours (sim)", "DTWD paper (real robot)", "DTWD authors' sim runs",
+              "rate ours [Hz]", "rate paper [Hz]"]
+    md = ("# Robot experiments (simulated Franka)\n\nDTWD in m (sqrt of the minimal summed squared distance, the authors' "
+          "code); paper rates are the authors' C++ controllers on the real robot.\n\n" + _md(header, md_body))
+    tex = _tex(header, tex_body, "Robot experiments: DTWD (m) and control rate.", "tab:robot")
+    return Table(name, "Robot experiments", ROBOT_COLUMNS, csv_rows, md, tex)

@@ -1,0 +1,88 @@
+"""From an experiment config to its list of jobs (spec + deterministic directory).
+
+Each cell's ``geods train`` config is composed from ``conf/train.yaml`` with the overrides
+``common + row + method + [data.root=…]`` and then ``seed = split seed = seed_offset + rep``:
+exactly what ``geods train <overrides> seed=<rep>`` would run.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, replace
+from pathlib import Path
+
+from geods_cli.config import TrainConfig, typed
+from geods_cli.errors import ConfigError, GeodsError
+from geods_cli.tables.jobs import job_dir, make_spec
+from geods_cli.tables.schema import ExperimentConfig
+
+__all__ = ["expand_rows", "compose_train", "experiment_jobs", "ensure_datasets"]
+
+
+def expand_rows(exp: ExperimentConfig) -> dict[str, list[str]]:
+    """Row label -> overrides: ``exp.rows``, then the grid rows ``L<l>-W<w>`` (``model.psi.hidden``)."""
+    rows = {k: list(v) for k, v in exp.rows.items()}
+    for l in exp.grid.layers:
+        for w in exp.grid.widths:
+            rows[f"L{l}-W{w}"] = [f"model.psi.hidden=[{','.join([str(w)] * l)}]"]
+    return rows
+
+
+def compose_train(overrides: list[str], where: str = "") -> TrainConfig:
+    """The typed ``geods train`` config of ``overrides`` (as the command line composes it)."""
+    from geods_cli.cli import compose
+
+    try:
+        return typed(TrainConfig, compose("train", list(overrides)))
+    except GeodsError as err:
+        raise ConfigError(f"{where}: {err}" if where else str(err)) from None
+
+
+def experiment_jobs(exp: ExperimentConfig, jobs_root: Path, data_root: str, *, info: dict | None = None,
+                    row_info: dict[str, dict] | None = None, extra_common: list[str] | None = None) -> list[tuple[dict, Path]]:
+    """Every job of ``exp``, repetition-major (all rows and methods of rep 0 first, so an
+    interrupted sweep already holds complete repetitions)."""
+    rows = expand_rows(exp)
+    if exp.only_rows:
+        unknown = sorted(set(exp.only_rows) - set(rows))
+        if unknown:
+            raise ConfigError(f"experiment {exp.name}: only_rows names unknown rows {unknown}; choose from {list(rows)}")
+        rows = {k: v for k, v in rows.items() if k in exp.only_rows}
+    methods = {k: v for k, v in exp.methods.items() if not exp.only_methods or k in exp.only_methods}
+    base: dict[tuple[str, str], TrainConfig] = {}
+    for row, row_ov in rows.items():
+        for method, m_ov in methods.items():
+            ov = [*exp.common, *(extra_common or []), *row_ov, *m_ov, f"data.root={data_root}"]
+            base[(row, method)] = compose_train(ov, f"experiment {exp.name}, row {row}, method {method}")
+    jobs = []
+    stability = asdict(exp.stability)
+    recovery = asdict(exp.recovery)
+    for rep in range(exp.reps):
+        for (row, method), cfg in base.items():
+            seed = exp.seed_offset + rep
+            tcfg = replace(cfg, seed=seed)
+            spec = make_spec(
+                exp.name, row, method, rep, tcfg, evaluate=exp.evaluate, eval_dt=exp.eval_dt,
+                eval_horizon=exp.eval_horizon, test_mse=exp.test_mse, stability=stability, recovery=recovery,
+                info={**(info or {}), **((row_info or {}).get(row, {}))},
+            )
+            jobs.append((spec, job_dir(jobs_root, spec)))
+    return jobs
+
+
+def ensure_datasets(jobs: list[tuple[dict, Path]]) -> list[Path]:
+    """Generate the registered datasets the jobs need (once, before the sweep: every job would
+    otherwise simulate the arm again)."""
+    from geods_cli.data import dataset_folder, generate_dataset
+    from geods_cli.data.arm2 import ARM2_NAMES
+
+    made = []
+    seen = set()
+    for spec, _ in jobs:
+        name, root = spec["train"]["dataset"], spec["train"]["data"]["root"]
+        if (name, root) in seen or name not in ARM2_NAMES or name == "arm2_random":
+            continue
+        seen.add((name, root))
+        folder = dataset_folder(name, Path(root))
+        if not (folder / "dataset.yaml").is_file():
+            made.append(generate_dataset(name, Path(root)))
+    return made

@@ -1,0 +1,319 @@
+"""One table job = one (experiment, row, method, rep) cell: train (with divergence recovery),
+then evaluate, test MSE and the stability check, each as configured.
+
+A job is a plain JSON-serialisable *spec* (the fully resolved ``geods train`` config plus what to
+measure). Its directory is deterministic::
+
+    <jobs_dir>/<experiment>/<row>/<method>/rep<k>-<key>/
+        job.json          the spec
+        stability.npz     grid rollouts of the stability check (when asked)
+        train/            the geods train run (attempt 0)
+        train-retry<k>/   recovery attempts after a divergence (lower lr, clipped gradients)
+        eval/             the geods evaluate run of the final attempt
+        metrics.json      the job's record, written last (atomically): present = finished
+        error.txt         the last exception, when the job failed for another reason
+
+``key`` hashes everything that determines the result (the train config, the evaluation and
+recovery settings), so a changed hyperparameter or profile never reuses a stale run, while an
+interrupted reproduction reuses every finished job and resumes an interrupted training from its
+checkpoint (``geods train resume=``). Only this module knows the layout.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import shutil
+import traceback
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from geods_cli import runs
+from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
+from geods_cli.errors import GeodsError, RunError, TrainingDiverged
+
+__all__ = [
+    "RECORD",
+    "job_key",
+    "job_dir",
+    "is_complete",
+    "read_record",
+    "run_job",
+    "run_job_safe",
+    "make_spec",
+]
+
+RECORD = runs.METRICS
+SPEC = "job.json"
+ERROR = "error.txt"
+FORMAT = 1
+FINAL_STATUSES = ("done", "diverged")
+
+# Keys of the train config that do not change the result (and so do not enter the job key).
+_VOLATILE_TRAIN = ("run_dir", "name", "resume")
+_VOLATILE_SETTINGS = ("threads", "checkpoint_every")
+
+
+def make_spec(
+    experiment: str, row: str, method: str, rep: int, train: TrainConfig, *,
+    evaluate: bool = True, eval_dt: float = 0.01, eval_horizon: float = 20.0, test_mse: bool = False,
+    stability: dict | None = None, recovery: dict | None = None, info: dict | None = None,
+) -> dict:
+    """The JSON spec of one job (see the module docstring)."""
+    spec = {
+        "format": FORMAT,
+        "experiment": experiment, "row": row, "method": method, "rep": int(rep),
+        "train": to_dict(train),
+        "evaluate": bool(evaluate), "eval": {"dt": float(eval_dt), "horizon": float(eval_horizon)},
+        "test_mse": bool(test_mse),
+        "stability": stability if stability and stability.get("enabled") else None,
+        "recovery": recovery or {"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": None},
+        "info": info or {},
+    }
+    spec["key"] = job_key(spec)
+    return spec
+
+
+def job_key(spec: dict) -> str:
+    """8 hex digits of the SHA-1 of what determines the job's result."""
+    train = json.loads(json.dumps(spec["train"]))
+    for k in _VOLATILE_TRAIN:
+        train.pop(k, None)
+    for k in _VOLATILE_SETTINGS:
+        train.get("train", {}).pop(k, None)
+    relevant = {
+        "format": spec.get("format", FORMAT), "train": train, "evaluate": spec["evaluate"], "eval": spec["eval"],
+        "test_mse": spec["test_mse"], "stability": spec["stability"], "recovery": spec["recovery"],
+    }
+    blob = json.dumps(relevant, sort_keys=True, default=str).encode()
+    return hashlib.sha1(blob).hexdigest()[:8]
+
+
+def job_dir(jobs_root: Path, spec: dict) -> Path:
+    """``<jobs_root>/<experiment>/<row>/<method>/rep<k>-<key>``."""
+    safe = lambda s: runs._slug(str(s)) or "_"  # noqa: E731
+    return Path(jobs_root) / safe(spec["experiment"]) / safe(spec["row"]) / safe(spec["method"]) / f"rep{spec['rep']}-{spec['key']}"
+
+
+def read_record(folder: Path) -> dict | None:
+    """The job's record, or None when the job has not finished (or its record is unreadable)."""
+    path = Path(folder) / RECORD
+    try:
+        rec = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+def is_complete(folder: Path, key: str | None = None) -> bool:
+    """True when ``folder`` holds a finished job record (of ``key``, when given)."""
+    rec = read_record(folder)
+    if rec is None or rec.get("status") not in FINAL_STATUSES:
+        return False
+    return key is None or rec.get("key") == key
+
+
+# --------------------------------------------------------------------------- training attempts
+
+
+def _attempt_config(cfg: TrainConfig, attempt: int, recovery: dict, folder: Path) -> TrainConfig:
+    settings = cfg.train
+    if attempt > 0:
+        settings = replace(
+            settings,
+            lr=settings.lr * recovery["lr_factor"] ** attempt,
+            grad_clip=recovery.get("grad_clip") if recovery.get("grad_clip") else settings.grad_clip,
+        )
+    return replace(cfg, train=settings, run_dir=str(folder), resume=None)
+
+
+def _first_loss(folder: Path) -> float:
+    try:
+        with (folder / runs.HISTORY).open() as fh:
+            next(fh)
+            return float(next(fh).split(",")[1])
+    except (OSError, StopIteration, ValueError, IndexError):
+        return float("nan")
+
+
+def _train_once(cfg: TrainConfig, folder: Path) -> dict:
+    """Train (or resume, or reuse) one attempt in ``folder``; returns its train metrics."""
+    from geods_cli.tasks import run_train
+
+    done = read_record(folder)
+    if done is not None:
+        return done
+    if folder.exists():
+        if (folder / runs.CHECKPOINT).is_file() and (folder / runs.CONFIG).is_file():
+            try:
+                run_train(replace(cfg, resume=str(folder)), progress=False)
+                return runs.read_metrics(folder)
+            except TrainingDiverged:
+                return runs.read_metrics(folder)
+            except RunError:
+                pass  # finished checkpoint without metrics, or unreadable: start again
+        shutil.rmtree(folder)
+    try:
+        run_train(cfg, progress=False)
+    except TrainingDiverged:
+        pass  # run_train wrote {"diverged": True, ...}
+    return runs.read_metrics(folder)
+
+
+def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
+    """Why this attempt counts as diverged ('' when it does not)."""
+    if metrics.get("diverged"):
+        return "loss exploded or became NaN (fit stopped)"
+    loss = metrics.get("final_loss")
+    if loss is None or not math.isfinite(float(loss)):
+        return "final loss is not finite"
+    soft = recovery.get("soft_factor")
+    first = _first_loss(folder)
+    if soft and math.isfinite(first) and float(loss) > soft * first:
+        return f"final loss {float(loss):.3g} above {soft:g} x the initial loss {first:.3g}"
+    return ""
+
+
+# --------------------------------------------------------------------------- measurements
+
+
+def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
+    from geods_cli.tasks import run_evaluate
+
+    done = read_record(folder)
+    if done is not None:
+        return done
+    if folder.exists():
+        shutil.rmtree(folder)
+    cfg = EvaluateConfig(
+        run=str(train_dir), run_dir=str(folder),
+        eval=EvalSettings(dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"], figures=False),
+    )
+    run_evaluate(cfg)
+    return runs.read_metrics(folder)
+
+
+def test_mse(loaded) -> float:
+    """MSE of the predicted velocity (order 1) or acceleration (order 2) on the test split, the
+    training loss's definition evaluated on held-out demonstrations."""
+    from geods_cli.data import stack
+
+    x, v, a = stack(loaded.test)
+    t = lambda z: torch.as_tensor(z, dtype=torch.float64)  # noqa: E731
+    model = loaded.model.to(torch.float64).eval()
+    with torch.no_grad():
+        if model.order == 1:
+            pred, ref = model(t(x)), t(v)
+        else:
+            pred, ref = model(t(x), t(v)), t(a)
+    return float(torch.nn.functional.mse_loss(pred, ref))
+
+
+STABILITY = "stability.npz"
+
+
+def _stability(loaded, settings: dict, folder: Path) -> dict:
+    """Grid stability check; the rollouts (every 40th step, float32) go to ``stability.npz``."""
+    from geods_cli.tables.stability import stability_check
+
+    pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
+    res = stability_check(
+        loaded.model, pts, loaded.attractor, grid=settings["grid"], margin=settings["margin"],
+        tol=settings["tol"], horizon=settings["horizon"], dt=settings["dt"], record_every=10,
+    )
+    keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
+    np.savez_compressed(folder / STABILITY, paths=res.paths[keep].astype(np.float32), failed=res.failed,
+                        starts=res.starts, threshold=res.threshold)
+    return res.as_metrics()
+
+
+# --------------------------------------------------------------------------- the job
+
+
+def run_job(spec: dict, folder: Path) -> dict:
+    """Run (or reuse) one job; returns its record (also written to ``folder/metrics.json``).
+
+    The record holds the train metrics of the final attempt (``final_loss``, ``epochs``,
+    ``seconds_per_epoch``, ...), the evaluation summary under both conventions
+    (``rmse_paper_code``, ``dtwd_paper_text``, ...), ``test_mse`` and ``stability_*`` when
+    asked, and the divergence bookkeeping: ``attempts``, ``diverged`` (some attempt diverged),
+    ``recovered`` (a later attempt succeeded), ``status`` (``done`` or ``diverged`` = every
+    attempt diverged: such a job is excluded from every mean and counted in the tables).
+    """
+    folder = Path(folder)
+    if is_complete(folder, spec["key"]):
+        return read_record(folder)  # type: ignore[return-value]
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True))
+    (folder / ERROR).unlink(missing_ok=True)
+    cfg = typed(TrainConfig, {k: v for k, v in spec["train"].items()})
+    recovery = spec["recovery"]
+    attempts: list[dict] = []
+    train_dir, train_metrics = None, None
+    for attempt in range(int(recovery.get("retries", 0)) + 1):
+        tdir = folder / ("train" if attempt == 0 else f"train-retry{attempt}")
+        acfg = _attempt_config(cfg, attempt, recovery, tdir)
+        metrics = _train_once(acfg, tdir)
+        why = _diverged(metrics, tdir, recovery)
+        attempts.append({
+            "attempt": attempt, "dir": tdir.name, "lr": acfg.train.lr, "grad_clip": acfg.train.grad_clip,
+            "diverged": bool(why), "reason": why, "epochs": metrics.get("epochs"),
+            "final_loss": metrics.get("final_loss"),
+        })
+        if not why:
+            train_dir, train_metrics = tdir, metrics
+            break
+    record: dict[str, Any] = {
+        "format": FORMAT, "key": spec["key"], "experiment": spec["experiment"], "row": spec["row"],
+        "method": spec["method"], "rep": spec["rep"], "dataset": cfg.dataset, "seed": cfg.seed,
+        "attempts": len(attempts), "diverged": any(a["diverged"] for a in attempts),
+        "attempt_log": json.dumps(attempts), **{f"info_{k}": v for k, v in spec.get("info", {}).items()},
+    }
+    if train_dir is None:
+        last = attempts[-1]
+        record.update({"status": "diverged", "recovered": False, "reason": last["reason"],
+                       "final_loss": None, "epochs": last["epochs"]})
+        runs.write_metrics(folder, record)
+        return record
+    record.update({"status": "done", "recovered": record["diverged"], "train_run": str(train_dir),
+                   "first_loss": _first_loss(train_dir), "lr": attempts[-1]["lr"], "grad_clip": attempts[-1]["grad_clip"]})
+    for k in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch", "stop_reason", "n_parameters",
+              "n_train_points", "order", "dim"):
+        record[k] = train_metrics.get(k)
+    record["converged"] = train_metrics.get("stop_reason") == "converged"
+    if spec["evaluate"]:
+        em = _evaluate(train_dir, folder / "eval", spec)
+        for k, v in em.items():
+            if any(k.startswith(m + "_paper_") for m in ("rmse", "cs", "dtwd")) or k == "final_distance":
+                record[k] = v
+        record["eval_run"] = str(folder / "eval")
+    if spec["test_mse"] or spec["stability"]:
+        loaded = runs.load_run(train_dir)
+        if spec["test_mse"]:
+            record["test_mse"] = test_mse(loaded)
+        if spec["stability"]:
+            record.update(_stability(loaded, spec["stability"], folder))
+    runs.write_metrics(folder, record)
+    return record
+
+
+def run_job_safe(spec: dict, folder: Path) -> dict:
+    """:func:`run_job` that never raises: a failure is written to ``error.txt`` and returned as
+    ``{"status": "error", ...}`` (the job is not complete and runs again next time)."""
+    folder = Path(folder)
+    try:
+        return run_job(spec, folder)
+    except KeyboardInterrupt:
+        raise
+    except Exception as err:  # noqa: BLE001 - one failed job must not stop a sweep
+        folder.mkdir(parents=True, exist_ok=True)
+        text = f"{type(err).__name__}: {err}\n\n{traceback.format_exc()}"
+        (folder / ERROR).write_text(text)
+        msg = str(err) if isinstance(err, GeodsError) else f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
+        return {"status": "error", "key": spec.get("key"), "experiment": spec.get("experiment"), "row": spec.get("row"),
+                "method": spec.get("method"), "rep": spec.get("rep"), "error": msg, "dir": str(folder)}

@@ -1,0 +1,142 @@
+"""The LASA handwriting benchmark (the field's standard; the paper does not report on it).
+
+All 30 shapes (``geods_cli.data.lasa_names()``), EF / first / second order, several seeds (each a
+fresh 4/3 split), the evaluation metrics plus the grid stability check of
+:mod:`geods_cli.tables.stability`; one table (a row per shape, a summary line with wins on DTWD
+and mean ranks) and a streamline figure per shape.
+
+Units. LASA positions are in mm (extent ≈ 50 mm for every shape, speeds up to ≈ 70 mm/s). The
+models are not scale invariant in practice: ψ's tanh layers (PyTorch default initialisation)
+saturate on inputs of tens of units, the EF's random Fourier features have a fixed lengthscale
+(1.5), and Adam's step (lr 1e-2) is absolute in parameter space. The benchmark therefore trains
+in scaled units, ``x_train = length_scale × x_mm`` (default 0.1: centimetres, an extent of ≈ 5
+like the arm's joint-space demonstrations in radians), with velocities and accelerations scaled
+alike and time unchanged, so every trained DS is a DS in mm after the change of units. Metrics are
+converted back (DTWD and RMSE ÷ length_scale, CS is scale free) and reported in mm. Measured on
+``lasa/Angle`` (first order, 1500 epochs, split seed 0): DTWD (paper_code) 64.6 mm trained in mm,
+51.0 mm in cm, 409 mm in dm — see the README.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from geods_cli.errors import DataError
+from geods_cli.tables.jobs import STABILITY as STABILITY_FILE
+from geods_cli.tables.schema import ExperimentConfig
+
+__all__ = ["scaled_folder", "ensure_scaled", "lasa_experiment", "to_mm", "STABILITY_FILE"]
+
+_LINEAR = ("rmse_paper_code", "rmse_paper_text", "dtwd_paper_code", "dtwd_paper_text", "final_distance",
+           "stability_threshold", "stability_max_final_distance")
+_QUADRATIC = ("final_loss", "first_loss", "test_mse")
+
+
+def scaled_folder(shape: str, data_root: Path, length_scale: float) -> Path:
+    """``<data_root>/lasa_x<length_scale>/<Shape>``."""
+    return Path(data_root) / f"lasa_x{length_scale:g}" / shape
+
+
+def ensure_scaled(shape: str, data_root: Path, length_scale: float) -> Path:
+    """Write (once) the dataset folder of ``lasa/<shape>`` in units of ``length_scale`` × mm."""
+    from geods_cli.data import lasa_dataset, save_dataset
+    from geods_cli.data.dataset import Dataset, load_dataset
+
+    folder = scaled_folder(shape, data_root, length_scale)
+    if (folder / "dataset.yaml").is_file():
+        ds = load_dataset(folder)
+        if ds.meta.get("length_scale") == length_scale and ds.meta.get("shape") == shape:
+            return folder
+        raise DataError(f"{folder} holds another dataset; delete it to let geods regenerate it")
+    src = lasa_dataset(f"lasa/{shape}")
+    k = float(length_scale)
+    trajs = [tr.replace(x=tr.x * k, v=tr.v * k, a=None if tr.a is None else tr.a * k) for tr in src.trajectories]
+    units = "cm" if k == 0.1 else ("mm" if k == 1.0 else f"{k:g} mm")
+    meta = {**src.meta, "length_scale": k, "source_units": "mm",
+            "note": f"LASA positions, velocities and accelerations multiplied by {k:g} (time unchanged)"}
+    ds = Dataset(name=f"lasa/{shape}", dim=src.dim, trajectories=trajs, attractor=src.attractor * k, units=units,
+                 source=src.source, meta=meta)
+    return save_dataset(ds, folder)
+
+
+def lasa_experiment(exp: ExperimentConfig, data_root: str) -> tuple[ExperimentConfig, list[str], dict[str, dict]]:
+    """The experiment with one row per shape (``dataset=<scaled folder>``), the shapes, and the
+    per-row info recorded in every job (``length_scale``, ``shape``)."""
+    from geods_cli.data import lasa_names
+    from geods_cli.data.lasa import LASA_PREFIX
+
+    assert exp.lasa is not None
+    all_shapes = [n[len(LASA_PREFIX):] for n in lasa_names()]
+    by_lower = {s.lower(): s for s in all_shapes}
+    shapes = []
+    for s in exp.lasa.shapes or all_shapes:
+        s = s[len(LASA_PREFIX):] if s.startswith(LASA_PREFIX) else s
+        if s.lower() not in by_lower:
+            raise DataError(f"unknown LASA shape '{s}'; choose from {', '.join(all_shapes)}")
+        shapes.append(by_lower[s.lower()])
+    k = exp.lasa.length_scale
+    rows = {}
+    for s in shapes:
+        folder = ensure_scaled(s, Path(data_root), k)
+        rows[s] = [f"dataset={folder}"]
+    info = {s: {"length_scale": k, "shape": s} for s in shapes}
+    return replace(exp, rows=rows), shapes, info
+
+
+def to_mm(record: dict) -> dict:
+    """A job record with lengths converted back from training units to mm."""
+    k = record.get("info_length_scale")
+    if not k:
+        return dict(record)
+    out = dict(record)
+    for key in _LINEAR:
+        if out.get(key) is not None:
+            out[key] = float(out[key]) / k
+            if f"{key}_std" in out and out[f"{key}_std"] is not None:
+                out[f"{key}_std"] = float(out[f"{key}_std"]) / k
+    for key in _QUADRATIC:
+        if out.get(key) is not None:
+            out[key] = float(out[key]) / k**2
+    return out
+
+
+def figures(records: Sequence[dict], shapes: Sequence[str], methods: Sequence[str], rep: int, out: Path) -> list[Path]:
+    """A streamline figure per shape and an overview per method (for repetition ``rep``)."""
+    from geods_cli import runs
+    from geods_cli.tables import figures as F
+    from geods_cli.tables.builders import METHOD_LABEL, fmt
+
+    chosen = {(r["row"], r["method"]): r for r in records if r.get("rep") == rep and r.get("status") == "done"}
+    paths: list[Path] = []
+    overview: dict[str, list] = {m: [] for m in methods}
+    cache: dict = {}
+    for shape in shapes:
+        panels = []
+        for m in methods:
+            r = chosen.get((shape, m))
+            if r is None:
+                panels.append((m, None, None, None, ""))
+                overview[m].append((shape, None, None, None))
+                continue
+            loaded = runs.load_run(r["train_run"])
+            grid = Path(r["train_run"]).parent / STABILITY_FILE
+            p = f = None
+            if grid.is_file():
+                z = np.load(grid)
+                p, f = z["paths"], z["failed"]
+            k = r.get("info_length_scale") or 1.0
+            title = (f"{METHOD_LABEL.get(m, m)}: DTWD {fmt((r.get('dtwd_paper_code') or float('nan')) / k)} mm, "
+                     f"unstable {r.get('stability_failed', '—')}/{r.get('stability_starts', '—')}")
+            panels.append((m, loaded, p, f, title))
+            overview[m].append((shape, loaded, p, f))
+            cache[(shape, m)] = k
+        scale = next((cache[(shape, m)] for m in methods if (shape, m) in cache), 1.0)
+        paths += F.lasa_streamlines(shape, panels, out, scale=scale)
+    for m in methods:
+        ks = [cache[(s, m)] for s in shapes if (s, m) in cache]
+        paths += F.lasa_overview(overview[m], out, m, scale=ks[0] if ks else 1.0)
+    return paths

@@ -1,0 +1,180 @@
+"""Typed configuration of the table commands (``geods reproduce``; ``geods lasa`` is the same
+command with ``tables=[lasa]``).
+
+An *experiment* (``conf/experiment/<name>.yaml``) is the versioned set of hyperparameters behind
+one table: rows × methods × repetitions, each cell one ``geods train`` run (plus evaluation),
+given as ``geods train`` overrides, so every number in a table traces back to a command a user
+can type. Validated with :func:`geods_cli.config.typed` like every other command config.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Optional
+
+from geods_cli.errors import ConfigError
+
+LAUNCHERS_BUILTIN = ("inline",)
+"""``inline``: run the jobs one after the other in this process, without Hydra (debugging)."""
+
+
+@dataclass
+class RecoveryConfig:
+    """What to do when a training run diverges (NaN, explosion or a final loss above its start).
+
+    Attempt ``k`` (``k = 1 .. retries``) restarts from scratch with ``lr × lr_factor**k`` and the
+    gradient norm clipped at ``grad_clip``; every attempt is kept and reported.
+    """
+
+    retries: int = 2
+    lr_factor: float = 0.5
+    grad_clip: Optional[float] = 1.0
+    soft_factor: Optional[float] = 1.0  # final loss > soft_factor × first loss counts as diverged (null: off)
+
+
+@dataclass
+class StabilityConfig:
+    """CONDOR-style check: roll out from a ``grid × grid`` lattice over the data's bounding box
+    enlarged by ``margin`` (30 %: each side pushed out by 15 % of the box) and count the starts
+    that end farther than ``tol`` × the data's extent (largest side of its box) from the attractor.
+    """
+
+    enabled: bool = False
+    grid: int = 10
+    margin: float = 0.3
+    tol: float = 0.01
+    horizon: float = 300.0
+    dt: float = 0.01
+
+
+@dataclass
+class GridConfig:
+    """Rows ``L<l>-W<w>`` with ``model.psi.hidden=[w]*l`` for every layer count and width."""
+
+    layers: list[int] = field(default_factory=list)
+    widths: list[int] = field(default_factory=list)
+
+
+@dataclass
+class LasaRowsConfig:
+    """Rows = LASA shapes, trained in scaled units (``length_scale`` × mm)."""
+
+    shapes: list[str] = field(default_factory=list)  # empty: all 30
+    length_scale: float = 0.1  # mm -> training units (0.1: centimetres)
+
+
+@dataclass
+class ExperimentConfig:
+    """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
+
+    name: str = ""
+    description: str = ""
+    rows: dict[str, list[str]] = field(default_factory=dict)  # row label -> geods train overrides
+    grid: GridConfig = field(default_factory=GridConfig)
+    lasa: Optional[LasaRowsConfig] = None
+    methods: dict[str, list[str]] = field(default_factory=dict)  # method label -> overrides
+    reps: int = 5
+    seed_offset: int = 0
+    only_rows: list[str] = field(default_factory=list)  # run a subset (empty: all); results stay reusable
+    only_methods: list[str] = field(default_factory=list)
+    common: list[str] = field(default_factory=list)  # overrides of every run (before row/method)
+    evaluate: bool = True
+    eval_dt: float = 0.01
+    eval_horizon: float = 20.0
+    test_mse: bool = False
+    stability: StabilityConfig = field(default_factory=StabilityConfig)
+    recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+
+
+@dataclass
+class TimingConfig:
+    """Seconds per epoch of each method measured side by side in one process (the training
+    table's ratios): ``rounds`` rounds, each timing ``steps`` full-batch steps of every method in
+    turn after ``warmup`` untimed ones; the median step is reported."""
+
+    enabled: bool = True
+    dataset: str = "arm2_demo1"
+    methods: dict[str, list[str]] = field(default_factory=dict)
+    common: list[str] = field(default_factory=list)
+    steps: int = 10
+    rounds: int = 5
+    warmup: int = 3
+    threads: int = 1
+
+
+@dataclass
+class SweepConfig:
+    """How the jobs run: a Hydra launcher (``joblib`` on the cores of one machine, ``basic``
+    sequential, ``slurm`` = conf/hydra/launcher/slurm.yaml) or ``inline`` (no Hydra)."""
+
+    launcher: str = "joblib"
+    n_jobs: int = 2
+    extra: list[str] = field(default_factory=list)  # further Hydra overrides, e.g. hydra.launcher.partition=cpu
+
+
+@dataclass
+class ReproduceConfig:
+    """``geods reproduce`` (and ``geods lasa`` = the same with ``tables=[lasa]``)."""
+
+    profile: str = "full"
+    tables: list[str] = field(default_factory=lambda: ["evaluation", "training", "ablation"])
+    evaluation: ExperimentConfig = field(default_factory=ExperimentConfig)
+    ablation: ExperimentConfig = field(default_factory=ExperimentConfig)
+    lasa: ExperimentConfig = field(default_factory=ExperimentConfig)
+    training: TimingConfig = field(default_factory=TimingConfig)
+    sweep: SweepConfig = field(default_factory=SweepConfig)
+    jobs_dir: str = "runs/tables/jobs"
+    out_dir: Optional[str] = None
+    data_root: str = "datasets"
+    figures: bool = True
+    figure_rep: int = 0  # LASA: the repetition drawn in the streamline figures
+    name: str = ""
+
+
+TABLES = ("evaluation", "training", "ablation", "lasa")
+
+
+def check_experiment(exp: ExperimentConfig, where: str) -> None:
+    """Reject an experiment that cannot produce a table, with a message naming the key."""
+    if exp.reps < 1:
+        raise ConfigError(f"{where}.reps must be >= 1, got {exp.reps}")
+    if not exp.methods:
+        raise ConfigError(f"{where}.methods is empty; give at least one method (label: [train overrides])")
+    if not (exp.rows or exp.grid.layers or exp.lasa is not None):
+        raise ConfigError(f"{where} has no rows; set {where}.rows, {where}.grid or {where}.lasa")
+    if bool(exp.grid.layers) != bool(exp.grid.widths):
+        raise ConfigError(f"{where}.grid needs both layers and widths")
+    if exp.recovery.retries < 0 or not 0 < exp.recovery.lr_factor <= 1:
+        raise ConfigError(f"{where}.recovery: retries >= 0 and 0 < lr_factor <= 1 required")
+    if exp.stability.enabled and (exp.stability.grid < 1 or exp.stability.tol <= 0):
+        raise ConfigError(f"{where}.stability: grid >= 1 and tol > 0 required")
+    unknown = sorted(set(exp.only_methods) - set(exp.methods))
+    if unknown:
+        raise ConfigError(f"{where}.only_methods names unknown methods {unknown}; choose from {list(exp.methods)}")
+    for label in list(exp.rows) + list(exp.methods):
+        if not label or "/" in label or label.startswith("."):
+            raise ConfigError(f"{where}: row/method label {label!r} must be a plain name (no '/')")
+
+
+def check_reproduce(cfg: ReproduceConfig) -> None:
+    unknown = sorted(set(cfg.tables) - set(TABLES))
+    if unknown:
+        raise ConfigError(f"unknown table(s) {unknown}; choose from {list(TABLES)}")
+    if "evaluation" in cfg.tables or "training" in cfg.tables:
+        check_experiment(cfg.evaluation, "evaluation")
+    if "ablation" in cfg.tables:
+        check_experiment(cfg.ablation, "ablation")
+    if "lasa" in cfg.tables:
+        check_experiment(cfg.lasa, "lasa")
+        if cfg.lasa.lasa is None:
+            raise ConfigError("lasa.lasa is missing: give lasa.lasa.shapes (empty: all 30) and lasa.lasa.length_scale")
+        if not cfg.lasa.lasa.length_scale > 0:
+            raise ConfigError(f"lasa.lasa.length_scale must be positive, got {cfg.lasa.lasa.length_scale}")
+    check_sweep(cfg.sweep)
+
+
+def check_sweep(s: SweepConfig) -> None:
+    if s.n_jobs == 0 or s.n_jobs < -1:
+        raise ConfigError(f"sweep.n_jobs must be >= 1 (or -1: all cores), got {s.n_jobs}")
+    if not s.launcher:
+        raise ConfigError("sweep.launcher is empty; use joblib, basic, slurm or inline")

@@ -1,0 +1,62 @@
+"""`make reproduce-tables PROFILE=quick` and the quick LASA benchmark end to end (slow: minutes).
+
+GEODS_TEST_N_JOBS sets the joblib workers (default 2, the Makefile's default)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from geods_cli.cli import compose
+from geods_cli.config import typed
+from geods_cli.tables import COMMANDS
+from geods_cli.tables.builders import EVAL_COLUMNS
+
+pytestmark = pytest.mark.slow
+N_JOBS = os.environ.get("GEODS_TEST_N_JOBS", "2")
+
+
+def _run(command: str, tmp: Path, *extra: str) -> Path:
+    schema, task = COMMANDS[command]
+    overrides = ["profile=quick", f"jobs_dir={tmp / 'jobs'}", f"data_root={tmp / 'datasets'}",
+                 f"sweep.n_jobs={N_JOBS}", *extra]
+    return task(typed(schema, compose(command, overrides)))
+
+
+def test_reproduce_quick_profile_end_to_end(tmp_path, workdir):
+    out = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables1'}")
+    for name in ("evaluation", "training", "ablation"):
+        for ext in ("md", "tex", "csv"):
+            assert (out / f"{name}.{ext}").stat().st_size > 0
+    for fig in ("evaluation_dtwd", "evaluation_rmse", "ablation"):
+        assert (out / "figures" / f"{fig}.png").is_file()
+    rows = list(csv.DictReader((out / "evaluation.csv").open()))
+    assert list(rows[0]) == EVAL_COLUMNS and len(rows) == 2 * 3 * 3 * 2
+    assert all(r["mean"] != "" for r in rows)
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["jobs"] == 2 * 3 * 2 + 4 and m["jobs_failed"] == 0 and m["profile"] == "quick"
+    assert m["ef_time_ratio_first_order"] > 0
+    # a second reproduction reuses every job: same numbers, no new training
+    trains = sorted((tmp_path / "jobs").rglob("train/metrics.json"))
+    out2 = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables2'}", "tables=[evaluation]")
+    assert sorted((tmp_path / "jobs").rglob("train/metrics.json")) == trains
+    assert (out2 / "evaluation.csv").read_text() == (out / "evaluation.csv").read_text()
+
+
+def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
+    out = _run("lasa", tmp_path, f"out_dir={tmp_path / 'lasa'}")
+    rows = list(csv.DictReader((out / "lasa.csv").open()))
+    shapes = {r["shape"] for r in rows}
+    assert shapes == {"Angle", "Sshape", "summary"}
+    stab = [r for r in rows if r["shape"] != "summary" and r["metric"] == "dtwd"]
+    assert all(r["stability_starts"] == "16" for r in stab)
+    for shape in ("Angle", "Sshape"):
+        assert (out / "figures" / "lasa" / f"{shape}.png").is_file()
+    assert (out / "figures" / "lasa" / "overview_second_order.png").is_file()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["jobs"] == 6 and m["jobs_failed"] == 0
+    assert sum(m[f"lasa_{k}_dtwd_wins"] for k in ("euclideanizing_flow", "first_order", "second_order")) == pytest.approx(2)

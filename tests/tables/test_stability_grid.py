@@ -1,0 +1,80 @@
+"""The CONDOR-style stability-grid counter on systems whose answer is known."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from geods_cli.dynamics.spd import SPDMatrix
+from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+from geods_cli.geometry.mlp import PsiMLP
+from geods_cli.tables.stability import grid_starts, stability_check
+
+
+def _flat_psi(dim=2):
+    psi = PsiMLP(dim, hidden=(4,), init="near_zero")
+    with torch.no_grad():
+        for p in psi.parameters():
+            p.zero_()  # psi = 0: the manifold is the plane, G = I
+    return psi.double()
+
+
+DATA = np.array([[-3.0, -1.0], [1.0, 2.0], [0.0, 0.0]])  # box [-3, 1] x [-1, 2], extent 4
+
+
+def test_grid_covers_the_enlarged_box():
+    s = grid_starts(np.array([-3.0, -1.0]), np.array([1.0, 2.0]), 5, margin=0.3)
+    assert s.shape == (25, 2)
+    np.testing.assert_allclose(s.min(0), [-3.0 - 0.6, -1.0 - 0.45])
+    np.testing.assert_allclose(s.max(0), [1.0 + 0.6, 2.0 + 0.45])
+
+
+def test_flat_first_order_all_starts_converge():
+    ds = FirstOrderDS(_flat_psi(), SPDMatrix(2, "spherical", 1.0, False), torch.zeros(2)).double()
+    res = stability_check(ds, DATA, grid=6, horizon=15.0, dt=0.01)
+    assert res.n_starts == 36 and res.n_failed == 0
+    assert res.threshold == pytest.approx(0.04)
+    assert res.max_final_distance < 1e-4  # e^-15 times at most ~4.5
+
+
+def test_flat_second_order_critically_damped_converges():
+    K = SPDMatrix(2, "spherical", 1.0, False)
+    D = SPDMatrix(2, "spherical", 2.0, False)
+    ds = SecondOrderDS(_flat_psi(), K, D, torch.zeros(2)).double()
+    res = stability_check(ds, DATA, grid=5, horizon=20.0, dt=0.01)
+    assert res.n_failed == 0
+
+
+def test_short_horizon_counts_non_convergence():
+    ds = FirstOrderDS(_flat_psi(), SPDMatrix(2, "spherical", 1.0, False), torch.zeros(2)).double()
+    res = stability_check(ds, DATA, grid=6, horizon=1.0, dt=0.01)  # e^-1: nobody arrives
+    assert res.n_failed == 36 - int(np.sum(np.linalg.norm(res.starts, axis=1) * np.exp(-1.0) <= 0.04))
+    assert res.n_failed > 30
+
+
+class _Spurious:
+    """xdot = -(x - c): globally stable at c, not at the attractor 0."""
+
+    order = 1
+    attractor = torch.zeros(2, dtype=torch.float64)
+
+    def __call__(self, x):
+        return -(x - torch.tensor([0.5, 0.0], dtype=x.dtype))
+
+
+class _Blowup:
+    order = 1
+    attractor = torch.zeros(2, dtype=torch.float64)
+
+    def __call__(self, x):
+        return torch.where(x[:, :1] > 0, torch.full_like(x, float("nan")), -x)
+
+
+def test_spurious_attractor_and_nan_are_failures():
+    res = stability_check(_Spurious(), DATA, grid=4, horizon=15.0)
+    assert res.n_failed == res.n_starts == 16
+    blow = stability_check(_Blowup(), DATA, grid=4, horizon=15.0)
+    n_right = int((blow.starts[:, 0] > 0).sum())
+    assert blow.n_failed == n_right > 0 and blow.max_final_distance == np.inf
+    assert blow.as_metrics()["stability_failed"] == n_right

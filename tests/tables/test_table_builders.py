@@ -1,0 +1,171 @@
+"""Table builders from synthetic job records: published column, divergence marking, the three
+renderings and their shapes (no training)."""
+
+from __future__ import annotations
+
+import csv
+import io
+
+import pytest
+
+from geods_cli.tables import builders as B
+from geods_cli.tables import published as P
+
+
+def _rec(row, method, rep, status="done", diverged=False, recovered=False, value=1.0, **extra):
+    r = {"experiment": "evaluation", "row": row, "method": method, "rep": rep, "status": status,
+         "diverged": diverged, "recovered": recovered}
+    if status == "done":
+        for m in ("rmse", "cs", "dtwd"):
+            for c in ("paper_code", "paper_text"):
+                r[f"{m}_{c}"] = value * (10 if c == "paper_code" else 1)
+        r.update(final_loss=1e-3 * value, seconds_per_epoch=0.01 * value, epochs=100, converged=True, train_seconds=1.0)
+    r.update(extra)
+    return r
+
+
+def _records():
+    recs = []
+    for row in "abcdef":
+        for method, base in (("euclideanizing_flow", 0.3), ("first_order", 0.01), ("second_order", 0.012)):
+            for rep in range(3):
+                recs.append(_rec(row, method, rep, value=base * (1 + rep)))
+    # row c, EF: one repetition recovered after a divergence, one diverged on every attempt
+    recs = [r for r in recs if not (r["row"] == "c" and r["method"] == "euclideanizing_flow" and r["rep"] > 0)]
+    recs.append(_rec("c", "euclideanizing_flow", 1, diverged=True, recovered=True, value=0.5))
+    recs.append(_rec("c", "euclideanizing_flow", 2, status="diverged", diverged=True))
+    # row f, second order: one job failed (missing)
+    recs = [r for r in recs if not (r["row"] == "f" and r["method"] == "second_order" and r["rep"] == 2)]
+    recs.append({"row": "f", "method": "second_order", "rep": 2, "status": "error", "error": "boom"})
+    return recs
+
+
+def _csv_rows(table):
+    return list(csv.DictReader(io.StringIO(table.csv())))
+
+
+def test_evaluation_csv_columns_published_and_counts():
+    t = B.evaluation_table(_records())
+    rows = _csv_rows(t)
+    assert list(rows[0]) == B.EVAL_COLUMNS
+    assert set(["row", "method", "metric", "convention", "mean", "std", "published", "diverged"]) <= set(rows[0])
+    assert len(rows) == 6 * 3 * 3 * 2  # rows x methods x metrics x conventions
+    get = {(r["row"], r["method"], r["metric"], r["convention"]): r for r in rows}
+    a2 = get[("a", "second_order", "dtwd", "paper_code")]
+    assert float(a2["published"]) == 0.15 and float(a2["published_std"]) == 0.06
+    assert a2["published_convention"] == "paper_code"
+    # mean over the 3 reps of 10 * 0.012 * (1, 2, 3)
+    assert float(a2["mean"]) == pytest.approx(0.24) and a2["n"] == "3"
+    # the paper's ">10" bounds stay strings; DTWD of 0.24 > 0.15 + 0.06 is outside
+    assert get[("c", "euclideanizing_flow", "rmse", "paper_code")]["published"] == ">10"
+    assert a2["within_published"] == "false"
+    assert get[("a", "first_order", "dtwd", "paper_code")]["within_published"] == "true"  # 0.2 <= 0.36
+    # divergence never averaged away: counted and excluded
+    c_ef = get[("c", "euclideanizing_flow", "dtwd", "paper_code")]
+    assert (c_ef["diverged"], c_ef["recovered"], c_ef["excluded"], c_ef["n"]) == ("2", "1", "1", "2")
+    assert float(c_ef["mean"]) == pytest.approx(10 * (0.3 + 0.5) / 2)
+    f2 = get[("f", "second_order", "dtwd", "paper_code")]
+    assert (f2["missing"], f2["n"]) == ("1", "2")
+
+
+def test_evaluation_markdown_and_latex_mark_divergence():
+    t = B.evaluation_table(_records())
+    md = t.markdown
+    assert "## Convention `paper_code`" in md and "## Convention `paper_text`" in md
+    table_lines = [ln for ln in md.splitlines() if ln.startswith("| ")]
+    assert len(table_lines) == 2 * (1 + 6)  # header + 6 rows per convention
+    header = table_lines[0].split("|")[1:-1]
+    assert all(len(ln.split("|")[1:-1]) == len(header) for ln in table_lines)  # no stray pipes
+    row_c = next(ln for ln in table_lines if ln.startswith("| c |"))
+    assert "†1" in row_c and "‡1" in row_c
+    assert "[>10]" in row_c and "[0.15 ± 0.06]" in md
+    assert "(1 missing)" in next(ln for ln in table_lines if ln.startswith("| f |"))
+    marks = sum(ln.count("✗") + ln.count("✓") for ln in table_lines)
+    assert marks == 6 * 2 + 4  # DTWD under paper_code: 1st and 2nd order, EF where the paper has no ">10"
+    tex = t.latex
+    assert tex.count("\\begin{tabular}") == 2 and tex.count("\\end{tabular}") == 2
+    assert "$^{\\dagger1}$" in tex and "$^{\\ddagger1}$" in tex and "$\\pm$" in tex
+
+
+def test_missing_cell_reads_dash():
+    t = B.evaluation_table([_rec("a", "first_order", 0)], rows={"a": "arm2_demo1"})
+    assert "—" in t.markdown  # EF and 2nd order have no run
+    rows = _csv_rows(t)
+    ef = next(r for r in rows if r["method"] == "euclideanizing_flow" and r["metric"] == "dtwd")
+    assert ef["mean"] == "" and ef["n"] == "0"
+
+
+def test_training_table_with_side_by_side_ratios():
+    timing = {"euclideanizing_flow": {"seconds_per_epoch": 0.06, "rounds": 5},
+              "first_order": {"seconds_per_epoch": 0.01, "rounds": 5},
+              "second_order": {"seconds_per_epoch": 0.03, "rounds": 5}}
+    t = B.training_table(_records(), timing, {"cpu": "test cpu", "cores": 2, "torch": "x", "n_jobs": 2, "threads_per_job": 1})
+    rows = _csv_rows(t)
+    ratio = {r["method"]: r for r in rows if r["quantity"] == "ef_time_ratio_side_by_side"}
+    assert float(ratio["first_order"]["mean"]) == pytest.approx(6.0)
+    assert float(ratio["second_order"]["mean"]) == pytest.approx(2.0)
+    assert float(ratio["first_order"]["published"]) == pytest.approx(0.017 / 0.003)
+    assert ratio["euclideanizing_flow"]["mean"] == ""
+    assert "test cpu" in t.markdown and "2 cores" in t.markdown
+    loss = next(r for r in rows if r["method"] == "second_order" and r["quantity"] == "final_loss")
+    assert float(loss["published"]) == pytest.approx(1.1e-3)
+    lines = [ln for ln in t.markdown.splitlines() if ln.startswith("| ")]
+    assert all(len(ln.split("|")) == len(lines[0].split("|")) for ln in lines)
+
+
+def test_ablation_table_grid_and_units():
+    recs = []
+    for l in P.ABLATION_LAYERS:
+        for w in P.ABLATION_WIDTHS:
+            for rep in range(2):
+                recs.append({"row": f"L{l}-W{w}", "method": "second_order", "rep": rep, "status": "done",
+                             "final_loss": 1e-4 * l * (1 + rep), "test_mse": 2e-4 * l})
+    t = B.ablation_table(recs)
+    rows = _csv_rows(t)
+    assert len(rows) == 36 * 2
+    cell = next(r for r in rows if r["layers"] == "2" and r["width"] == "32" and r["metric"] == "final_loss")
+    assert float(cell["mean"]) == pytest.approx(3e-4) and float(cell["published"]) == pytest.approx(0.133e-3)
+    md_rows = [ln for ln in t.markdown.splitlines() if ln.startswith("| 2 |")]
+    assert md_rows and "0.3 ± 0.1 [0.133 ± 0.020]" in md_rows[0]
+
+
+def test_lasa_table_wins_and_ranks():
+    recs = []
+    for shape, vals in (("Angle", (3.0, 1.0, 2.0)), ("Sshape", (3.0, 2.0, 1.0)), ("GShape", (1.0, 1.0, 5.0))):
+        for m, v in zip(P.METHODS, vals):
+            recs.append({"row": shape, "method": m, "rep": 0, "status": "done", "dtwd_paper_code": v, "rmse_paper_code": v,
+                         "cs_paper_code": 0.1, "stability_failed": 1 if m == "euclideanizing_flow" else 0, "stability_starts": 100})
+    t = B.lasa_table(recs, ["Angle", "Sshape", "GShape"])
+    rows = _csv_rows(t)
+    summ = {(r["method"], r["metric"]): r for r in rows if r["shape"] == "summary"}
+    assert float(summ[("first_order", "dtwd_wins")]["mean"]) == pytest.approx(1.5)   # Angle + half of the GShape tie
+    assert float(summ[("second_order", "dtwd_wins")]["mean"]) == pytest.approx(1.0)
+    assert float(summ[("euclideanizing_flow", "dtwd_wins")]["mean"]) == pytest.approx(0.5)
+    assert float(summ[("first_order", "dtwd_mean_rank")]["mean"]) == pytest.approx((1 + 2 + 1.5) / 3)
+    assert summ[("euclideanizing_flow", "unstable_starts")]["stability_failed"] == "3"
+    assert "**1 ± 0**" in t.markdown
+    lines = [ln for ln in t.markdown.splitlines() if ln.startswith("| ")]
+    assert len(lines) == 1 + 3 + 1 and all(len(ln.split("|")) == len(lines[0].split("|")) for ln in lines)
+
+
+def test_robot_table_beside_published(tmp_path):
+    from geods_cli.tables.robot import write_robot_table
+
+    sims = [{"controller": "operational_space", "dtwd": 1.3, "dtwd_std": 0.1, "rate_hz": 2000.0},
+            {"controller": "qp_id", "dtwd": 2.0, "dtwd_std": 0.2, "rate_hz": 600.0},
+            {"controller": "qp_id", "dtwd": 2.2, "dtwd_std": 0.2, "rate_hz": 700.0}]
+    t = write_robot_table(sims, tmp_path, figures=False)
+    assert {p.name for p in tmp_path.iterdir()} == {"robot.md", "robot.tex", "robot.csv"}
+    rows = {r["controller"]: r for r in _csv_rows(t)}
+    assert float(rows["qp_id"]["dtwd"]) == pytest.approx(2.1) and rows["qp_id"]["n_runs"] == "2"
+    assert float(rows["operational_space"]["published_real"]) == 2.26
+    assert float(rows["operational_space"]["published_sim"]) == 1.21
+    assert float(rows["qp_ik"]["published_rate_hz"]) == 1300.0 and rows["qp_ik"]["dtwd"] == ""
+    assert "2.26 ± 0.22" in t.markdown and "≈500" in t.markdown
+
+
+def test_write_table_three_files(tmp_path):
+    t = B.evaluation_table(_records())
+    paths = B.write_table(t, tmp_path / "out")
+    assert [p.suffix for p in paths] == [".md", ".tex", ".csv"]
+    assert all(p.stat().st_size > 0 for p in paths)

@@ -1,0 +1,136 @@
+"""Job keys, deterministic directories, reuse/skip of finished jobs, divergence recovery, and the
+experiment configs composing into jobs."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+
+from geods_cli.tables.experiment import compose_train, expand_rows, experiment_jobs
+from geods_cli.tables.jobs import is_complete, job_dir, job_key, make_spec, read_record, run_job, run_job_safe
+from geods_cli.tables.sweep import launch, pending
+from geods_cli.tables.schema import ExperimentConfig, GridConfig, SweepConfig
+
+TINY = ["model=first_order", "data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=20",
+        "train.checkpoint_every=10"]
+RECOVERY = {"retries": 2, "lr_factor": 1e-4, "grad_clip": 1.0, "soft_factor": 1.0}
+
+
+@pytest.fixture(scope="module")
+def tiny_cfg(data_root):
+    return compose_train([*TINY, f"data.root={data_root}"])
+
+
+def _spec(cfg, **kw):
+    return make_spec("t", "a", "first_order", 0, cfg, evaluate=False, recovery=RECOVERY, **kw)
+
+
+def test_key_ignores_volatile_settings_and_tracks_results(tiny_cfg):
+    a = _spec(tiny_cfg)
+    b = _spec(replace(tiny_cfg, run_dir="/elsewhere", name="x", train=replace(tiny_cfg.train, threads=4)))
+    c = _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, lr=0.02)))
+    d = _spec(replace(tiny_cfg, seed=1))
+    assert a["key"] == b["key"] == job_key(a)
+    assert len({a["key"], c["key"], d["key"]}) == 3
+    assert job_dir(Path("J"), a) == Path("J/t/a/first_order") / f"rep0-{a['key']}"
+    assert _spec(tiny_cfg, info={"shape": "x"})["key"] == a["key"]  # info is bookkeeping only
+
+
+def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
+    spec = _spec(tiny_cfg)
+    folder = job_dir(tmp_path, spec)
+    folder.mkdir(parents=True)
+    (folder / "metrics.json").write_text(json.dumps({"status": "done", "key": spec["key"], "final_loss": 0.5}))
+    assert is_complete(folder, spec["key"]) and not is_complete(folder, "other")
+    assert run_job(spec, folder)["final_loss"] == 0.5
+    assert not (folder / "train").exists()
+    assert pending([(spec, folder)]) == []
+    # a record of another key (changed settings) or an error is not complete
+    (folder / "metrics.json").write_text(json.dumps({"status": "done", "key": "deadbeef"}))
+    assert pending([(spec, folder)]) == [0]
+    (folder / "metrics.json").write_text("{not json")
+    assert read_record(folder) is None
+
+
+def test_job_trains_once_then_reuses_and_recovers_from_divergence(tmp_path, tiny_cfg, workdir):
+    cfg = replace(tiny_cfg, train=replace(tiny_cfg.train, lr=1000.0))  # explodes at once
+    spec = _spec(cfg, test_mse=True)
+    folder = job_dir(tmp_path / "jobs", spec)
+    rec = run_job(spec, folder)
+    log = json.loads(rec["attempt_log"])
+    assert rec["status"] == "done" and rec["diverged"] and rec["recovered"] and rec["attempts"] == 2
+    assert log[0]["diverged"] and not log[1]["diverged"]
+    assert log[1]["lr"] == pytest.approx(0.1) and log[1]["grad_clip"] == 1.0
+    assert (folder / "train" / "metrics.json").is_file() and (folder / "train-retry1" / "checkpoint.pt").is_file()
+    assert rec["test_mse"] > 0 and rec["final_loss"] < rec["first_loss"]
+    stamp = (folder / "metrics.json").stat().st_mtime_ns
+    assert run_job(spec, folder) == rec and (folder / "metrics.json").stat().st_mtime_ns == stamp
+    # lost job record and lost train metrics (killed after the last checkpoint): trained again, same result
+    (folder / "metrics.json").unlink()
+    (folder / "train-retry1" / "metrics.json").unlink()
+    again = run_job(spec, folder)
+    assert again["final_loss"] == pytest.approx(rec["final_loss"], rel=1e-6)
+
+
+def test_every_attempt_diverging_is_reported_not_averaged(tmp_path, tiny_cfg, workdir):
+    cfg = replace(tiny_cfg, train=replace(tiny_cfg.train, lr=1000.0))
+    spec = make_spec("t", "a", "first_order", 0, cfg, evaluate=False,
+                     recovery={"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": 1.0})
+    rec = run_job(spec, job_dir(tmp_path, spec))
+    assert rec["status"] == "diverged" and rec["final_loss"] is None and not rec["recovered"]
+    assert is_complete(job_dir(tmp_path, spec), spec["key"])  # final: not retried on the next run
+
+
+def test_a_failing_job_is_recorded_and_retried(tmp_path, tiny_cfg):
+    spec = _spec(replace(tiny_cfg, dataset="no_such_dataset"))
+    folder = job_dir(tmp_path, spec)
+    rec = run_job_safe(spec, folder)
+    assert rec["status"] == "error" and "no_such_dataset" in rec["error"]
+    assert (folder / "error.txt").is_file() and not is_complete(folder)
+    res = launch([(spec, folder)], SweepConfig(launcher="inline"), tmp_path / "plan.json", tmp_path / "hydra")
+    assert res[0]["status"] == "error"
+    assert json.loads((tmp_path / "plan.json").read_text())["jobs"][0]["dir"] == str(folder)
+
+
+def test_rows_grid_and_experiment_jobs(tmp_path, data_root):
+    exp = ExperimentConfig(name="abl", grid=GridConfig(layers=[1, 3], widths=[8]), methods={"m": TINY[:1]},
+                           reps=2, common=TINY[1:], evaluate=False)
+    rows = expand_rows(exp)
+    assert rows == {"L1-W8": ["model.psi.hidden=[8]"], "L3-W8": ["model.psi.hidden=[8,8,8]"]}
+    jobs = experiment_jobs(exp, tmp_path, str(data_root))
+    assert [(s["row"], s["rep"]) for s, _ in jobs] == [("L1-W8", 0), ("L3-W8", 0), ("L1-W8", 1), ("L3-W8", 1)]
+    assert jobs[1][0]["train"]["model"]["psi"]["hidden"] == [8, 8, 8]
+    assert [s["train"]["seed"] for s, _ in jobs] == [0, 0, 1, 1]
+    assert len({d for _, d in jobs}) == 4
+
+
+def test_reproduce_configs_compose(data_root):
+    """Every experiment of both profiles composes into valid train configs (the full ones are
+    only composed here; the quick ones run end to end in the slow test)."""
+    from geods_cli.cli import compose
+    from geods_cli.config import typed
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables.schema import ReproduceConfig, check_reproduce
+
+    full = typed(ReproduceConfig, compose("reproduce", []))
+    quick = typed(ReproduceConfig, compose("reproduce", ["profile=quick"]))
+    lasa = typed(ReproduceConfig, compose("lasa", ["profile=quick"]))
+    check_reproduce(full), check_reproduce(quick), check_reproduce(lasa)
+    assert (full.evaluation.reps, len(full.evaluation.rows), full.ablation.grid.layers) == (5, 6, [1, 2, 3, 4, 5, 6])
+    assert full.ablation.grid.widths == [8, 16, 32, 64, 128, 256] and full.lasa.reps == 3
+    assert quick.profile == "quick" and quick.evaluation.name == "evaluation_quick"
+    assert lasa.tables == ["lasa"] and lasa.lasa.lasa.shapes == ["Angle", "Sshape"]
+    jobs = experiment_jobs(full.evaluation, Path("J"), str(data_root))
+    assert len(jobs) == 6 * 3 * 5
+    ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
+    assert (ef["model"]["n_layers"], ef["model"]["n_features"], ef["model"]["lengthscale"]) == (10, 200, 1.5)
+    assert ef["train"]["lr"] == 0.01 and ef["train"]["max_epochs"] == 5000
+    abl = experiment_jobs(replace(full.ablation, reps=1), Path("J"), str(data_root))
+    assert len(abl) == 36 and abl[-1][0]["train"]["model"]["psi"]["hidden"] == [256] * 6
+    assert not abl[0][0]["train"]["model"]["stiffness"]["learnable"]
+    assert abl[0][0]["train"]["model"]["damping"]["structure"] == "spherical"
+    with pytest.raises(ConfigError, match="unknown table"):
+        check_reproduce(replace(full, tables=["nope"]))
