@@ -4,7 +4,7 @@ Prints, for a ψ = 2×64 tanh MLP on 3800 points (the paper's training-set size)
 milliseconds per full-batch training step (forward + backward + Adam) of the first- and
 second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form` and
 through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff, Γ by the Koszul formula), and
-their ratio; then the field-evaluation and rollout throughput, and (when the robot stack is
+their ratio (the two timed alternately); then the field-evaluation and rollout throughput, and (when the robot stack is
 installed) the per-tick control breakdown. Timings are medians over repeated runs.
 """
 
@@ -44,15 +44,19 @@ class OracleSecond(torch.nn.Module):
         return oracle.second_order_field(m.embedding, m.stiffness(), m.damping(), x, v, m.attractor)
 
 
-def _median_ms(fn, repeats: int, warmup: int = 3) -> float:
+def _interleaved_ms(a, b, repeats: int, warmup: int = 2) -> tuple[float, float]:
+    """Medians of ``a`` and ``b`` timed alternately, so load changes hit both alike."""
     for _ in range(warmup):
-        fn()
-    times = []
+        a(), b()
+    ta, tb = [], []
     for _ in range(repeats):
         t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(times)
+        a()
+        ta.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        b()
+        tb.append(time.perf_counter() - t)
+    return 1e3 * statistics.median(ta), 1e3 * statistics.median(tb)
 
 
 def _train_step(model, x, v, a):
@@ -76,8 +80,8 @@ def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tu
         torch.manual_seed(0)
         psi = PsiMLP(2, hidden)
         m = FirstOrderDS(psi, SPDMatrix(2)) if order == 1 else SecondOrderDS(psi, SPDMatrix(2), SPDMatrix(2))
-        closed = _median_ms(_train_step(m, x, v, a), repeats)
-        orac = _median_ms(_train_step(OracleFirst(m) if order == 1 else OracleSecond(m), x, v, a), max(3, repeats // 4), 1)
+        oracle_model = OracleFirst(m) if order == 1 else OracleSecond(m)
+        closed, orac = _interleaved_ms(_train_step(m, x, v, a), _train_step(oracle_model, x, v, a), repeats)
         rows.append((f"train step, order {order}", closed, orac))
     return rows
 
@@ -89,8 +93,7 @@ def bench_field(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple
     m = SecondOrderDS(PsiMLP(2, hidden), SPDMatrix(2), SPDMatrix(2))
     o = OracleSecond(m)
     with torch.no_grad():
-        closed = _median_ms(lambda: m(x, v), repeats)
-        orac = _median_ms(lambda: o(x, v), max(3, repeats // 4), 1)
+        closed, orac = _interleaved_ms(lambda: m(x, v), lambda: o(x, v), repeats)
     return [("field eval, order 2 (no grad)", closed, orac)]
 
 
