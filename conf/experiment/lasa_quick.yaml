@@ -24,6 +24,7 @@ stability:
   tol: 0.01
   horizon: 20.0
   dt: 0.02
+  method: null             # integrator of the grid rollouts: null = Euler (1st) / semi-implicit Euler (2nd); rk4
 recovery:
   retries: 1
   lr_factor: 0.5

@@ -400,7 +400,7 @@ LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "
 
 
 def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Sequence[str] = P.METHODS,
-               convention: str = "paper_code", name: str = "lasa") -> Table:
+               convention: str = "paper_code", name: str = "lasa", stability_note: str = "") -> Table:
     """LASA benchmark: one row per shape; DTWD, RMSE, CS and grid-stability failures per method.
 
     Metric values are expected in mm (the LASA task scales them back from the training units).
@@ -438,7 +438,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             rs = [r for r in groups.get((shape, m), []) if r.get("status") == "done" and r.get("stability_starts") is not None]
             failed = sum(int(r["stability_failed"]) for r in rs)
             starts = sum(int(r["stability_starts"]) for r in rs)
-            stab[m] = (failed, starts)
+            diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
+            stab[m] = (failed, starts, diverged)
             unstable_total[m][0] += failed
             unstable_total[m][1] += starts
         for metric in P.METRICS:
@@ -456,7 +457,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             for m in methods:
                 t = cells[(metric, m)].text()
                 md_cells.append(f"**{t}**" if metric == "dtwd" and best is not None and cells[(metric, m)].mean == best else t)
-        md_cells += [f"{stab[m][0]}/{stab[m][1]}" if stab[m][1] else "—" for m in methods]
+        md_cells += [(f"{stab[m][0]}/{stab[m][1]}" + (f" ({stab[m][2]} div.)" if stab[m][2] else "")) if stab[m][1] else "—"
+                     for m in methods]
         md_body.append(md_cells)
         tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
                         + [f"{stab[m][0]}/{stab[m][1]}" if stab[m][1] else "--" for m in methods])
@@ -474,7 +476,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
     md = ("# LASA handwriting benchmark\n\n"
           f"Mean ± std over seeds; DTWD and RMSE in mm and mm/s (`{convention}` convention), CS dimensionless; "
           "bold: best DTWD of the row. unstable: grid starts (bounding box enlarged by 30 %) ending farther than 1 % "
-          "of the data's extent from the attractor, summed over seeds.\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
+          "of the data's extent from the attractor, summed over seeds (k div.: k of them blew up or ended farther than "
+          "one extent; the rest stalled)." + (f" {stability_note}" if stability_note else "") + "\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
     tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
     t = Table(name, "LASA benchmark", LASA_COLUMNS, csv_rows, md, tex)
     t.notes = [f"{METHOD_LABEL.get(m, m)}: {wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, "

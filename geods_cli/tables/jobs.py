@@ -86,9 +86,12 @@ def job_key(spec: dict) -> str:
         train.pop(k, None)
     for k in _VOLATILE_SETTINGS:
         train.get("train", {}).pop(k, None)
+    stability = spec["stability"]
+    if stability and stability.get("method") is None:  # the default integrator: keys of older jobs unchanged
+        stability = {k: v for k, v in stability.items() if k != "method"}
     relevant = {
         "format": spec.get("format", FORMAT), "train": train, "evaluate": spec["evaluate"], "eval": spec["eval"],
-        "test_mse": spec["test_mse"], "stability": spec["stability"], "recovery": spec["recovery"],
+        "test_mse": spec["test_mse"], "stability": stability, "recovery": spec["recovery"],
     }
     blob = json.dumps(relevant, sort_keys=True, default=str).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
@@ -225,6 +228,7 @@ def _stability(loaded, settings: dict, folder: Path) -> dict:
     res = stability_check(
         loaded.model, pts, loaded.attractor, grid=settings["grid"], margin=settings["margin"],
         tol=settings["tol"], horizon=settings["horizon"], dt=settings["dt"], record_every=10,
+        method=settings.get("method"),
     )
     keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
     np.savez_compressed(folder / STABILITY, paths=res.paths[keep].astype(np.float32), failed=res.failed,

@@ -15,6 +15,24 @@ alike and time unchanged, so every trained DS is a DS in mm after the change of 
 converted back (DTWD and RMSE ÷ length_scale, CS is scale free) and reported in mm. Measured on
 ``lasa/Angle`` (first order, 1500 epochs, split seed 0): DTWD (paper_code) 64.6 mm trained in mm,
 51.0 mm in cm, 409 mm in dm — see the README.
+
+Second order on LASA: the grid failures are slow convergence, not instability (measured on
+``lasa/Angle`` and ``lasa/Sshape``, split seed 0, full budget, cm). The LASA recordings stop at the
+target while still moving: the last kept sample of a demonstration has |ẋ| = 4.9 mm/s (median
+over the 210 demonstrations; 17 mm/s for Angle_1; 156/210 end faster than 10 % of their peak
+speed), often still accelerating towards x*. A second-order DS with its equilibrium at (x*, 0)
+cannot reproduce that, and the fit brakes with the geometry: ψ grows a steep wall right around
+the attractor (|∇ψ| = 30–90 for Angle, ≈ 380 for Sshape at the stalled states, 0.05–0.16 cm from
+x*) where the pull G⁻¹K(x − x*) is divided by up to 1 + |∇ψ|² ≈ 10⁵, and K's smaller eigenvalue
+collapses (0.028 Angle, 0.016 Sshape; first order: 3.7 and 4.6). V decreases monotonically along
+every stalled rollout; the distance decays at ≈ 0.015 /s (Angle), so 37/100 starts are still
+farther than 1 % of the extent after 300 s. Incremental learning (``init_from`` the first-order
+run) keeps K large (29/90 Angle) but the wall remains (Sshape 97/100 stalled) and makes the
+system stiff: semi-implicit Euler at dt = 0.01 blows up from 8/100 Angle starts (none at
+dt = 0.002, where 51/100 stall), RK4 at dt = 0.01 from 90/100. Without incremental learning the
+integrator is not the issue (Angle: 37/100 semi-implicit, 31/100 RK4 at 300 s; 0/100 after
+1000 s). ``stability_diverged`` and ``stability_max_settle_time`` in the job records separate
+blow-ups from stalls and say how slow the slowest start is.
 """
 
 from __future__ import annotations
@@ -29,7 +47,7 @@ from geods_cli.errors import DataError
 from geods_cli.tables.jobs import STABILITY as STABILITY_FILE
 from geods_cli.tables.schema import ExperimentConfig
 
-__all__ = ["scaled_folder", "ensure_scaled", "lasa_experiment", "to_mm", "STABILITY_FILE"]
+__all__ = ["scaled_folder", "ensure_scaled", "lasa_experiment", "to_mm", "stability_note", "STABILITY_FILE"]
 
 _LINEAR = ("rmse_paper_code", "rmse_paper_text", "dtwd_paper_code", "dtwd_paper_text", "final_distance",
            "stability_threshold", "stability_max_final_distance")
@@ -85,6 +103,16 @@ def lasa_experiment(exp: ExperimentConfig, data_root: str) -> tuple[ExperimentCo
         rows[s] = [f"dataset={folder}"]
     info = {s: {"length_scale": k, "shape": s} for s in shapes}
     return replace(exp, rows=rows), shapes, info
+
+
+def stability_note(exp: ExperimentConfig) -> str:
+    """The grid-check settings, for the table's caption (horizon, step, integrator)."""
+    st = exp.stability
+    if not st.enabled:
+        return ""
+    method = st.method or "explicit Euler (1st order) / semi-implicit Euler (2nd order)"
+    return (f"Grid check: {st.grid}×{st.grid} starts, {st.horizon:g} s from rest, dt {st.dt:g} s, {method}, "
+            "no modifier (the trained system as is).")
 
 
 def to_mm(record: dict) -> dict:

@@ -117,7 +117,10 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     if "lasa" in wanted:
         from geods_cli.tables.lasa import to_mm
 
-        t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa))
+        from geods_cli.tables.lasa import stability_note
+
+        t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
+                         stability_note=stability_note(cfg.lasa))
         tables.append(t)
         summary.update(_lasa_checks(t.rows, _methods(cfg.lasa)))
     for t in tables:

@@ -45,6 +45,7 @@ class StabilityConfig:
     tol: float = 0.01
     horizon: float = 300.0
     dt: float = 0.01
+    method: Optional[str] = None  # integrator: None (Euler / semi-implicit Euler) or "rk4"
 
 
 @dataclass

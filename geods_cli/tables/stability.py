@@ -5,7 +5,16 @@ Roll the system out from a regular grid of starts covering the data's bounding b
 final state lies farther than ``tol`` × the data's extent from the attractor (a spurious attractor,
 a limit cycle, a divergence or plain non-convergence within the horizon). The extent is the
 largest side of the data's bounding box. Second-order systems start at rest. A rollout that
-produces NaN/inf counts as a failure.
+produces NaN/inf counts as a failure. Failures are split into *diverged* (non-finite, or ending
+farther than one extent from the attractor: an integration blow-up or a true divergence) and the
+rest (*stalled*: still on their way, or caught by a spurious attractor), so a table can tell slow
+convergence from instability.
+
+Integrator. ``method=None`` keeps the historical choice (explicit Euler for order 1, semi-implicit
+Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta. The continuous-time systems
+are globally asymptotically stable (V̇ = −ẋᵀDẋ for the second order), so a start whose Lyapunov
+function grows is an integration artefact: on LASA the incrementally trained second-order models
+(K up to ≈ 100, |∇ψ| up to ≈ 60 on the data) blow up under semi-implicit Euler at dt = 0.01.
 
 Reference: the evaluation of CONDOR (Pérez-Dattari & Kober, "Stable Motion Primitives via
 Imitation and Contrastive Learning", IEEE T-RO 2023), which reports the fraction of such
@@ -39,6 +48,11 @@ class StabilityResult:
     starts : ndarray (S, d)
     final : ndarray (S, d)
         Final positions.
+    n_diverged : int
+        Failed starts that are non-finite or end farther than one extent from the attractor.
+    settle_time : ndarray (S,)
+        Time after which the recorded path stays within the threshold (inf for failed starts;
+        resolution ``record_every × dt``).
     failed : ndarray (S,) of bool
     paths : ndarray (T, S, d)
         Recorded positions (every ``record_every``-th step).
@@ -46,8 +60,10 @@ class StabilityResult:
 
     n_starts: int
     n_failed: int
+    n_diverged: int
     threshold: float
     max_final_distance: float
+    settle_time: np.ndarray
     starts: np.ndarray
     final: np.ndarray
     failed: np.ndarray
@@ -57,8 +73,11 @@ class StabilityResult:
         return {
             f"{prefix}starts": int(self.n_starts),
             f"{prefix}failed": int(self.n_failed),
+            f"{prefix}diverged": int(self.n_diverged),
             f"{prefix}threshold": float(self.threshold),
             f"{prefix}max_final_distance": float(self.max_final_distance),
+            f"{prefix}median_settle_time": float(np.median(self.settle_time)),
+            f"{prefix}max_settle_time": float(np.max(self.settle_time)),
         }
 
 
@@ -96,6 +115,7 @@ def stability_check(
     horizon: float = 60.0,
     dt: float = 0.01,
     record_every: int = 10,
+    method: str | None = None,
 ) -> StabilityResult:
     """Count grid starts that do not reach the attractor.
 
@@ -111,6 +131,8 @@ def stability_check(
         See the module docstring; explicit Euler (order 1) / semi-implicit Euler (order 2).
     record_every : int
         Stride of the recorded paths (figures).
+    method : {None, "euler", "semi_implicit", "rk4"}
+        Integrator; None: explicit Euler (order 1) / semi-implicit Euler (order 2).
 
     Returns
     -------
@@ -123,7 +145,8 @@ def stability_check(
         attractor = np.asarray(torch.as_tensor(model.attractor, dtype=torch.float64))
     att = np.asarray(attractor, dtype=np.float64).reshape(-1)
     starts = grid_starts(lo, hi, grid, margin)
-    method = "euler" if getattr(model, "order", 1) == 1 else "semi_implicit"
+    if method is None:
+        method = "euler" if getattr(model, "order", 1) == 1 else "semi_implicit"
     if hasattr(model, "to"):
         model = model.to(torch.float64).eval()
     steps = int(round(horizon / dt))
@@ -135,7 +158,13 @@ def stability_check(
     dist = np.where(np.isfinite(dist), dist, np.inf)
     threshold = tol * extent
     failed = ~(dist <= threshold)
+    diverged = ~(dist <= extent)
+    d_path = np.linalg.norm(paths - att, axis=-1)
+    outside = ~(d_path <= threshold)  # (T, S), NaN counts as outside
+    last_out = np.where(outside.any(0), len(paths) - 1 - np.argmax(outside[::-1], axis=0), -1)
+    settle = (last_out + 1) * record_every * dt
+    settle = np.where(failed, np.inf, settle)
     return StabilityResult(
-        n_starts=len(starts), n_failed=int(failed.sum()), threshold=threshold,
-        max_final_distance=float(dist.max()), starts=starts, final=final, failed=failed, paths=paths,
+        n_starts=len(starts), n_failed=int(failed.sum()), n_diverged=int(diverged.sum()), threshold=threshold,
+        max_final_distance=float(dist.max()), settle_time=settle, starts=starts, final=final, failed=failed, paths=paths,
     )

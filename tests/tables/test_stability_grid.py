@@ -78,3 +78,45 @@ def test_spurious_attractor_and_nan_are_failures():
     n_right = int((blow.starts[:, 0] > 0).sum())
     assert blow.n_failed == n_right > 0 and blow.max_final_distance == np.inf
     assert blow.as_metrics()["stability_failed"] == n_right
+
+
+def test_spurious_is_stalled_and_nan_is_diverged():
+    assert stability_check(_Spurious(), DATA, grid=4, horizon=15.0).n_diverged == 0  # 0.5 < extent 4
+    blow = stability_check(_Blowup(), DATA, grid=4, horizon=15.0)
+    assert blow.n_diverged == blow.n_failed > 0
+    assert blow.as_metrics()["stability_diverged"] == blow.n_diverged
+
+
+class _Stiff:
+    """ẍ = −k x − 2√k ẋ, k = 4e4: semi-implicit Euler at dt = 0.02 is unstable (ω dt = 4 > 2), RK4 is not
+    (its stability region reaches |λ dt| ≈ 2.8 on the real axis; λ = −200 gives 4 > 2.8, so take dt = 0.01)."""
+
+    order = 2
+    attractor = torch.zeros(2, dtype=torch.float64)
+
+    def __call__(self, x, v):
+        return -4e4 * x - 400.0 * v
+
+
+def test_rk4_option_integrates_a_stiff_system_semi_implicit_euler_cannot():
+    euler = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.02)
+    assert euler.n_diverged == euler.n_failed == 9  # no lattice point sits on the attractor
+    rk4 = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.01, method="rk4")
+    assert rk4.n_failed == 0
+
+
+def test_settle_time_of_a_flat_gradient_flow():
+    ds = FirstOrderDS(_flat_psi(), SPDMatrix(2, "spherical", 1.0, False), torch.zeros(2)).double()
+    res = stability_check(ds, DATA, grid=4, horizon=15.0, dt=0.01, record_every=1)
+    expected = np.log(np.maximum(np.linalg.norm(res.starts, axis=1), 1e-12) / 0.04).clip(min=0)  # |x| = |x0| e^-t
+    np.testing.assert_allclose(res.settle_time, expected, atol=0.03)
+    assert res.as_metrics()["stability_max_settle_time"] == pytest.approx(expected.max(), abs=0.03)
+
+
+def test_lasa_caption_names_the_grid_settings():
+    from geods_cli.tables.lasa import stability_note
+    from geods_cli.tables.schema import ExperimentConfig, StabilityConfig
+
+    note = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True, horizon=1500.0, method="rk4")))
+    assert "1500 s" in note and "rk4" in note and "no modifier" in note
+    assert stability_note(ExperimentConfig()) == ""
