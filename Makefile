@@ -7,7 +7,7 @@ PROFILE ?= full
 N_JOBS  ?= 2
 export MPLBACKEND := Agg
 
-.PHONY: install run test test-slow bench obstacles reproduce-tables benchmark-lasa clean-runs help
+.PHONY: install run test test-slow bench obstacles reproduce-robot reproduce-tables benchmark-lasa clean-runs help
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
@@ -15,6 +15,7 @@ help:
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
+	@echo "make reproduce-robot   train the Franka models, simulate the three controllers, robot table"
 	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
 	@echo "make benchmark-lasa    LASA: 30 shapes x EF/1st/2nd x 3 seeds + grid stability (PROFILE=quick: 2 shapes)"
 
@@ -42,6 +43,9 @@ bench: install
 obstacles: install
 	@R=$$($(BIN)/geods train dataset=arm2_demo1 model=first_order name=obstacles | tail -n 1) && \
 	  $(BIN)/geods obstacles suite=all arm2_run=$$R
+
+reproduce-robot: install
+	$(BIN)/python -m geods_cli.robot.table --scenarios nominal push obstacle
 
 reproduce-tables: install
 	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)

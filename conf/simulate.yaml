@@ -12,9 +12,34 @@ scenario: nominal          # nominal | push (external force impulse mid-motion) 
 protocol: geods            # geods: settings tuned for the simulated arm | paper: the authors' settings
 demos: test                # test: the run's 3 test demonstrations | all: all 7
 deformation:               # scenario=obstacle: Gaussian bump at the obstacle, psi_hat = psi + weight * k
-  weight: 1.0
+  weight: 0.3              # 1.0: 18 cm clearance on the Franka runs, 0.3: 12 cm, 0.1: 2-3 cm
   epsilon: 0.5
   margin: 0.05
-sim: {}                    # any SimulateSettings field, e.g. sim.timeout=40 sim.push.force=[0,30,0]
+directional:               # qp_id: the second-order DS steered toward a first-order run's field (the authors' QP-ID)
+  weight: 15.0             # lambda of -lambda (v/max(|v|,eps) - f1/|f1|), m/s^2; 0: the plain second-order DS
+  run: null                # first-order train run; null: the second-order run's init_from (none: plain DS)
+  eps: 0.05                # m/s: below this |v|, v/|v| is scaled down
+pull:                      # operational_space, qp_ik: f(x) - weight exp(-tau |x|^2) x near the attractor (stable)
+  weight: 1.0              # 1/s; 0: the plain first-order DS
+  tau: 50.0                # 1/m^2 (fades over ~15-30 cm)
+sim:                       # SimulateSettings fields (geods_cli/robot/simulate.py); null: the protocol's value
+  timeout: null            # s allowed for the learned phase (geods 30, paper 40)
+  approach_timeout: null   # s allowed for the approach (10)
+  start: null              # demo (recorded joints) | home | middle (of the joint ranges; paper)
+  task_offset: null        # m, task shift in simulation ([0, 0, 0.1])
+  approach_gain: null      # 1/s of the linear approach DS (geods 2)
+  approach_speed: null     # m/s cap of the approach (0.25)
+  switch_distance: null    # m, hand-over to the learned DS (geods 0.005, paper 0.05 / 0.01 qp_ik)
+  switch_speed: null       # m/s (0.01)
+  tolerance: null          # m, convergence distance to the attractor (geods 0.01, paper 0.05)
+  settle_speed: null       # m/s (0.01)
+  dtw_points: null         # arc-length subsampling before DTW (1000)
+  record_hz: null          # saved time series rate (100)
+  figures: null            # write figures (true)
+  frames: null             # rendered PNG frames per episode (0)
+  progress: null           # progress bar on stderr (true)
+  push: {force: null, start: null, duration: null, recovery_distance: null}  # N, s, s, m
+  obstacle: {center: null, radius: null}   # DS coordinates (null centre: middle of the first test demo), m
+  # deeper fields with a +: +sim.controller.qp_ik.slack_weight=100 +sim.world.time_step=0.002
 run_dir: null
 name: ""

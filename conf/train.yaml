@@ -4,9 +4,10 @@ defaults:
   - model: second_order
   - train: paper
   - hydra: geods
+  - _self_
+  - experiment: null       # e.g. experiment=franka_first_order: conf/experiment/<name>.yaml, "# @package _global_", applied last
   - override hydra/job_logging: disabled
   - override hydra/hydra_logging: disabled
-  - _self_
 
 dataset: arm2_demo1        # a registered name (arm2_demo1, lasa/Angle, franka_demos, ...) or a folder/CSV path
 seed: 0                    # torch seed; also the split seed and the arm2_random seed unless set below

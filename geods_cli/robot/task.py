@@ -9,6 +9,18 @@ Operational space and QP inverse kinematics track a first-order run, QP inverse 
 second-order run (as in the paper). The test demonstrations of the run (its 4/3 split) are
 replayed; the obstacle scenario deforms the learned manifold with a Gaussian kernel at the
 obstacle (the paper's direct method, ψ̂ = ψ + η k), with no retraining.
+
+Two query-time terms, both on by default and recorded in ``metrics.json``:
+
+* ``directional`` (qp_id): the second-order DS is steered toward the first-order field of the
+  run's ``init_from`` (or ``directional.run``), −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
+  QP-ID runs did. Alone, the second-order Franka model fits the accelerations poorly (loss
+  ≈ 5e-2, model-only DTWD 11–18); steered, its rollouts follow the demonstrations (≈ 0.5).
+* ``pull`` (operational_space, qp_ik): f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor, which
+  keeps global stability and removes the slow directions a steep ψ leaves there (without it
+  the runs end 1–10 cm from x*).
+
+``directional.weight=0 pull.weight=0`` gives the plain learned systems.
 """
 
 from __future__ import annotations
@@ -31,9 +43,64 @@ SCENARIOS = ("nominal", "push", "obstacle")
 class ObstacleDeformation:
     """The Gaussian deformation placed at the obstacle (scenario=obstacle)."""
 
-    weight: float = 1.0            # η: height of the bump in ψ̂ = ψ + η k
+    weight: float = 0.3            # η: height of the bump in ψ̂ = ψ + η k (Franka runs: 1.0 → 18 cm
+    #                                clearance and torque saturation, 0.3 → 12 cm, 0.1 → 2–3 cm)
     epsilon: float = 0.5           # kernel value at the influence radius
     margin: float = 0.05           # influence radius = obstacle radius + margin (m)
+
+
+@dataclass
+class DirectionalDissipation:
+    """qp_id: steer the second-order DS toward a first-order run's field (DESIGN §2),
+    ẍ = f₂(x, ẋ) − λ (ẋ/max(|ẋ|, ε) − f₁(x)/|f₁(x)|). The authors' QP-ID runs used λ = 15 with
+    their first-order model (``scripts/second_ds_control.py`` of demo-learn-embedding). On by
+    default when a first-order run is known (``run``, else the second-order run's ``init_from``);
+    without one the plain second-order DS is used (logged, ``directional_weight`` = 0)."""
+
+    weight: float = 15.0           # λ (m/s²); 0 disables
+    run: Optional[str] = None      # first-order train run; null: the second-order run's init_from
+    eps: float = 0.05              # speed (m/s) below which ẋ/|ẋ| is scaled down (no kick at rest)
+
+
+class _Directional:
+    """Callable second-order DS with directional dissipation toward a first-order field."""
+
+    def __init__(self, second, first, weight: float, eps: float):
+        self.second, self.first, self.weight, self.eps = second, first, float(weight), float(eps)
+        self.order = 2
+
+    def __call__(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        a = self.second(x, v)
+        f = self.first(x)
+        nf = float(np.sqrt(f @ f))
+        nv = float(np.sqrt(v @ v))
+        u_f = f / nf if nf > 1e-12 else f
+        return a - self.weight * (v / max(nv, self.eps) - u_f)
+
+
+@dataclass
+class AttractorPull:
+    """operational_space, qp_ik: ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*), a linear pull toward the
+    attractor that fades within ~1/√τ of it (the first-order analogue of the authors'
+    "exponential dissipation near the attractor", DESIGN §2). It keeps global stability
+    (V = ½(x − x*)ᵀK(x − x*): V̇ gains −w e (x − x*)ᵀK(x − x*) ≤ 0) and removes the slow
+    directions a steep ψ leaves near x* (|∇ψ| ≈ 8 there in the Franka models: the flow along ∇ψ
+    crawls at k/(1+|∇ψ|²)), so runs settle within the 1 cm tolerance."""
+
+    weight: float = 1.0            # w (1/s); 0 disables
+    tau: float = 50.0              # τ (1/m²): e = 0.6 at 10 cm, 0.14 at 20 cm, 0.01 at 30 cm
+
+
+class _Pulled:
+    """Callable first-order DS with :class:`AttractorPull`."""
+
+    def __init__(self, first, weight: float, tau: float):
+        self.first, self.weight, self.tau = first, float(weight), float(tau)
+        self.order = 1
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        e = np.asarray(x, float) - self.first.attractor
+        return self.first(x) - self.weight * np.exp(-self.tau * float(e @ e)) * e
 
 
 @dataclass
@@ -44,12 +111,28 @@ class SimulateConfig:
     protocol: str = "geods"        # geods (tuned for this simulated arm) | paper (the authors' settings)
     demos: str = "test"            # test: the run's test split | all: all seven demonstrations
     deformation: ObstacleDeformation = field(default_factory=ObstacleDeformation)
+    directional: DirectionalDissipation = field(default_factory=DirectionalDissipation)
+    pull: AttractorPull = field(default_factory=AttractorPull)
     sim: Dict[str, Any] = field(default_factory=dict)  # overrides of SimulateSettings fields
     run_dir: Optional[str] = None
     name: str = ""
 
 
 SCHEMA = SimulateConfig
+
+
+def _set_leaves(tree: Any) -> Any:
+    """``tree`` without its None leaves (conf/simulate.yaml lists the ``sim`` keys as null = unset),
+    and without branches left empty."""
+    if not isinstance(tree, dict):
+        return tree
+    out = {}
+    for k, v in tree.items():
+        v = _set_leaves(v)
+        if v is None or (isinstance(v, dict) and not v):
+            continue
+        out[k] = v
+    return out
 
 
 def _settings(cfg: SimulateConfig):
@@ -71,7 +154,7 @@ def _settings(cfg: SimulateConfig):
 
         base = SimulateSettings(controller=ControllerSettings(name=cfg.controller))
     try:
-        merged = OmegaConf.merge(OmegaConf.structured(base), cfg.sim)
+        merged = OmegaConf.merge(OmegaConf.structured(base), _set_leaves(cfg.sim))
         settings = OmegaConf.to_object(merged)
     except OmegaConfBaseException as err:
         raise ConfigError(f"invalid sim.* override: {str(err).splitlines()[0]}; see SimulateSettings in geods_cli/robot/simulate.py") from None
@@ -112,6 +195,23 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
     return settings, [(centre, sigma, d.weight)]
 
 
+def _directional_reference(loaded, d: DirectionalDissipation):
+    """The first-order run of the directional dissipation, or None (none known: plain DS)."""
+    source = d.run or loaded.config.init_from
+    if not source:
+        runs.log.info("simulate: run %s has no init_from and no directional.run is given: qp_id tracks the plain "
+                      "second-order DS (pass directional.run=<first-order run> to steer it)", loaded.path)
+        return None
+    if not Path(source).is_dir():
+        raise ConfigError(f"directional.run {source} (the first-order run for qp_id) does not exist; "
+                          "pass directional.run=<first-order train run> or directional.weight=0")
+    ref = runs.load_run(source)
+    if ref.model.order != 1 or ref.model.dim != loaded.model.dim:
+        raise ConfigError(f"directional.run {source} must be a first-order run of the same dimension "
+                          f"(got order {ref.model.order}, dimension {ref.model.dim})")
+    return ref
+
+
 def run_simulate_task(cfg: SimulateConfig) -> Path:
     from geods_cli.dynamics.fast import NumpyDS
     from geods_cli.robot.simulate import simulate
@@ -133,12 +233,27 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     if cfg.scenario == "obstacle":
         settings, kernels = _obstacle_on_path(loaded, settings, cfg.deformation)
         ds = ds.with_kernels(kernels)
+    reference = None
+    if need == 2 and cfg.directional.weight > 0:
+        reference = _directional_reference(loaded, cfg.directional)
+    if reference is not None:
+        first = NumpyDS.from_model(reference.model)
+        if kernels:  # the reference field must see the obstacle too
+            first = first.with_kernels(kernels)
+        ds = _Directional(ds, first, cfg.directional.weight, cfg.directional.eps)
+    if need == 1 and cfg.pull.weight > 0:
+        ds = _Pulled(ds, cfg.pull.weight, cfg.pull.tau)
     demos = _demos(loaded, cfg.demos)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("simulate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
     metrics = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, out_dir=run_dir)
     metrics.update({"controller": cfg.controller, "scenario": cfg.scenario, "protocol": cfg.protocol,
                     "train_run": str(loaded.path), "n_demos": len(demos)})
+    if need == 1:
+        metrics["pull_weight"] = float(cfg.pull.weight)
+    if need == 2:
+        metrics["directional_weight"] = float(cfg.directional.weight) if reference is not None else 0.0
+        metrics["directional_run"] = str(reference.path) if reference is not None else ""
     if kernels:
         metrics["obstacle_center"] = [float(c) for c in kernels[0][0]]
         metrics["obstacle_sigma"] = kernels[0][1]

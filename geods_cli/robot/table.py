@@ -1,0 +1,298 @@
+"""The paper's robot table from ``geods simulate`` runs (issue 5), and a script that builds it.
+
+:func:`robot_table` reads simulate run directories (their ``metrics.json``) and writes
+``robot.md``, ``robot.tex`` and ``robot.csv``: per controller, our DTWD (mean ± std over the test
+demonstrations, the authors' convention: sqrt of the minimal summed squared distance, m) and
+control rate beside the paper's real-robot numbers and the DTW of the authors' stored simulation
+runs (DESIGN §4), plus the checks of the issue (converged, joint-limit violations, QP failures,
+median / p99 tick). Runs of the push and obstacle scenarios get a second table (recovery,
+clearance). Several nominal runs of one controller (e.g. seeds) are averaged, their std is
+then over runs.
+
+``python -m geods_cli.robot.table`` is the whole experiment::
+
+    python -m geods_cli.robot.table                         # train 1st + 2nd order, simulate, table
+    python -m geods_cli.robot.table --first RUN --second RUN   # reuse train runs
+    python -m geods_cli.robot.table --simulate RUN [RUN ...]   # only the table, from simulate runs
+    python -m geods_cli.robot.table --scenarios nominal push obstacle
+
+It trains with the experiment configs ``conf/experiment/franka_first_order.yaml`` and
+``franka_second_order.yaml`` (the second starting from the first: incremental learning), runs
+``geods simulate`` for the three controllers on the run's test demonstrations and writes the
+tables under ``runs/tables/robot_<timestamp>/`` (its last line on stdout). ``--train k=v ...`` and
+``--sim k=v ...`` pass overrides to every train / simulate call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import math
+import sys
+from datetime import datetime
+from pathlib import Path
+from typing import Sequence
+
+__all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
+
+CONTROLLERS = ("operational_space", "qp_ik", "qp_id")
+ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
+LABEL = {"operational_space": "Operational space", "qp_ik": "QP inverse kinematics",
+         "qp_id": "QP inverse dynamics"}
+PUBLISHED_REAL = {"operational_space": (2.26, 0.22), "qp_ik": (2.57, 0.10), "qp_id": (2.17, 0.25)}
+"""Paper, table "Experimental results" (real Franka): DTWD mean, std (m)."""
+PUBLISHED_SIM = {"operational_space": (1.21, 0.07), "qp_ik": (2.46, 0.09), "qp_id": (2.06, 0.27)}
+"""The same DTW on the authors' stored simulation runs (DESIGN §4)."""
+PUBLISHED_RATE_HZ = {"operational_space": 1300.0, "qp_ik": 1300.0, "qp_id": 500.0}
+"""Paper: control rate of the authors' C++ controllers on the real robot (≈)."""
+
+COLUMNS = ["controller", "order", "n_runs", "n_demos", "dtwd", "dtwd_std", "published_real", "published_real_std",
+           "published_sim", "published_sim_std", "within_published_sim", "rate_hz", "published_rate_hz",
+           "tick_median_us", "tick_p99_us", "converged", "limit_violations", "qp_failures",
+           "torque_saturation_ticks", "final_error", "train_run", "simulate_runs"]
+SCENARIO_COLUMNS = ["controller", "scenario", "converged", "dtwd", "limit_violations", "qp_failures",
+                    "push_peak_deviation", "push_recovery_time", "push_recovered", "obstacle_min_clearance",
+                    "obstacle_collisions", "simulate_run"]
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _fmt(x, digits: int = 3) -> str:
+    if not _finite(x):
+        return "—"
+    if x == 0:
+        return "0"
+    if 1e-3 <= abs(x) < 1e5:
+        return f"{x:.{digits}g}"
+    return f"{x:.2e}"
+
+
+def _pm(mean, std) -> str:
+    return "—" if not _finite(mean) else (f"{mean:.2f} ± {std:.2f}" if _finite(std) else f"{mean:.2f}")
+
+
+def _csv(v):
+    if v is None:
+        return ""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else ""
+    return v
+
+
+def _read(run_dir: Path) -> dict:
+    path = Path(run_dir) / "metrics.json"
+    if not path.is_file():
+        from geods_cli.errors import RunError
+
+        raise RunError(f"{run_dir} has no metrics.json; pass the directories of finished geods simulate runs")
+    m = json.loads(path.read_text(encoding="utf-8"))
+    if m.get("controller") not in ORDER:
+        from geods_cli.errors import RunError
+
+        raise RunError(f"{run_dir} is not a geods simulate run (metrics.json has no known 'controller')")
+    m.setdefault("scenario", "nominal")
+    m["_dir"] = str(run_dir)
+    return m
+
+
+def _md(header: list[str], body: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    lines += ["| " + " | ".join(r) + " |" for r in body]
+    return "\n".join(lines) + "\n"
+
+
+def _tex_escape(s: str) -> str:
+    return (s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
+            .replace("±", r"$\pm$").replace("≈", r"$\approx$").replace("—", "--").replace("µ", r"$\mu$"))
+
+
+def _tex(header: list[str], body: list[list[str]], caption: str, label: str) -> str:
+    cols = "l" + "c" * (len(header) - 1)
+    out = [r"\begin{table}[ht]", r"\centering", r"\resizebox{\textwidth}{!}{", rf"\begin{{tabular}}{{{cols}}}",
+           r"\toprule", " & ".join(rf"\textbf{{{_tex_escape(h)}}}" for h in header) + r" \\", r"\midrule"]
+    out += [" & ".join(_tex_escape(c) for c in row) + r" \\" for row in body]
+    out += [r"\bottomrule", r"\end{tabular}", "}", rf"\caption{{{caption}}}", rf"\label{{{label}}}", r"\end{table}"]
+    return "\n".join(out) + "\n"
+
+
+def _nominal_rows(runs_: list[dict]) -> list[dict]:
+    import numpy as np
+
+    rows = []
+    for ctrl in CONTROLLERS + tuple(sorted({r["controller"] for r in runs_} - set(CONTROLLERS))):
+        group = [r for r in runs_ if r["controller"] == ctrl]
+        vals = [float(r["dtwd"]) for r in group if _finite(r.get("dtwd"))]
+        if len(vals) > 1:
+            mean, std = float(np.mean(vals)), float(np.std(vals))
+        elif vals:
+            mean, std = vals[0], (float(group[0]["dtwd_std"]) if _finite(group[0].get("dtwd_std")) else None)
+        else:
+            mean = std = None
+
+        def avg(key):
+            xs = [float(r[key]) for r in group if _finite(r.get(key))]
+            return float(np.mean(xs)) if xs else None
+
+        def total(key):
+            xs = [r[key] for r in group if _finite(r.get(key))]
+            return int(sum(xs)) if xs else None
+
+        real, sim = PUBLISHED_REAL.get(ctrl), PUBLISHED_SIM.get(ctrl)
+        tick = avg("tick_median_us")
+        rows.append({
+            "controller": ctrl, "order": ORDER.get(ctrl), "n_runs": len(group),
+            "n_demos": total("n_demos"), "dtwd": mean, "dtwd_std": std,
+            "published_real": real and real[0], "published_real_std": real and real[1],
+            "published_sim": sim and sim[0], "published_sim_std": sim and sim[1],
+            "within_published_sim": (mean <= sim[0]) if (sim and mean is not None) else None,
+            "rate_hz": (1e6 / tick) if tick else None, "published_rate_hz": PUBLISHED_RATE_HZ.get(ctrl),
+            "tick_median_us": tick, "tick_p99_us": avg("tick_p99_us"), "converged": avg("converged"),
+            "limit_violations": total("limit_violations"), "qp_failures": total("qp_failures"),
+            "torque_saturation_ticks": total("torque_saturation_ticks"), "final_error": avg("final_error"),
+            "train_run": ";".join(sorted({str(r.get("train_run", "")) for r in group})),
+            "simulate_runs": ";".join(r["_dir"] for r in group),
+        })
+    return rows
+
+
+def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path) -> Path:
+    """Write the robot table of ``simulate_run_dirs`` into ``out_dir``; returns ``out_dir``.
+
+    Files: ``robot.md`` (both tables), ``robot.tex``, ``robot.csv`` (one row per controller,
+    columns :data:`COLUMNS`, nominal runs) and, when push/obstacle runs are given,
+    ``robot_scenarios.csv`` (one row per run, :data:`SCENARIO_COLUMNS`).
+
+    Raises
+    ------
+    RunError
+        If a directory is not a finished simulate run.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    metrics = [_read(Path(d)) for d in simulate_run_dirs]
+    nominal = [m for m in metrics if m["scenario"] == "nominal"]
+    others = [m for m in metrics if m["scenario"] != "nominal"]
+    rows = _nominal_rows(nominal)
+
+    header = ["Controller", "DS order", "DTWD ours (sim)", "DTWD paper (real)", "DTWD authors' sim",
+              "rate ours [Hz]", "rate paper [Hz]", "tick median / p99 [µs]", "converged", "limit viol.",
+              "QP fail."]
+    body = []
+    for r in rows:
+        c = r["controller"]
+        body.append([LABEL.get(c, c), str(r["order"] or ""), _pm(r["dtwd"], r["dtwd_std"]),
+                     _pm(*PUBLISHED_REAL[c]) if c in PUBLISHED_REAL else "",
+                     _pm(*PUBLISHED_SIM[c]) if c in PUBLISHED_SIM else "",
+                     _fmt(r["rate_hz"], 4), f"≈{PUBLISHED_RATE_HZ[c]:.0f}" if c in PUBLISHED_RATE_HZ else "",
+                     f"{_fmt(r['tick_median_us'])} / {_fmt(r['tick_p99_us'])}",
+                     _fmt(r["converged"]), _fmt(r["limit_violations"]), _fmt(r["qp_failures"])])
+    note = ("DTWD in m: sqrt of the minimal summed squared distance between the executed end-effector path "
+            "(learned phase) and the test demonstration, both subsampled by arc length to 1000 points (the "
+            "authors' code); mean ± std over the test demonstrations (over runs when several). Ours: simulated "
+            "Panda (pybullet, 1 kHz torque control, Python controllers); the paper's rates are its C++ "
+            "controllers on the real robot. Rate = 1e6 / median tick (DS query + dynamics + solve).")
+    md = "# Robot experiments (simulated Franka)\n\n" + note + "\n\n" + _md(header, body)
+    tex = _tex(header, body, "Robot experiments: DTWD (m) and control rate per controller.", "tab:robot")
+
+    if others:
+        sh = ["Controller", "scenario", "converged", "DTWD", "limit viol.", "QP fail.", "push peak dev. [m]",
+              "push recovery [s]", "obstacle clearance [m]", "collisions"]
+        sb = []
+        srows = []
+        for m in sorted(others, key=lambda m: (m["scenario"], CONTROLLERS.index(m["controller"])
+                                               if m["controller"] in CONTROLLERS else 99)):
+            srows.append({k: m.get(k) for k in SCENARIO_COLUMNS if k != "simulate_run"} | {"simulate_run": m["_dir"]})
+            sb.append([LABEL.get(m["controller"], m["controller"]), m["scenario"], _fmt(m.get("converged")),
+                       _fmt(m.get("dtwd")), _fmt(m.get("limit_violations")), _fmt(m.get("qp_failures")),
+                       _fmt(m.get("push_peak_deviation")), _fmt(m.get("push_recovery_time")),
+                       _fmt(m.get("obstacle_min_clearance")), _fmt(m.get("obstacle_collisions"))])
+        md += "\n## Reactivity scenarios\n\n" + _md(sh, sb)
+        tex += "\n" + _tex(sh, sb, "Robot experiments: push and obstacle scenarios.", "tab:robot_scenarios")
+        buf = io.StringIO()
+        w = csv.DictWriter(buf, fieldnames=SCENARIO_COLUMNS, lineterminator="\n")
+        w.writeheader()
+        for r in srows:
+            w.writerow({k: _csv(r.get(k)) for k in SCENARIO_COLUMNS})
+        (out / "robot_scenarios.csv").write_text(buf.getvalue(), encoding="utf-8")
+
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _csv(r.get(k)) for k in COLUMNS})
+    (out / "robot.md").write_text(md, encoding="utf-8")
+    (out / "robot.tex").write_text(tex, encoding="utf-8")
+    (out / "robot.csv").write_text(buf.getvalue(), encoding="utf-8")
+    return out
+
+
+# ---------------------------------------------------------------------------- script
+def _train(experiment: str, extra: list[str], init_from: str | None = None) -> Path:
+    from geods_cli.cli import run_command
+
+    ov = [f"experiment={experiment}", *extra]
+    if init_from:
+        ov.append(f"init_from={init_from}")
+    return run_command("train", ov)
+
+
+def _simulate(train_run: Path, controller: str, scenario: str, extra: list[str]) -> Path:
+    from geods_cli.cli import run_command
+
+    return run_command("simulate", [f"run={train_run}", f"controller={controller}", f"scenario={scenario}", *extra])
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``python -m geods_cli.robot.table`` (see the module docstring)."""
+    import os
+
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    from geods_cli.errors import GeodsError
+
+    p = argparse.ArgumentParser(prog="python -m geods_cli.robot.table", description=__doc__.split("\n\n")[0])
+    p.add_argument("--first", help="a first-order franka_demos train run to reuse (operational_space, qp_ik)")
+    p.add_argument("--second", help="a second-order franka_demos train run to reuse (qp_id)")
+    p.add_argument("--simulate", nargs="+", metavar="RUN", help="only build the table from these simulate runs")
+    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
+    p.add_argument("--scenarios", nargs="+", default=["nominal"], choices=["nominal", "push", "obstacle"])
+    p.add_argument("--train", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for both train calls")
+    p.add_argument("--sim", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for every simulate call")
+    p.add_argument("--out", help="output folder (default runs/tables/robot_<timestamp>)")
+    args = p.parse_args(argv)
+    train_extra, sim_extra = list(args.train), list(args.sim)
+    out = Path(args.out) if args.out else Path("runs") / "tables" / f"robot_{datetime.now():%Y-%m-%d_%H-%M-%S}"
+    try:
+        if args.simulate:
+            sims = [Path(s) for s in args.simulate]
+        else:
+            first = Path(args.first) if args.first else None
+            second = Path(args.second) if args.second else None
+            need_first = any(ORDER[c] == 1 for c in args.controllers) or (second is None and "qp_id" in args.controllers)
+            if first is None and need_first:
+                first = _train("franka_first_order", train_extra)
+            if second is None and "qp_id" in args.controllers:
+                second = _train("franka_second_order", train_extra, init_from=str(first))
+            sims = []
+            for scenario in args.scenarios:
+                for c in args.controllers:
+                    sims.append(_simulate(first if ORDER[c] == 1 else second, c, scenario, sim_extra))
+        folder = robot_table(sims, out)
+    except GeodsError as err:
+        print(f"robot table: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("robot table: interrupted", file=sys.stderr)
+        return 130
+    print((folder / "robot.md").read_text(encoding="utf-8"), file=sys.stderr)
+    print(folder)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

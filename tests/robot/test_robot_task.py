@@ -1,0 +1,165 @@
+"""``geods simulate`` end to end on a tiny trained Franka model, its input errors, and the robot
+table builder (geods_cli.robot.table)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+TINY = ["dataset=franka_demos", "model.psi.hidden=[8]", "train.max_epochs=20", "data.n_points=100",
+        "train.threads=1", "train.checkpoint_every=20"]
+QUICK_SIM = ["sim.timeout=0.3", "sim.approach_timeout=4.0", "sim.figures=false", "sim.progress=false"]
+
+
+@pytest.fixture(scope="module")
+def tiny_runs(tmp_path_factory, franka_demos):
+    """A tiny first-order run and a second-order run started from it (incremental learning)."""
+    from geods_cli.cli import run_command
+
+    root = tmp_path_factory.mktemp("franka")
+    first = run_command("train", [*TINY, "model=first_order", f"run_dir={root / 'first'}"])
+    second = run_command("train", [*TINY, "model=second_order", f"init_from={first}", f"run_dir={root / 'second'}"])
+    return first, second
+
+
+def test_simulate_task_end_to_end(tiny_runs, tmp_path):
+    """Train → simulate: the run folder holds the metrics scripts rely on, for the run's 3 test
+    demonstrations (short learned phase, so no convergence is asked for)."""
+    from geods_cli.cli import run_command
+
+    first, second = tiny_runs
+    out = run_command("simulate", [f"run={first}", "controller=qp_ik", *QUICK_SIM, f"run_dir={tmp_path / 'ik'}"])
+    m = json.loads((out / "metrics.json").read_text())
+    for key in ("dtwd", "final_error", "limit_violations", "qp_failures", "tick_median_us", "tick_p99_us",
+                "rate_hz", "converged"):
+        assert key in m, key
+    assert m["controller"] == "qp_ik" and m["n_demos"] == 3 and m["train_run"] == str(first)
+    assert m["approach_failed"] == 0 and m["qp_failures"] == 0
+    assert (out / "config.yaml").is_file() and (out / "paths.npz").is_file()
+    # second order through QP-ID with directional dissipation toward the init_from run's field
+    out2 = run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=15", *QUICK_SIM,
+                                    "demos=test", f"run_dir={tmp_path / 'id'}"])
+    m2 = json.loads((out2 / "metrics.json").read_text())
+    assert m2["controller"] == "qp_id" and m2["directional_run"] == str(first)
+    assert m2["qp_failures"] == 0
+
+
+def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
+    from geods_cli.cli import run_command
+    from geods_cli.errors import ConfigError
+
+    first, second = tiny_runs
+    with pytest.raises(ConfigError, match="second-order"):
+        run_command("simulate", [f"run={first}", "controller=qp_id", f"run_dir={tmp_path / 'a'}"])
+    with pytest.raises(ConfigError, match="first-order"):
+        run_command("simulate", [f"run={second}", "controller=operational_space", f"run_dir={tmp_path / 'b'}"])
+    with pytest.raises(ConfigError, match="directional.run"):  # a second-order run without init_from
+        run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=1",
+                                 f"directional.run={second}", f"run_dir={tmp_path / 'c'}"])
+    with pytest.raises(ConfigError, match="unknown controller"):
+        run_command("simulate", [f"run={first}", "controller=pid", f"run_dir={tmp_path / 'd'}"])
+    assert not any((tmp_path / n).exists() for n in "abcd")  # no run folder for rejected input
+
+
+def _fake_run(folder, **metrics):
+    folder.mkdir(parents=True)
+    (folder / "metrics.json").write_text(json.dumps(metrics))
+    return folder
+
+
+def test_robot_table(tmp_path):
+    from geods_cli.robot.table import PUBLISHED_SIM, robot_table
+
+    base = dict(n_demos=3, converged=1.0, limit_violations=0, qp_failures=0, tick_p99_us=400.0,
+                torque_saturation_ticks=0, final_error=0.005, train_run="runs/train/x")
+    dirs = [
+        _fake_run(tmp_path / "os", controller="operational_space", scenario="nominal", dtwd=1.0, dtwd_std=0.1,
+                  tick_median_us=100.0, **base),
+        _fake_run(tmp_path / "ik1", controller="qp_ik", scenario="nominal", dtwd=2.0, dtwd_std=0.2,
+                  tick_median_us=250.0, **base),
+        _fake_run(tmp_path / "ik2", controller="qp_ik", scenario="nominal", dtwd=3.0, dtwd_std=0.2,
+                  tick_median_us=250.0, **base),
+        _fake_run(tmp_path / "push", controller="qp_id", scenario="push", dtwd=2.5, push_peak_deviation=0.03,
+                  push_recovery_time=0.8, push_recovered=1.0, tick_median_us=400.0, **base),
+    ]
+    out = robot_table(dirs, tmp_path / "table")
+    md = (out / "robot.md").read_text()
+    assert "Operational space" in md and "1.00 ± 0.10" in md and "2.26 ± 0.22" in md and "1.21 ± 0.07" in md
+    assert "2.50 ± 0.50" in md  # two QP-IK runs: mean ± std over runs
+    assert "Reactivity scenarios" in md and "push" in md
+    rows = (out / "robot.csv").read_text().splitlines()
+    assert rows[0].startswith("controller,order,n_runs")
+    by = {r.split(",")[0]: r.split(",") for r in rows[1:]}
+    assert set(by) == {"operational_space", "qp_ik", "qp_id"}
+    header = rows[0].split(",")
+    os_row = dict(zip(header, by["operational_space"]))
+    assert float(os_row["rate_hz"]) == pytest.approx(1e4) and os_row["within_published_sim"] == "true"
+    assert float(os_row["published_sim"]) == PUBLISHED_SIM["operational_space"][0]
+    assert dict(zip(header, by["qp_id"]))["dtwd"] == ""  # no nominal QP-ID run: empty, not zero
+    assert "\\pm" in (out / "robot.tex").read_text()
+    assert (out / "robot_scenarios.csv").read_text().count("\n") == 2
+
+
+def test_robot_table_rejects_other_folders(tmp_path):
+    from geods_cli.errors import RunError
+    from geods_cli.robot.table import robot_table
+
+    with pytest.raises(RunError, match="metrics.json"):
+        robot_table([tmp_path], tmp_path / "t")
+    bad = _fake_run(tmp_path / "train", final_loss=1.0)
+    with pytest.raises(RunError, match="not a geods simulate run"):
+        robot_table([bad], tmp_path / "t")
+
+
+@pytest.fixture(scope="module")
+def raw_franka():
+    from geods_cli.data.franka import default_raw_folder, load_franka_raw
+
+    folder = default_raw_folder()
+    if not (folder / "demo_5.csv").is_file():
+        pytest.skip(f"raw Franka recordings not found in {folder}")
+    return folder, load_franka_raw(folder / "demo_5.csv")
+
+
+def test_retimed_demonstration_keeps_the_path(raw_franka):
+    """velocity="retimed": same path (within the smoothing), speed min(α d, σ_max), consistent
+    derivatives, and it ends on the recording's end point."""
+    import numpy as np
+
+    from geods_cli.data.franka import franka_trajectory
+
+    _, rec = raw_franka
+    tr = franka_trajectory(rec, velocity="retimed", decimals=None)
+    orig = franka_trajectory(rec, decimals=None)
+    np.testing.assert_allclose(tr.x[-1], rec.x[-1], atol=1e-9)
+    np.testing.assert_allclose(tr.x[0], rec.x[0], atol=1e-9)
+    # every retimed point lies on the recorded path (nearest recorded sample within 5 mm)
+    near = np.sqrt(((tr.x[:, None, :] - orig.x[None, ::2, :]) ** 2).sum(-1)).min(1)
+    assert near.max() < 5e-3
+    speed = np.linalg.norm(tr.v, axis=1)
+    d = np.linalg.norm(tr.x - rec.x[-1], axis=1)
+    inner = slice(15, len(speed) - 15)  # away from the filter's end effects
+    np.testing.assert_allclose(speed[inner], np.maximum(np.minimum(d[inner], 0.4), 1e-3), rtol=0.1, atol=0.01)
+    # v is the derivative of x (trapezoidal integration back)
+    dt = np.diff(tr.t)[:, None]
+    drift = tr.x[0] + np.r_[np.zeros((1, 3)), np.cumsum(0.5 * (tr.v[1:] + tr.v[:-1]) * dt, axis=0)] - tr.x
+    assert np.abs(drift).max() < 0.02
+    assert orig.v[:50].std() < 0.05 < speed[:50].min()  # the recorded pause at the start is gone
+
+
+def test_shipped_retimed_folder_matches_a_rebuild(raw_franka, tmp_path):
+    import numpy as np
+
+    from geods_cli.data import build_franka_folder, load_dataset
+    from geods_cli.data.franka import shipped_franka_folder
+
+    folder, _ = raw_franka
+    shipped = load_dataset(shipped_franka_folder().parent / "franka_demos_retimed")
+    rebuilt = load_dataset(build_franka_folder(folder, tmp_path / "rt", velocity="retimed"))
+    assert shipped.name == rebuilt.name == "franka_demos_retimed"
+    assert shipped.meta["velocity"] == "retimed" and shipped.meta["retime_speed"] == 0.4
+    for a, b in zip(shipped.trajectories, rebuilt.trajectories, strict=True):
+        np.testing.assert_array_equal(a.x, b.x)
+        np.testing.assert_array_equal(a.v, b.v)
+    assert (shipped_franka_folder().parent / "franka_demos_retimed" / "README.md").is_file()
