@@ -49,6 +49,7 @@ reproduce-robot: install
 
 reproduce-tables: install
 	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
+	@if [ "$(PROFILE)" = "full" ]; then $(MAKE) --no-print-directory reproduce-robot; fi
 
 benchmark-lasa: install
 	$(BIN)/geods lasa profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
