@@ -51,9 +51,11 @@ import numpy as np
 from geods_cli.errors import ConfigError, DataError
 from geods_cli.robot.alignment import arc_length_subsample, dtw
 from geods_cli.robot.controllers import (
+    AccelerationField,
     Controller,
     ControllerSettings,
     RobotState,
+    VelocityField,
     make_controller,
 )
 from geods_cli.robot.model import HOME_CONFIGURATION, PandaModel
@@ -81,8 +83,6 @@ ATTRACTOR = (0.3828, -0.6745, 0.1027)
 TASK_OFFSET = (0.0, 0.0, 0.1)
 """The authors raise the task 10 cm in simulation."""
 
-FirstOrderDS = Callable[[np.ndarray], np.ndarray]
-SecondOrderDS = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 # ---------------------------------------------------------------------------- demonstrations
@@ -170,7 +170,7 @@ def straight_demo(start=(0.45, 0.25, 0.15), end=ATTRACTOR, n: int = 400, name="s
     return Demo(positions=pos, joints=None, name=name)
 
 
-def linear_ds(stiffness: float = 0.5) -> tuple[FirstOrderDS, SecondOrderDS]:
+def linear_ds(stiffness: float = 0.5) -> tuple[VelocityField, AccelerationField]:
     """Reference DS pair in DS coordinates: ẋ = −K x and ẍ = −K x − D v with D = 2√K
     (critically damped, unit mass)."""
     k = float(stiffness)
@@ -381,8 +381,8 @@ def _reference_path(demo: Demo, settings: SimulateSettings) -> np.ndarray:
     return pos + off
 
 
-def run_episode(world: PandaWorld, controller: Controller, ds_first: FirstOrderDS | None,
-                ds_second: SecondOrderDS | None, demo: Demo, settings: SimulateSettings,
+def run_episode(world: PandaWorld, controller: Controller, ds_first: VelocityField | None,
+                ds_second: AccelerationField | None, demo: Demo, settings: SimulateSettings,
                 progress: Callable[[int], None] | None = None,
                 frames_dir: Path | None = None) -> Episode:
     """Simulate one demonstration's episode (approach, then the learned DS).
@@ -606,7 +606,7 @@ def _aggregate(per: list[dict[str, float]], ticks_us: np.ndarray,
 
 
 # ---------------------------------------------------------------------------- entry point
-def simulate(ds_first: FirstOrderDS | None, ds_second: SecondOrderDS | None,
+def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None,
              demos: Sequence[Demo | np.ndarray], settings: SimulateSettings | None = None,
              out_dir: Path | None = None) -> dict[str, float]:
     """Run the chosen controller with the DS on every demonstration and score it.
