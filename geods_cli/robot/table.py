@@ -35,17 +35,20 @@ from datetime import datetime
 from pathlib import Path
 from typing import Sequence
 
+from geods_cli.tables import published as _published
+
 __all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
 
 CONTROLLERS = ("operational_space", "qp_ik", "qp_id")
 ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
 LABEL = {"operational_space": "Operational space", "qp_ik": "QP inverse kinematics",
          "qp_id": "QP inverse dynamics"}
-PUBLISHED_REAL = {"operational_space": (2.26, 0.22), "qp_ik": (2.57, 0.10), "qp_id": (2.17, 0.25)}
+# The published numbers live once, in geods_cli.tables.published (DESIGN §4).
+PUBLISHED_REAL = {k: (p.mean, p.std) for k, p in _published.ROBOT_REAL.items()}
 """Paper, table "Experimental results" (real Franka): DTWD mean, std (m)."""
-PUBLISHED_SIM = {"operational_space": (1.21, 0.07), "qp_ik": (2.46, 0.09), "qp_id": (2.06, 0.27)}
+PUBLISHED_SIM = {k: (p.mean, p.std) for k, p in _published.ROBOT_SIM.items()}
 """The same DTW on the authors' stored simulation runs (DESIGN §4)."""
-PUBLISHED_RATE_HZ = {"operational_space": 1300.0, "qp_ik": 1300.0, "qp_id": 500.0}
+PUBLISHED_RATE_HZ = dict(_published.ROBOT_RATE_HZ)
 """Paper: control rate of the authors' C++ controllers on the real robot (≈)."""
 
 COLUMNS = ["controller", "order", "n_runs", "n_demos", "dtwd", "dtwd_std", "published_real", "published_real_std",
