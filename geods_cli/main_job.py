@@ -9,7 +9,6 @@ numbers and a comparison figure. Extra ``key=value`` arguments are passed to bot
 
 from __future__ import annotations
 
-import csv
 import sys
 from pathlib import Path
 
@@ -18,13 +17,8 @@ import numpy as np
 from geods_cli import runs
 from geods_cli.cli import run_command
 from geods_cli.errors import GeodsError
-
-# DESIGN.md §4, row a (arm2_demo1): mean, std
-PUBLISHED = {
-    "first_order": {"rmse": (0.40, 0.20), "cs": (0.01, None), "dtwd": (0.20, 0.16)},
-    "second_order": {"rmse": (0.02, 0.00), "cs": (0.01, None), "dtwd": (0.15, 0.06)},
-}
-
+from geods_cli.tables import published
+from geods_cli.tasks import write_tables
 
 def main(argv: list[str]) -> Path:
     dataset = next((a.split("=", 1)[1] for a in argv if a.startswith("dataset=")), "arm2_demo1")
@@ -41,34 +35,25 @@ def main(argv: list[str]) -> Path:
         results[kind] = (train_dir, eval_dir, runs.read_metrics(train_dir), runs.read_metrics(eval_dir))
 
     out = runs.create_run_dir("main", None, dataset.replace("/", "-"))
+    row = next((r for r, name in published.ROWS.items() if name == dataset), None)  # the paper's panel, if any
     rows = []
     for kind, (tdir, edir, tm, em) in results.items():
         for metric in ("rmse", "cs", "dtwd"):
-            pub = PUBLISHED.get(kind, {}).get(metric) if dataset == "arm2_demo1" else None
-            rows.append({
-                "method": kind, "metric": metric, "convention": em["convention"],
-                "value": em[metric], "std_over_test": em[f"{metric}_std"],
-                "published": "" if pub is None else (f"{pub[0]}±{pub[1]}" if pub[1] is not None else f"{pub[0]}"),
-            })
-        rows.append({"method": kind, "metric": "seconds_per_epoch", "convention": "", "value": tm["seconds_per_epoch"],
-                     "std_over_test": "", "published": {"first_order": "0.003 (RTX 3090)", "second_order": "0.011 (RTX 3090)"}[kind]})
-        rows.append({"method": kind, "metric": "final_loss", "convention": "", "value": tm["final_loss"],
-                     "std_over_test": "", "published": {"first_order": "8.7e-5", "second_order": "1.1e-3"}[kind]})
+            pub = published.EVALUATION[row][metric][kind].text() if row else ""
+            rows.append({"method": kind, "metric": metric, "convention": em["convention"], "value": em[metric],
+                         "std_over_test": em[f"{metric}_std"], "published": pub})
+        for quantity in ("seconds_per_epoch", "final_loss"):
+            pub = published.TRAINING[kind][quantity]
+            rows.append({"method": kind, "metric": quantity, "convention": "", "value": tm[quantity],
+                         "std_over_test": "", "published": f"{pub.mean:g} ({published.TRAINING_MACHINE})"})
     keys = list(rows[0])
-    with (out / "summary.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
-    md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)] + ["| " + " | ".join(fmt(r[k]) for k in keys) + " |" for r in rows]
-    md += ["", *(f"- {k}: train `{t}`, evaluate `{e}`" for k, (t, e, _, _) in results.items())]
-    (out / "summary.md").write_text("\n".join(md) + "\n")
-    tex = ["\\begin{tabular}{llllll}", " & ".join(keys).replace("_", "\\_") + " \\\\ \\hline"]
-    tex += [" & ".join(fmt(r[k]).replace("_", "\\_").replace("±", "$\\pm$") for k in keys) + " \\\\" for r in rows]
-    (out / "summary.tex").write_text("\n".join(tex + ["\\end{tabular}"]) + "\n")
+    write_tables(out, "summary", rows, keys)
+    links = [f"- {k}: train `{t}`, evaluate `{e}`" for k, (t, e, _, _) in results.items()]
+    with (out / "summary.md").open("a") as fh:
+        fh.write("\n" + "\n".join(links) + "\n")
     _figure(results, out)
     runs.write_metrics(out, {f"{k}_{m}": em[m] for k, (_, _, _, em) in results.items() for m in ("rmse", "cs", "dtwd")})
-    print("\n".join(md[: 2 + len(rows)]))
+    print((out / "summary.md").read_text().split("\n- ")[0].rstrip())
     print(f"figures: {', '.join(str(e / 'figures') for _, e, _, _ in results.values())}")
     return out
 

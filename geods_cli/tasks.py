@@ -229,15 +229,23 @@ def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool)
 # --------------------------------------------------------------------------- evaluate
 
 
-def _table(rows: list[dict], keys: list[str]) -> tuple[str, str]:
-    md = ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
-    tex = ["\\begin{tabular}{" + "l" * len(keys) + "}", " & ".join(k.replace("_", "\\_") for k in keys) + " \\\\ \\hline"]
-    for r in rows:
-        cells = [f"{r[k]:.4g}" if isinstance(r[k], float) else str(r[k]) for k in keys]
-        md.append("| " + " | ".join(cells) + " |")
-        tex.append(" & ".join(c.replace("_", "\\_") for c in cells) + " \\\\")
-    tex.append("\\end{tabular}")
-    return "\n".join(md) + "\n", "\n".join(tex) + "\n"
+def _cell(v) -> str:
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def write_tables(folder: Path, stem: str, rows: list[dict], keys: list[str]) -> None:
+    """``<stem>.md``, ``<stem>.tex`` and ``<stem>.csv`` of ``rows`` (dicts) in column order ``keys``."""
+    from geods_cli.tables.builders import markdown_table, tex_escape
+
+    body = [[_cell(r.get(k, "")) for k in keys] for r in rows]
+    (folder / f"{stem}.md").write_text(markdown_table(keys, body))
+    tex = ["\\begin{tabular}{" + "l" * len(keys) + "}", " & ".join(tex_escape(k) for k in keys) + " \\\\ \\hline"]
+    tex += [" & ".join(tex_escape(c) for c in row) + " \\\\" for row in body]
+    (folder / f"{stem}.tex").write_text("\n".join(tex + ["\\end{tabular}"]) + "\n")
+    with (folder / f"{stem}.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
+        w.writeheader()
+        w.writerows(rows)
 
 
 def run_evaluate(cfg: EvaluateConfig) -> Path:
@@ -258,13 +266,8 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     runs.write_metrics(run_dir, metrics)
     rows = res["per_trajectory"]
     keys = list(rows[0])
-    with (run_dir / "per_trajectory.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys)
-        w.writeheader()
-        w.writerows(rows)
-    md, tex = _table(rows + [{"trajectory": "mean", **{k: s[k] for k in keys[1:]}}], keys)
-    (run_dir / "metrics.md").write_text(md)
-    (run_dir / "metrics.tex").write_text(tex)
+    write_tables(run_dir, "per_trajectory", rows, keys)
+    write_tables(run_dir, "metrics", rows + [{"trajectory": "mean", **{k: s[k] for k in keys[1:]}}], keys)
     np.savez_compressed(run_dir / "rollouts.npz", x=res["rollouts"], dt=cfg.eval.dt)
     if cfg.eval.figures:
         model_figures(loaded.model, loaded.train, loaded.test, res["rollouts"], run_dir / runs.FIGURES, n=cfg.eval.grid)

@@ -36,6 +36,8 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli.tables import published as _published
+from geods_cli.tables.builders import markdown_table as _md
+from geods_cli.tables.builders import tex_escape as _tex_escape
 
 __all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
 
@@ -102,17 +104,6 @@ def _read(run_dir: Path) -> dict:
     m.setdefault("scenario", "nominal")
     m["_dir"] = str(run_dir)
     return m
-
-
-def _md(header: list[str], body: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in body]
-    return "\n".join(lines) + "\n"
-
-
-def _tex_escape(s: str) -> str:
-    return (s.replace("\\", r"\textbackslash{}").replace("_", r"\_").replace("%", r"\%").replace("&", r"\&")
-            .replace("±", r"$\pm$").replace("≈", r"$\approx$").replace("—", "--").replace("µ", r"$\mu$"))
 
 
 def _tex(header: list[str], body: list[list[str]], caption: str, label: str) -> str:

@@ -161,14 +161,23 @@ def _group(records: Iterable[Mapping], *keys: str) -> dict[tuple, list[Mapping]]
     return out
 
 
-def _md(header: list[str], body: list[list[str]]) -> str:
+def markdown_table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
+    """A GitHub-flavoured Markdown table from already formatted cells."""
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in body]
     return "\n".join(lines) + "\n"
 
 
-def _tex_escape(s: str) -> str:
-    return s.replace("_", "\\_").replace("%", "\\%").replace("±", "$\\pm$").replace("—", "--").replace(">", "$>$")
+_TEX = {"\\": r"\textbackslash{}", "_": r"\_", "%": r"\%", "&": r"\&", "±": r"$\pm$", "≈": r"$\approx$",
+        "—": "--", "µ": r"$\mu$", ">": r"$>$"}
+
+
+def tex_escape(s: str) -> str:
+    """Escape a cell for a LaTeX tabular (underscores, %, &, ±, ≈, µ, >, em dash)."""
+    return "".join(_TEX.get(c, c) for c in s)
+
+
+_md, _tex_escape = markdown_table, tex_escape
 
 
 def _tex(header: list[str], body: list[list[str]], caption: str, label: str, align: str | None = None) -> str:

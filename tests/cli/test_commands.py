@@ -179,3 +179,18 @@ def test_second_order_without_accelerations_rejected(workdir):
     paths = [_write_csv(workdir / f"d{i}.csv", _good_rows()) for i in range(3)]
     _one_line_error(geods("train", f"dataset={workdir}", "model=second_order", "data.n_train=2"), contains="acceleration")
     assert all(p.is_file() for p in paths)
+
+
+def test_main_job_writes_summary_beside_published(workdir, data_root):
+    import csv
+
+    from geods_cli.main_job import main
+
+    out = main([f"data.root={data_root}", "train.max_epochs=5", "model.psi.hidden=[4]", "data.n_points=60",
+                "train.checkpoint_every=5"])
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    cell = {(r["method"], r["metric"]): r for r in rows}
+    assert cell[("second_order", "dtwd")]["published"] == "0.15 ± 0.06"  # row a of the paper's table
+    assert float(cell[("first_order", "dtwd")]["value"]) > 0
+    assert {"summary.md", "summary.tex", "summary.csv", "metrics.json"} <= {p.name for p in out.iterdir()}
+    assert (out / "figures" / "comparison.png").is_file()
