@@ -155,12 +155,36 @@ def _nominal_rows(runs_: list[dict]) -> list[dict]:
     return rows
 
 
-def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path) -> Path:
+def _figure(rows: list[dict], folder: Path) -> None:
+    """Grouped bars: our DTWD per controller beside the authors' simulation runs and real robot."""
+    import numpy as np
+
+    from geods_cli.plots import plt, save
+
+    x = np.arange(len(rows))
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    series = [("dtwd", "dtwd_std", "ours (simulation)", "tab:orange"),
+              ("published_sim", "published_sim_std", "authors' simulation runs", "tab:gray"),
+              ("published_real", "published_real_std", "paper, real robot", "tab:blue")]
+    w = 0.8 / len(series)
+    for j, (k, ks, label, color) in enumerate(series):
+        ys = [r[k] if _finite(r.get(k)) else np.nan for r in rows]
+        es = [r[ks] if _finite(r.get(ks)) else 0.0 for r in rows]
+        ax.bar(x + (j - 1) * w, ys, width=w, yerr=es, label=label, color=color, capsize=2)
+    ax.set_xticks(x, [LABEL.get(r["controller"], r["controller"]) for r in rows], fontsize=8)
+    ax.set_ylabel("DTWD [m]")
+    ax.legend(fontsize=8)
+    ax.set_title("Robot experiments: DTWD per controller", fontsize=9)
+    save(fig, folder, "robot")
+
+
+def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, figures: bool = True) -> Path:
     """Write the robot table of ``simulate_run_dirs`` into ``out_dir``; returns ``out_dir``.
 
     Files: ``robot.md`` (both tables), ``robot.tex``, ``robot.csv`` (one row per controller,
-    columns :data:`COLUMNS`, nominal runs) and, when push/obstacle runs are given,
-    ``robot_scenarios.csv`` (one row per run, :data:`SCENARIO_COLUMNS`).
+    columns :data:`COLUMNS`, nominal runs), ``figures/robot.{png,pdf}`` (DTWD bars beside the
+    published numbers) and, when push/obstacle runs are given, ``robot_scenarios.csv`` (one row
+    per run, :data:`SCENARIO_COLUMNS`).
 
     Raises
     ------
@@ -223,6 +247,8 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path) ->
     (out / "robot.md").write_text(md, encoding="utf-8")
     (out / "robot.tex").write_text(tex, encoding="utf-8")
     (out / "robot.csv").write_text(buf.getvalue(), encoding="utf-8")
+    if figures:
+        _figure(rows, out / "figures")
     return out
 
 

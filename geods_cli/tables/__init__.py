@@ -12,7 +12,7 @@ Modules (one concept each):
 - :mod:`~geods_cli.tables.stability` — CONDOR-style grid stability check;
 - :mod:`~geods_cli.tables.timing` — seconds/epoch side by side, machine description;
 - :mod:`~geods_cli.tables.lasa` — LASA rows in scaled units, figures;
-- :mod:`~geods_cli.tables.robot` — hook for the robot table (simulate metrics in);
+- the robot table lives with the robot: :mod:`geods_cli.robot.table`;
 - :mod:`~geods_cli.tables.reproduce` — the ``geods reproduce`` / ``geods lasa`` task.
 
 ``COMMANDS`` maps a command name to ``(schema dataclass, task(cfg) -> run_dir)`` for the CLI;
@@ -29,8 +29,8 @@ from geods_cli.tables.schema import ExperimentConfig, ReproduceConfig
 # Public names, imported on first use (``geods --help`` must not pay for torch and matplotlib).
 _LAZY = {
     "Table": "builders", "ablation_table": "builders", "evaluation_table": "builders", "lasa_table": "builders",
-    "robot_table": "builders", "training_table": "builders", "write_table": "builders",
-    "run_reproduce": "reproduce", "robot_table_from_runs": "robot", "write_robot_table": "robot",
+    "training_table": "builders", "write_table": "builders",
+    "run_reproduce": "reproduce",
     "stability_check": "stability",
 }
 

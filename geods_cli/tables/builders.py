@@ -39,7 +39,6 @@ __all__ = [
     "training_table",
     "ablation_table",
     "lasa_table",
-    "robot_table",
     "write_table",
     "EVAL_COLUMNS",
 ]
@@ -493,53 +492,3 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts" for m in methods]
     return t
 
-
-# --------------------------------------------------------------------------- robot (issue 5 hook)
-
-
-ROBOT_COLUMNS = ["controller", "order", "dtwd", "dtwd_std", "rate_hz", "n_runs", "published_real", "published_real_std",
-                 "published_sim", "published_sim_std", "published_rate_hz"]
-
-
-def robot_table(sim_metrics: Sequence[Mapping], name: str = "robot") -> Table:
-    """The robot table from ``geods simulate`` metrics, beside the paper's real-robot numbers and
-    the DTW of the authors' stored simulation runs (DESIGN §4).
-
-    Parameters
-    ----------
-    sim_metrics : one ``metrics.json`` dict per simulate run, with ``controller``
-        (``operational_space`` | ``qp_ik`` | ``qp_id``), ``dtwd`` (m, sqrt of summed squared
-        distances — the authors' DTW), ``dtwd_std`` (over demonstrations) and ``rate_hz``.
-        Several runs of one controller (e.g. seeds) are averaged; with one run the std is its
-        spread over demonstrations.
-    """
-    groups = _group(sim_metrics, "controller")
-    controllers = list(P.ROBOT_CONTROLLERS) + sorted(k[0] for k in groups if k[0] not in P.ROBOT_CONTROLLERS)
-    csv_rows, md_body, tex_body = [], [], []
-    for ctrl in controllers:
-        runs_ = groups.get((ctrl,), [])
-        vals = [float(r["dtwd"]) for r in runs_ if _finite(r.get("dtwd"))]
-        if len(vals) > 1:
-            mean, std = float(np.mean(vals)), float(np.std(vals))
-        elif vals:
-            mean, std = vals[0], (float(runs_[0]["dtwd_std"]) if _finite(runs_[0].get("dtwd_std")) else None)
-        else:
-            mean = std = None
-        rates = [float(r["rate_hz"]) for r in runs_ if _finite(r.get("rate_hz"))]
-        rate = float(np.mean(rates)) if rates else None
-        real, sim = P.ROBOT_REAL.get(ctrl), P.ROBOT_SIM.get(ctrl)
-        csv_rows.append({"controller": ctrl, "order": P.ROBOT_ORDER.get(ctrl), "dtwd": mean, "dtwd_std": std, "rate_hz": rate,
-                         "n_runs": len(runs_), "published_real": real and real.mean, "published_real_std": real and real.std,
-                         "published_sim": sim and sim.mean, "published_sim_std": sim and sim.std,
-                         "published_rate_hz": P.ROBOT_RATE_HZ.get(ctrl)})
-        ours = "—" if mean is None else f"{fmt(mean)} ± {fmt(std)}"
-        row = [ctrl, str(P.ROBOT_ORDER.get(ctrl, "")), ours, real.text() if real else "", sim.text() if sim else "",
-               fmt(rate), f"≈{P.ROBOT_RATE_HZ[ctrl]:.0f}" if ctrl in P.ROBOT_RATE_HZ else ""]
-        md_body.append(row)
-        tex_body.append([_tex_escape(c) for c in row])
-    header = ["controller", "DS order", "DTWD ours (sim)", "DTWD paper (real robot)", "DTWD authors' sim runs",
-              "rate ours [Hz]", "rate paper [Hz]"]
-    md = ("# Robot experiments (simulated Franka)\n\nDTWD in m (sqrt of the minimal summed squared distance, the authors' "
-          "code); paper rates are the authors' C++ controllers on the real robot.\n\n" + _md(header, md_body))
-    tex = _tex(header, tex_body, "Robot experiments: DTWD (m) and control rate.", "tab:robot")
-    return Table(name, "Robot experiments", ROBOT_COLUMNS, csv_rows, md, tex)

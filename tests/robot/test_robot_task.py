@@ -105,6 +105,7 @@ def test_robot_table(tmp_path):
     assert dict(zip(header, by["qp_id"]))["dtwd"] == ""  # no nominal QP-ID run: empty, not zero
     assert "\\pm" in (out / "robot.tex").read_text()
     assert (out / "robot_scenarios.csv").read_text().count("\n") == 2
+    assert (out / "figures" / "robot.png").stat().st_size > 0 and (out / "figures" / "robot.pdf").is_file()
 
 
 def test_robot_table_rejects_other_folders(tmp_path):

@@ -148,22 +148,6 @@ def test_lasa_table_wins_and_ranks():
     assert len(lines) == 1 + 3 + 1 and all(len(ln.split("|")) == len(lines[0].split("|")) for ln in lines)
 
 
-def test_robot_table_beside_published(tmp_path):
-    from geods_cli.tables.robot import write_robot_table
-
-    sims = [{"controller": "operational_space", "dtwd": 1.3, "dtwd_std": 0.1, "rate_hz": 2000.0},
-            {"controller": "qp_id", "dtwd": 2.0, "dtwd_std": 0.2, "rate_hz": 600.0},
-            {"controller": "qp_id", "dtwd": 2.2, "dtwd_std": 0.2, "rate_hz": 700.0}]
-    t = write_robot_table(sims, tmp_path, figures=False)
-    assert {p.name for p in tmp_path.iterdir()} == {"robot.md", "robot.tex", "robot.csv"}
-    rows = {r["controller"]: r for r in _csv_rows(t)}
-    assert float(rows["qp_id"]["dtwd"]) == pytest.approx(2.1) and rows["qp_id"]["n_runs"] == "2"
-    assert float(rows["operational_space"]["published_real"]) == 2.26
-    assert float(rows["operational_space"]["published_sim"]) == 1.21
-    assert float(rows["qp_ik"]["published_rate_hz"]) == 1300.0 and rows["qp_ik"]["dtwd"] == ""
-    assert "2.26 ± 0.22" in t.markdown and "≈500" in t.markdown
-
-
 def test_write_table_three_files(tmp_path):
     t = B.evaluation_table(_records())
     paths = B.write_table(t, tmp_path / "out")
