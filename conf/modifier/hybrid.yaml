@@ -2,11 +2,14 @@
 # Hybrid geodesic/harmonic motion for concave obstacles, as in the scenario suite:
 #   geods obstacles obstacle=semicircle modifier=hybrid
 # ε = 0.85: each kernel is steepest outside its disc (σ ≈ 1.24 r), so a geodesic that climbs the
-# ridge head-on lingers in front of the obstacle instead of inside it. RK4: semi-implicit Euler at
-# dt = 0.01 is not converged on the ridge's steep flanks.
+# ridge head-on lingers in front of the obstacle instead of inside it. Weight 4: the overlapping
+# kernels make a ridge (and a dome over the cavity) high enough that the geodesic phase slides off
+# it instead of climbing over (weight 2 let a near-axis start through). RK4: semi-implicit Euler
+# at dt = 0.01 is not converged on the ridge's steep flanks. 60 s: the slide off is slow (the
+# suite measures ≈ 20 s median, 29 s max for the semicircle; 120 s for the horseshoe).
 motion: hybrid
 kernel:
-  weight: 2.0
+  weight: 4.0
   epsilon: 0.85
 flat:
   damping: 1.0           # under-damped, so the motion keeps the speed the geodesic phase lives on
@@ -19,3 +22,4 @@ hybrid:
   cos_ref: 0.5
 rollout:
   method: rk4
+  duration: 60.0

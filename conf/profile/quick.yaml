@@ -2,8 +2,8 @@
 # PROFILE=quick: the same pipeline on tiny budgets (a few minutes on 2 cores); its jobs have
 # their own settings hash, so they never mix with full-profile results.
 defaults:
-  - override /experiment@evaluation: evaluation_quick
-  - override /experiment@ablation: ablation_quick
-  - override /experiment@lasa: lasa_quick
-  - override /experiment@training: training_quick
+  - override /protocol@evaluation: evaluation_quick
+  - override /protocol@ablation: ablation_quick
+  - override /protocol@lasa: lasa_quick
+  - override /protocol@training: training_quick
 profile: quick

@@ -1,7 +1,7 @@
 """``geods reproduce``: the paper's tables (evaluation, training, ablation) and the LASA benchmark
 (``tables=[lasa]``, the ``geods lasa`` command) under ``runs/tables/<stamp>[_<name>]/``.
 
-1. compose every job of the experiments (``conf/experiment/*.yaml``) and generate the datasets;
+1. compose every job of the experiments (``conf/protocol/*.yaml``) and generate the datasets;
 2. run the unfinished jobs through the Hydra launcher (joblib by default; finished jobs under
    ``jobs_dir`` are reused, so an interrupted reproduction continues where it stopped);
 3. time the methods side by side in this process (training table);
