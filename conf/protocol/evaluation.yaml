@@ -15,7 +15,8 @@ rows:
 methods:
   euclideanizing_flow: [model=euclideanizing_flow]   # 10 layers x 200 features, lengthscale 1.5
   first_order: [model=first_order]                   # psi 2x64 tanh, K full SPD learned
-  second_order: [model=second_order]                 # psi 2x64 tanh, K and D full SPD learned
+  second_order: [model=second_order]                 # psi 2x64 tanh, K and D full SPD learned (Theorem-1 damping G^-1 D xdot)
+  second_order_euclidean: [model=second_order, model.damping_mode=euclidean]   # the authors' code: damping D xdot (DESIGN §1)
 reps: 5
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable

@@ -8,6 +8,7 @@ methods:
   euclideanizing_flow: [model=euclideanizing_flow, model.n_layers=4, model.n_features=32]
   first_order: [model=first_order, "model.psi.hidden=[16,16]"]
   second_order: [model=second_order, "model.psi.hidden=[16,16]"]
+  second_order_euclidean: [model=second_order, model.damping_mode=euclidean, "model.psi.hidden=[16,16]"]
 reps: 2
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable

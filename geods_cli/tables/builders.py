@@ -44,7 +44,8 @@ __all__ = [
 ]
 
 CONVENTIONS = ("paper_code", "paper_text")
-METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order": "2nd"}
+METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order": "2nd",
+                "second_order_euclidean": "2nd (Eucl. damping)", "euclideanizing_flow_rana": "EF (Rana)"}
 EVAL_COLUMNS = ["row", "method", "metric", "convention", "mean", "std", "published", "published_std",
                 "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset"]
 
@@ -227,7 +228,7 @@ def evaluation_table(
             for metric in P.METRICS:
                 for method in methods:
                     c = cell(groups.get((row, method), []), f"{metric}_{conv}")
-                    pub = P.EVALUATION.get(row, {}).get(metric, {}).get(method)
+                    pub = P.EVALUATION.get(row, {}).get(metric, {}).get(P.published_method(method))
                     within = None
                     if (pub is not None and not pub.bound and metric == "dtwd" and conv == P.PUBLISHED_CONVENTION
                             and c.mean is not None):
@@ -292,7 +293,7 @@ def training_table(
         md_cells, tex_cells = [label], [_tex_escape(label)]
         for m in methods:
             c = cell(groups.get((m,), []), key)
-            pub = P.TRAINING.get(m, {}).get(key)
+            pub = P.TRAINING.get(P.published_method(m), {}).get(key)
             csv_rows.append({"method": m, "quantity": key, "mean": c.mean, "std": c.std, "n": c.n, "diverged": c.diverged,
                              "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
                              "published": None if pub is None else pub.mean, "published_std": None if pub is None else pub.std,

@@ -30,6 +30,8 @@ __all__ = [
     "ROBOT_SIM",
     "ROBOT_RATE_HZ",
     "PUBLISHED_CONVENTION",
+    "PUBLISHED_AS",
+    "published_method",
 ]
 
 PUBLISHED_CONVENTION = "paper_code"
@@ -68,6 +70,16 @@ ROWS: dict[str, str] = {
     "f": "arm2_demo6",
 }
 METHODS = ("euclideanizing_flow", "first_order", "second_order")
+
+PUBLISHED_AS: dict[str, str] = {"second_order_euclidean": "second_order"}
+"""Our method variants whose published column is another method's: the second-order model with the
+authors' code's Euclidean damping (−Dẋ instead of Theorem 1's −G⁻¹Dẋ, DESIGN §1) is compared with
+the paper's second-order numbers, which that code produced."""
+
+
+def published_method(method: str) -> str:
+    """The method whose published numbers apply to ``method`` (itself unless :data:`PUBLISHED_AS`)."""
+    return PUBLISHED_AS.get(method, method)
 METRICS = ("rmse", "cs", "dtwd")
 
 _P, _B = Published, Published(10.0, None, True)

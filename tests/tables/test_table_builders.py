@@ -153,3 +153,14 @@ def test_write_table_three_files(tmp_path):
     paths = B.write_table(t, tmp_path / "out")
     assert [p.suffix for p in paths] == [".md", ".tex", ".csv"]
     assert all(p.stat().st_size > 0 for p in paths)
+
+
+def test_euclidean_damping_variant_is_compared_with_the_published_second_order():
+    recs = [_rec("b", "second_order_euclidean", k, value=0.05) for k in range(2)]
+    t = B.evaluation_table(recs, rows={"b": "arm2_demo2"}, methods=["second_order_euclidean"])
+    get = {(r["metric"], r["convention"]): r for r in _csv_rows(t)}
+    cell = get[("dtwd", "paper_code")]
+    assert float(cell["published"]) == 0.70 and float(cell["published_std"]) == 0.24
+    assert cell["within_published"] == "true"  # 0.5 <= 0.70 + 0.24
+    assert "2nd (Eucl. damping)" in t.markdown
+    assert P.published_method("first_order") == "first_order"
