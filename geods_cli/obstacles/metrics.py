@@ -13,7 +13,7 @@ Per start b (rollout x (S, B, d), v (S, B, d), step Δt between records, attract
 
 Scenario keys (flat, the names scripts rely on): ``reached`` and ``penetrated`` (fractions in
 [0, 1]), ``min_clearance`` (min over starts), ``stagnated`` (count), ``path_ratio`` (mean over
-starts), ``n_starts``; plus ``t_reach_median`` (None when no start reached), ``path_ratio_max``, ``stagnated_fraction``,
+starts), ``n_starts``; plus ``t_reach_median`` and ``t_reach_max`` (None when no start reached), ``path_ratio_max``, ``stagnated_fraction``,
 ``mean_clearance`` and the ``axis_*`` numbers of first-order starts excluded near the
 obstacle–attractor axis.
 """
@@ -97,6 +97,7 @@ def summarise(m: PerStart, free_length: np.ndarray, included: np.ndarray) -> dic
             f"{prefix}path_ratio": float(ratio[mask].mean()),
             f"{prefix}path_ratio_max": float(ratio[mask].max()),
             f"{prefix}t_reach_median": float(np.median(finite)) if finite.size else None,
+            f"{prefix}t_reach_max": float(finite.max()) if finite.size else None,
             f"{prefix}final_distance_max": float(m.final_distance[mask].max()),
         }
 

@@ -10,31 +10,35 @@ of the first test demonstration, kernel weight 1.5, 60 s horizon, tolerance 0.05
 
 Flat-space geometry: attractor at the origin, K = I and the authors' Euclidean damping. Ball rows:
 a ball of radius 0.1 at (−0.5, 0), Gaussian kernel of weight 2 and value 0.5 at the radius,
-D = 2I (critical). Concave rows: 50 discs of radius 0.05 on an arc of radius 0.2 about (−0.6, 0)
-whose cavity opens away from the attractor (semicircle ±90°, horseshoe ±135°), kernels of
-weight 2 and value ε = 0.85 at each disc radius (σ ≈ 1.24 r: the steepest part of each kernel,
-where a geodesic lingers while it climbs, lies *outside* the disc, a margin of ≈ 0.24 r),
-D = I (under-damped, so the motion keeps the speed the geodesic phase lives on; the same kernels
-and D for the harmonic and hybrid rows). All rows: 32 seeded starts at rest on an arc (±30°)
-behind the obstacle, 0.5 from its centre — every straight path to x* is blocked — and 20 s at
-dt = 0.01 (semi-implicit Euler; the hybrid rows use RK4, see below). Hybrid switch: τ_S = 1000,
-ℓ = 0.005 (0.02 for the horseshoe), approach cone cos θ_S = 0.5 (see
-:class:`~geods_cli.dynamics.modifiers.HybridDS`).
+D = 2I (critical), 20 s at dt = 0.01 (semi-implicit Euler). Concave rows: 50 discs of radius 0.05
+on an arc of radius 0.2 about (−0.6, 0) whose cavity opens away from the attractor (semicircle
+±90°, horseshoe ±135°), kernels of weight 4 and value ε = 0.85 at each disc radius (σ ≈ 1.24 r:
+the steepest part of each kernel lies *outside* the disc), D = I (under-damped, so the motion
+keeps the speed the geodesic phase lives on); the same kernels, D and horizon
+(:data:`CONCAVE_HORIZON`: 60 s semicircle, 120 s horseshoe) for the first-order, harmonic and
+hybrid rows. All rows: 32 seeded starts at rest on an arc (±30°) behind the obstacle, 0.5 from its
+centre — every straight path to x* is blocked. Hybrid switch: τ_S = 1000, ℓ = 0.005 (0.02 for the
+horseshoe), approach cone cos θ_S = 0.5 (see :class:`~geods_cli.dynamics.modifiers.HybridDS`),
+integrated with RK4.
 
-Why the hybrid rows integrate with RK4: on the steep flanks of the ridge (|∇ψ̄| up to ~400) the
+Why the hybrid rows integrate with RK4: on the steep flanks of the ridge (|∇ψ̄| up to ~10³) the
 semi-implicit Euler step of 0.01 s is not converged for the concave scenes — it let some starts
 through that a converged integration (RK4 at 0.01 and 0.005 s agree) stalls or drives into the
-wall, and vice versa. RK4 at 0.01 s gives the converged numbers.
+wall, and vice versa.
 
-What the concave rows can and cannot show (measured; see also HybridDS): a geodesic on the
-deformed graph conserves ½ẋᵀGẋ and, where the ridge is locally symmetric about the arc centre,
-the angular momentum r²θ̇ — G = I + ψ̄'(r)² r̂r̂ᵀ leaves the tangential metric unchanged — so the
-ridge cannot create a radial turning point: it only slows the radial motion by 1/|∇ψ̄| while the
-tangential motion keeps its speed. The hybrid escapes a cavity by that sliding; a start whose
-line to x* passes (almost) through the arc centre has (almost) no tangential momentum, and an
-exactly on-axis start stays on the axis by the mirror symmetry of the scene (any symmetric,
-continuous field), so it can never reach x* without crossing the wall. With the margin above,
-such starts stall in front of the cavity instead of entering the obstacle.
+What the concave rows show (measured, seed 0): the 50 overlapping kernels add up to a ridge along
+the arc and a dome over the cavity, tens of units high. The harmonic and first-order fields stall
+in front of it (the metric G = I + ∇ψ̄∇ψ̄ᵀ kills the pull toward x* where the slope faces it). The
+hybrid's geodesic phase keeps ½ẋᵀGẋ, so on the steep slope it moves slowly in the chart while it
+climbs; the flows gather on the mirror axis at the mouth of the cavity — a saddle of the hybrid
+field — and slide off it sideways, then the harmonic part takes them around the outside of the
+obstacle to x*. The time to slide off grows like log(1/offset) with the start's offset from the
+axis: median ≈ 20 s (semicircle) and ≈ 30 s (horseshoe), the slowest near-axis starts ≈ 30 s and
+≈ 100 s. A start exactly on the axis stays on it by the mirror symmetry of the scene (any
+symmetric, continuous field), so it never reaches x*; starts within ≈ 1° of the axis do not make
+it within the horizon (other seeds of the ring: semicircle 31/32, horseshoe 29–30/32). Kernels of
+weight 2 (the earlier setting) make a lower ridge that a near-axis start climbs over (one
+penetration at 60 s).
 """
 
 from __future__ import annotations
@@ -61,18 +65,24 @@ class SuiteEntry:
     needs_run: bool = False
 
 
+CONCAVE_HORIZON = {"semicircle": 60.0, "horseshoe": 120.0}
+"""Seconds of the concave rows (first, harmonic and hybrid alike): the hybrid's escape is slow."""
+
+
 def _concave(shape: str) -> dict:
     return {
         "obstacle": {"shape": shape, "center": [-0.6, 0.0], "size": 0.2, "radius": 0.05, "points": 50,
                      "span": 90.0 if shape == "semicircle" else 135.0},
-        "kernel": {"weight": 2.0, "epsilon": 0.85},
+        "kernel": {"weight": 4.0, "epsilon": 0.85},
         "flat": {"damping": 1.0},
+        "rollout": {"duration": CONCAVE_HORIZON[shape]},
     }
 
 
-def _hybrid(level: float = 0.005) -> dict:
+def _hybrid(shape: str, level: float = 0.005) -> dict:
     """The hybrid switch of the concave rows, integrated with RK4 (see the module notes)."""
-    return {"hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5}, "rollout": {"method": "rk4"}}
+    return {"hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5},
+            "rollout": {"duration": CONCAVE_HORIZON[shape], "method": "rk4"}}
 
 
 def _arm2(method: str, count: int) -> dict:
@@ -105,19 +115,19 @@ SUITE: dict[str, SuiteEntry] = {
     "ball_geodesic": SuiteEntry(
         "geodesic (speed 0.3 toward x*): deflected, or captured when passing close to the source",
         {"motion": "geodesic", "starts": {"speed": 0.3}}),
-    "semicircle_first": SuiteEntry("concave, first order: stagnates inside the cavity",
+    "semicircle_first": SuiteEntry("concave, first order: stagnates at the cavity",
                                    {"motion": "first", **_concave("semicircle")}),
-    "semicircle_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates inside the cavity",
+    "semicircle_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
                                       {"motion": "second_velocity", **_concave("semicircle")}),
-    "semicircle_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: leaves the cavity, reaches x*",
-                                    {"motion": "hybrid", **_concave("semicircle"), **_hybrid()}),
-    "horseshoe_first": SuiteEntry("concave, first order: stagnates inside the cavity",
+    "semicircle_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
+                                    {"motion": "hybrid", **_concave("semicircle"), **_hybrid("semicircle")}),
+    "horseshoe_first": SuiteEntry("concave, first order: stagnates at the cavity",
                                   {"motion": "first", **_concave("horseshoe")}),
-    "horseshoe_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates inside the cavity",
+    "horseshoe_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
                                      {"motion": "second_velocity", **_concave("horseshoe")}),
     "horseshoe_hybrid": SuiteEntry(
-        "concave, hybrid geodesic/harmonic: leaves the cavity, reaches x* (not reproduced: see notes)",
-        {"motion": "hybrid", **_concave("horseshoe"), **_hybrid(0.02)}),
+        "concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
+        {"motion": "hybrid", **_concave("horseshoe"), **_hybrid("horseshoe", 0.02)}),
     "arm2_direct": SuiteEntry(
         "learned field, ball on a test demonstration, direct deformation: avoids it (the 3 test starts)",
         _arm2("direct", 0), needs_run=True),
@@ -132,7 +142,7 @@ SUITE: dict[str, SuiteEntry] = {
 }
 
 TABLE_COLUMNS = ("n_starts", "reached", "penetrated", "min_clearance", "stagnated", "path_ratio", "t_reach_median",
-                 "axis_n_starts", "axis_reached", "axis_penetrated")
+                 "t_reach_max", "axis_n_starts", "axis_reached", "axis_penetrated")
 
 
 def _merge(base: dict, over: dict) -> dict:

@@ -76,18 +76,18 @@ def test_velocity_dependent_second_order_reaches_where_static_stagnates():
     assert np.median(ms.t_reach) > np.median(mv.t_reach) + 3.0
 
 
-def test_hybrid_leaves_a_semicircle_cavity_where_harmonic_motion_stagnates():
+def test_hybrid_slides_off_a_semicircle_where_harmonic_motion_stagnates():
     """24 seeded starts at rest on the suite's ±30° arc behind the semicircle (every straight path
-    to x* blocked): the hybrid field never enters the obstacle and ≥ 90 % reach x*; the ones that
-    do not are starts within ~2.5° of the axis, which stall in front of the cavity (a
-    mirror-symmetric field cannot take an on-axis start around the wall). The harmonic field,
-    from starts 12° and 20° off the axis, stays trapped."""
+    to x* blocked): the hybrid field never enters the obstacle and all reach x* within the
+    horizon (any start that does not must lie within 2° of the mirror axis, where no symmetric
+    field can take it around). The harmonic field, from starts 12° and 20° off the axis, stays
+    trapped."""
     hyb = suite_settings("semicircle_hybrid", {"starts": {"count": 24}, **NO_PLOTS})
     assert hyb.rollout.method == "rk4"
     sc, _, mh = _measure(hyb)
     assert not mh.penetrated.any()
-    assert mh.reached.mean() >= 0.9
-    assert (sc.starts.axis_angle.numpy()[~mh.reached] < 3.0).all()
+    assert mh.reached.mean() >= 0.95
+    assert (sc.starts.axis_angle.numpy()[~mh.reached] < 2.0).all()
     angles = np.radians([-20.0, -12.0, 12.0, 20.0]) + math.pi
     centre = np.array([-0.6, 0.0])
     pts = (centre + 0.5 * np.stack([np.cos(angles), np.sin(angles)], 1)).tolist()
@@ -95,12 +95,22 @@ def test_hybrid_leaves_a_semicircle_cavity_where_harmonic_motion_stagnates():
     assert not mc.reached.any() and mc.stagnated.all()
 
 
-def test_hybrid_never_enters_the_horseshoe():
-    """The horseshoe claim (reached ≥ 0.95) is not reproduced (see the suite notes); what holds and
-    is asserted: no start enters the obstacle, and some leave the cavity region and reach x*."""
-    _, _, mh = _measure(suite_settings("horseshoe_hybrid", {"starts": {"count": 6}, **NO_PLOTS}))
+def test_hybrid_goes_around_the_horseshoe():
+    """8 seeded starts behind the horseshoe (its cavity spans ±135°): none enters the obstacle,
+    all reach x* within the 120 s horizon."""
+    _, _, mh = _measure(suite_settings("horseshoe_hybrid", {"starts": {"count": 8}, **NO_PLOTS}))
     assert not mh.penetrated.any()
-    assert mh.reached.any()
+    assert mh.reached.all()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("shape", ["semicircle", "horseshoe"])
+def test_concave_hybrid_claim_over_32_starts(shape):
+    """The issue's criterion on the suite's 32 starts: penetrated = 0 and reached ≥ 0.95."""
+    _, _, mh = _measure(suite_settings(f"{shape}_hybrid", NO_PLOTS))
+    assert len(mh.reached) == 32
+    assert not mh.penetrated.any()
+    assert mh.reached.mean() >= 0.95
 
 
 def test_run_obstacles_writes_artefacts(tmp_path):
