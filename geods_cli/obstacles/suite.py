@@ -6,7 +6,7 @@ overrides it applies on top of the defaults of :class:`~geods_cli.obstacles.sett
 :func:`~geods_cli.obstacles.runner.run_obstacles`) and writes one table as Markdown, CSV and
 LaTeX. The learned two-link-arm rows need a trained run (``arm2_run``); without it they are
 skipped and listed as such. Learned-field rows: a ball of radius 0.1 rad at half the arc length
-of the first test demonstration, kernel weight 1.5, 60 s horizon, tolerance 0.05 rad.
+of the first test demonstration, kernel weight 3, 90 s horizon, tolerance 0.05 rad.
 
 Flat-space geometry: attractor at the origin, K = I and the authors' Euclidean damping. Ball rows:
 a ball of radius 0.1 at (−0.5, 0), Gaussian kernel of weight 2 and value 0.5 at the radius,
@@ -88,15 +88,21 @@ def _hybrid(shape: str, level: float = 0.005) -> dict:
 def _arm2(method: str, count: int) -> dict:
     """A ball of radius 0.1 rad at half the arc length of test demonstration 0 (joint space).
 
-    The learned field is slower than the flat one (demonstrations last 20 s), hence a 60 s
-    horizon, a 0.05 rad tolerance and a 0.002 rad/s stagnation speed.
+    The learned field is slower than the flat one (demonstrations last 20 s) and the detour
+    slows it further (≈ 52 s median to x* with the obstacle), hence a 90 s horizon, a 0.05 rad
+    tolerance and a 0.002 rad/s stagnation speed. Kernel weight 3: with 1.5 (the earlier
+    setting) the direct deformation kept a trained field out of the ball on one run (clearance
+    0.002 rad) but not on another (2 of 3 test starts entered it by 0.009 rad): where the learned
+    slope ∇ψ opposes the kernel's, ψ̂ = ψ + ηk is flat and the obstacle invisible. With 3, three
+    arm2_demo1 runs (seeds 0, 1 and an earlier one) keep 0.025–0.032 rad of clearance from 32
+    starts; with 6 the flow stalls in front of the ball.
     """
     return {
         "method": method,
         "obstacle": {"shape": "ball", "radius": 0.1, "on_demo": [0, 0.5]},
-        "kernel": {"weight": 1.5},
+        "kernel": {"weight": 3.0},
         "starts": {"kind": "demos", "count": count, "jitter": 0.03},
-        "rollout": {"duration": 60.0},
+        "rollout": {"duration": 90.0},
         "metrics": {"tolerance": 0.05, "stagnation_speed": 0.002},
     }
 

@@ -147,3 +147,18 @@ def test_trained_second_order_field_needs_a_second_order_motion():
                            SPDMatrix(2, "spherical", 2.0, False).double())
     with pytest.raises(ConfigError, match="first-order field"):
         build_scenario(settings_from_dict({"motion": "first"}), field_system=second)
+
+
+@pytest.mark.slow
+def test_learned_arm2_field_direct_deformation_keeps_out_of_a_ball_on_a_test_demo(data_root, workdir):
+    """The suite's learned-field rows on a freshly trained arm2_demo1 first-order model (paper
+    budget, seed 0): from the 3 test starts and 29 jittered copies, the direct deformation never
+    enters the ball and every start reaches x*; the classical ambient metric is measured beside it."""
+    from geods_cli.cli import run_command
+
+    train = run_command("train", [f"data.root={data_root}", "dataset=arm2_demo1", "model=first_order", "seed=0"])
+    _, _, direct = _measure(suite_settings("arm2_direct_32", NO_PLOTS, arm2_run=train))
+    assert len(direct.reached) == 32
+    assert not direct.penetrated.any() and direct.reached.all()
+    _, _, classical = _measure(suite_settings("arm2_classical_32", NO_PLOTS, arm2_run=train))
+    assert classical.reached.all()  # stability kept; it may cut through the ball (reported, not asserted)
