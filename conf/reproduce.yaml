@@ -20,6 +20,7 @@ sweep:
   launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)
   extra: []                # more Hydra overrides for the launcher, e.g. [hydra.launcher.partition=cpu]
+  run: true                # false: train nothing, build the tables from the jobs finished so far (the rest marked missing)
 jobs_dir: runs/tables/jobs # one deterministic folder per (experiment, row, method, rep, settings hash)
 out_dir: null              # null: runs/tables/<timestamp>[_<name>]
 data_root: datasets        # generated datasets (arm2 sets, scaled LASA)

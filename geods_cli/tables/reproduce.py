@@ -143,7 +143,10 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     for t in tables:
         print(t.markdown)
     errors = collect_errors(records, out)
-    if errors:
+    if errors and not cfg.sweep.run:
+        print(f"[geods reproduce] sweep.run=false: {len(errors)} of {len(records)} jobs not finished yet, marked "
+              f"missing in the tables in {out}", file=sys.stderr)
+    elif errors:
         raise RunError(f"{len(errors)} of {len(records)} jobs did not finish (see {out / 'errors.md'}); the tables in {out} "
                        "mark them missing; rerun the same command to retry them, finished jobs are reused")
     return out

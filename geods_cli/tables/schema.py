@@ -111,6 +111,7 @@ class SweepConfig:
     launcher: str = "joblib"
     n_jobs: int = 2
     extra: list[str] = field(default_factory=list)  # further Hydra overrides, e.g. hydra.launcher.partition=cpu
+    run: bool = True  # false: no training, the tables from the jobs finished so far (the others marked missing)
 
 
 @dataclass

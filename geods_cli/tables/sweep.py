@@ -75,9 +75,10 @@ def _overrides(sweep: SweepConfig, plan: Path, indices: Sequence[int], sweep_dir
 
 
 def launch(jobs: Sequence[tuple[dict, Path]], sweep: SweepConfig, plan_path: Path, sweep_dir: Path) -> list[dict]:
-    """Run every unfinished job; returns the record (or error) of every job, in order."""
+    """Run every unfinished job (none with ``sweep.run=false``); returns the record (or error) of
+    every job, in order."""
     write_plan(plan_path, jobs)
-    todo = pending(jobs)
+    todo = pending(jobs) if sweep.run else []
     if todo:
         if sweep.launcher == "inline":
             for i in todo:
@@ -91,7 +92,7 @@ def launch(jobs: Sequence[tuple[dict, Path]], sweep: SweepConfig, plan_path: Pat
             results.append(rec)
         else:
             err = Path(folder) / "error.txt"
-            msg = err.read_text().splitlines()[0] if err.is_file() else "did not finish"
+            msg = err.read_text().splitlines()[0] if err.is_file() else ("did not finish" if sweep.run else "not run")
             results.append({"status": "error", "key": spec["key"], "experiment": spec["experiment"], "row": spec["row"],
                             "method": spec["method"], "rep": spec["rep"], "error": msg, "dir": str(folder)})
     return results

@@ -35,10 +35,10 @@ def test_reproduce_quick_profile_end_to_end(tmp_path, workdir):
     for fig in ("evaluation_dtwd", "evaluation_rmse", "ablation"):
         assert (out / "figures" / f"{fig}.png").is_file()
     rows = list(csv.DictReader((out / "evaluation.csv").open()))
-    assert list(rows[0]) == EVAL_COLUMNS and len(rows) == 2 * 3 * 3 * 2
+    assert list(rows[0]) == EVAL_COLUMNS and len(rows) == 2 * 4 * 3 * 2
     assert all(r["mean"] != "" for r in rows)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["jobs"] == 2 * 3 * 2 + 4 and m["jobs_failed"] == 0 and m["profile"] == "quick"
+    assert m["jobs"] == 2 * 4 * 2 + 4 and m["jobs_failed"] == 0 and m["profile"] == "quick"
     assert m["ef_time_ratio_first_order"] > 0
     # a second reproduction reuses every job: same numbers, no new training
     trains = sorted((tmp_path / "jobs").rglob("train/metrics.json"))

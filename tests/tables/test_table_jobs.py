@@ -124,7 +124,7 @@ def test_reproduce_configs_compose(data_root):
     assert quick.profile == "quick" and quick.evaluation.name == "evaluation_quick"
     assert lasa.tables == ["lasa"] and lasa.lasa.lasa.shapes == ["Angle", "Sshape"]
     jobs = experiment_jobs(full.evaluation, Path("J"), str(data_root))
-    assert len(jobs) == 6 * 3 * 5
+    assert len(jobs) == 6 * 4 * 5  # EF, first, second (Theorem 1), second (Euclidean damping)
     ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
     assert (ef["model"]["n_layers"], ef["model"]["n_features"], ef["model"]["lengthscale"]) == (10, 200, 1.5)
     assert ef["train"]["lr"] == 0.01 and ef["train"]["max_epochs"] == 5000
@@ -134,3 +134,22 @@ def test_reproduce_configs_compose(data_root):
     assert abl[0][0]["train"]["model"]["damping"]["structure"] == "spherical"
     with pytest.raises(ConfigError, match="unknown table"):
         check_reproduce(replace(full, tables=["nope"]))
+
+
+def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workdir):
+    """sweep.run=false: the tables of a reproduction still running (or stopped), nothing trained;
+    the jobs not finished are counted as missing."""
+    import csv
+
+    from geods_cli.cli import compose
+    from geods_cli.config import typed
+    from geods_cli.tables import COMMANDS
+
+    schema, task = COMMANDS["reproduce"]
+    cfg = typed(schema, compose("reproduce", [
+        "profile=quick", f"jobs_dir={tmp_path / 'jobs'}", f"data_root={data_root}", "tables=[evaluation]",
+        "evaluation.only_rows=[a]", "sweep.run=false", f"out_dir={tmp_path / 'tables'}", "figures=false"]))
+    out = task(cfg)
+    rows = list(csv.DictReader((out / "evaluation.csv").open()))
+    assert rows and all(r["mean"] == "" and r["n"] == "0" and r["missing"] == "2" for r in rows)
+    assert not list((tmp_path / "jobs").rglob("train"))
