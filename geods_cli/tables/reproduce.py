@@ -166,7 +166,7 @@ def _row_datasets(jobs) -> dict[str, str]:
 def _eval_checks(rows: list[dict]) -> dict:
     """Done-means checks of issue 3: DTWD (paper_code) within published mean + 1 std."""
     out = {}
-    for method in ("first_order", "second_order"):
+    for method in dict.fromkeys(r["method"] for r in rows):  # every method with a published column
         sel = [r for r in rows if r["method"] == method and r["metric"] == "dtwd" and r["convention"] == "paper_code"
                and r["within_published"] != ""]
         if sel:
