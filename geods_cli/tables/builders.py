@@ -300,7 +300,7 @@ def training_table(
                              "note": "" if pub is None else P.TRAINING_MACHINE})
             ptxt = "" if pub is None else f" [{fmt(pub.mean)} ± {fmt(pub.std)}]"
             if key == "train_seconds":
-                ptxt = f" [{P.AUTHORS_RUN_SECONDS.get(m, '')} s, authors' runs]"
+                ptxt = f" [{P.AUTHORS_RUN_SECONDS.get(P.published_method(m), '')} s, authors' runs]"
             md_cells.append(c.text() + ptxt)
             tex_cells.append(c.text(latex=True) + ("" if not ptxt else f" {{\\scriptsize {_tex_escape(ptxt.strip())}}}"))
         md_body.append(md_cells)
