@@ -36,6 +36,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli.tables import published as _published
+from geods_cli.tables.builders import fmt as _fmt
 from geods_cli.tables.builders import markdown_table as _md
 from geods_cli.tables.builders import tex_escape as _tex_escape
 
@@ -64,16 +65,6 @@ SCENARIO_COLUMNS = ["controller", "scenario", "converged", "dtwd", "limit_violat
 
 def _finite(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _fmt(x, digits: int = 3) -> str:
-    if not _finite(x):
-        return "—"
-    if x == 0:
-        return "0"
-    if 1e-3 <= abs(x) < 1e5:
-        return f"{x:.{digits}g}"
-    return f"{x:.2e}"
 
 
 def _pm(mean, std) -> str:

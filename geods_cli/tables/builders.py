@@ -95,14 +95,14 @@ def write_table(table: Table, folder: Path) -> list[Path]:
 # --------------------------------------------------------------------------- cells
 
 
-def fmt(x: float | None) -> str:
-    """A number in 3 significant digits (scientific outside [1e-3, 1e4))."""
-    if x is None or not isinstance(x, (int, float)) or not math.isfinite(x):
+def fmt(x: float | None, digits: int = 3) -> str:
+    """A number in ``digits`` significant digits (scientific outside [1e-3, 1e4)); "—" if missing."""
+    if x is None or isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
         return "—"
     if x == 0:
         return "0"
     if 1e-3 <= abs(x) < 1e4:
-        return f"{x:.3g}"
+        return f"{x:.{digits}g}"
     return f"{x:.2e}"
 
 
