@@ -65,6 +65,14 @@ class SuiteEntry:
     needs_run: bool = False
 
 
+def _merge(base: dict, over: dict) -> dict:
+    """``over`` merged into a deep copy of ``base`` (nested dicts merged key by key)."""
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
+    return out
+
+
 CONCAVE_HORIZON = {"semicircle": 60.0, "horseshoe": 120.0}
 """Seconds of the concave rows (first, harmonic and hybrid alike): the hybrid's escape is slow."""
 
@@ -80,9 +88,9 @@ def _concave(shape: str) -> dict:
 
 
 def _hybrid(shape: str, level: float = 0.005) -> dict:
-    """The hybrid switch of the concave rows, integrated with RK4 (see the module notes)."""
-    return {"hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5},
-            "rollout": {"duration": CONCAVE_HORIZON[shape], "method": "rk4"}}
+    """A concave row with the hybrid switch, integrated with RK4 (see the module notes)."""
+    return _merge(_concave(shape), {"motion": "hybrid", "hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5},
+                                    "rollout": {"method": "rk4"}})
 
 
 def _arm2(method: str, count: int) -> dict:
@@ -126,14 +134,14 @@ SUITE: dict[str, SuiteEntry] = {
     "semicircle_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
                                       {"motion": "second_velocity", **_concave("semicircle")}),
     "semicircle_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
-                                    {"motion": "hybrid", **_concave("semicircle"), **_hybrid("semicircle")}),
+                                    _hybrid("semicircle")),
     "horseshoe_first": SuiteEntry("concave, first order: stagnates at the cavity",
                                   {"motion": "first", **_concave("horseshoe")}),
     "horseshoe_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
                                      {"motion": "second_velocity", **_concave("horseshoe")}),
     "horseshoe_hybrid": SuiteEntry(
         "concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
-        {"motion": "hybrid", **_concave("horseshoe"), **_hybrid("horseshoe", 0.02)}),
+        _hybrid("horseshoe", 0.02)),
     "arm2_direct": SuiteEntry(
         "learned field, ball on a test demonstration, direct deformation: avoids it (the 3 test starts)",
         _arm2("direct", 0), needs_run=True),
@@ -149,13 +157,6 @@ SUITE: dict[str, SuiteEntry] = {
 
 TABLE_COLUMNS = ("n_starts", "reached", "penetrated", "min_clearance", "stagnated", "path_ratio", "t_reach_median",
                  "t_reach_max", "axis_n_starts", "axis_reached", "axis_penetrated")
-
-
-def _merge(base: dict, over: dict) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else copy.deepcopy(v)
-    return out
 
 
 def suite_settings(name: str, base: dict | None = None, arm2_run: str | Path | None = None,

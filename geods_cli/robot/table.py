@@ -42,8 +42,8 @@ from geods_cli.tables.builders import tex_escape as _tex_escape
 
 __all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
 
-CONTROLLERS = ("operational_space", "qp_ik", "qp_id")
-ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
+CONTROLLERS = _published.ROBOT_CONTROLLERS
+ORDER = dict(_published.ROBOT_ORDER)
 LABEL = {"operational_space": "Operational space", "qp_ik": "QP inverse kinematics",
          "qp_id": "QP inverse dynamics"}
 # The published numbers live once, in geods_cli.tables.published (DESIGN §4).
