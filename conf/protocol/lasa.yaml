@@ -34,3 +34,9 @@ recovery:
   lr_factor: 0.5
   grad_clip: 1.0
   soft_factor: 1.0
+deploy:                    # a column without training: 2nd order + directional dissipation toward the 1st-order
+  enabled: true            # model of the same split (the paper's deployment; geods_cli/tables/deploy.py)
+  label: second_order_dd
+  base: second_order
+  reference: first_order
+  directional: 20.0        # lambda_dir (authors: 20 in simulation, 15 on the robot)

@@ -30,3 +30,9 @@ recovery:
   lr_factor: 0.5
   grad_clip: 1.0
   soft_factor: 1.0
+deploy:
+  enabled: true
+  label: second_order_dd
+  base: second_order
+  reference: first_order
+  directional: 20.0

@@ -21,7 +21,8 @@ from geods_cli.tables.builders import METHOD_LABEL
 __all__ = ["evaluation_bars", "ablation_heatmaps", "lasa_streamlines", "lasa_overview"]
 
 COLORS = {"euclideanizing_flow": "tab:gray", "first_order": "tab:blue", "second_order": "tab:orange",
-          "second_order_euclidean": "tab:green", "euclideanizing_flow_rana": "tab:brown"}
+          "second_order_euclidean": "tab:green", "euclideanizing_flow_rana": "tab:brown",
+          "second_order_dd": "tab:purple"}
 
 
 def _plt():

@@ -111,8 +111,16 @@ def stability_note(exp: ExperimentConfig) -> str:
     if not st.enabled:
         return ""
     method = st.method or "explicit Euler (1st order) / semi-implicit Euler (2nd order)"
-    return (f"Grid check: {st.grid}×{st.grid} starts, {st.horizon:g} s from rest, dt {st.dt:g} s, {method}, "
-            "no modifier (the trained system as is).")
+    note = (f"Grid check: {st.grid}×{st.grid} starts, {st.horizon:g} s from rest, dt {st.dt:g} s, {method}, "
+            "no modifier (the trained system as is)")
+    d = exp.deploy
+    if d.enabled:
+        from geods_cli.tables.builders import METHOD_LABEL
+
+        note += (f", except {METHOD_LABEL.get(d.label, d.label)}: the {METHOD_LABEL.get(d.base, d.base)} model of "
+                 f"the same split plus directional dissipation toward its {METHOD_LABEL.get(d.reference, d.reference)} "
+                 f"model, λ_dir = {d.directional:g} (no retraining)")
+    return note + "."
 
 
 def to_mm(record: dict) -> dict:
@@ -151,7 +159,7 @@ def figures(records: Sequence[dict], shapes: Sequence[str], methods: Sequence[st
                 overview[m].append((shape, None, None, None))
                 continue
             loaded = runs.load_run(r["train_run"])
-            grid = Path(r["train_run"]).parent / STABILITY_FILE
+            grid = Path(r.get("stability_npz") or Path(r["train_run"]).parent / STABILITY_FILE)
             p = f = None
             if grid.is_file():
                 z = np.load(grid)

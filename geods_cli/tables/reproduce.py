@@ -119,6 +119,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
         from geods_cli.tables.lasa import stability_note
 
+        lasa_records = lasa_records + _deployed(lasa_records, cfg.lasa)
         t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
@@ -153,7 +154,27 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
 
 def _methods(exp) -> list[str]:
-    return [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
+    """The table's method columns: the trained methods selected, then the deployed one (if any)."""
+    out = [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
+    d = getattr(exp, "deploy", None)
+    if d is not None and d.enabled and d.base in out and d.reference in out:
+        out.append(d.label)
+    return out
+
+
+def _deployed(records: list[dict], exp) -> list[dict]:
+    """Records of the deployment column (see :mod:`geods_cli.tables.deploy`); none when disabled."""
+    d = exp.deploy
+    if not d.enabled:
+        return []
+    from geods_cli.tables.deploy import deployed_records
+
+    try:
+        return deployed_records(records, base=d.base, reference=d.reference, label=d.label, directional=d.directional)
+    except Exception as err:  # noqa: BLE001 - a failed measurement must not lose the trained columns
+        runs.log.warning("deployment column %s failed: %s", d.label, err)
+        print(f"[geods reproduce] the {d.label} column failed ({err}); the table shows it missing", file=sys.stderr)
+        return []
 
 
 def _row_datasets(jobs) -> dict[str, str]:

@@ -65,6 +65,19 @@ class LasaRowsConfig:
 
 
 @dataclass
+class DeployConfig:
+    """A table column measured without training: the ``base`` second-order model of each (row, rep)
+    plus directional dissipation λ_dir(ẋ/|ẋ| − f₁/|f₁|) toward the ``reference`` first-order model
+    of the same split (the paper's deployment of a second-order DS; :mod:`geods_cli.tables.deploy`)."""
+
+    enabled: bool = False
+    label: str = "second_order_dd"
+    base: str = "second_order"
+    reference: str = "first_order"
+    directional: float = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
+
+
+@dataclass
 class ExperimentConfig:
     """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
 
@@ -85,6 +98,7 @@ class ExperimentConfig:
     test_mse: bool = False
     stability: StabilityConfig = field(default_factory=StabilityConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
+    deploy: DeployConfig = field(default_factory=DeployConfig)
 
 
 @dataclass
@@ -153,6 +167,15 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
     unknown = sorted(set(exp.only_methods) - set(exp.methods))
     if unknown:
         raise ConfigError(f"{where}.only_methods names unknown methods {unknown}; choose from {list(exp.methods)}")
+    if exp.deploy.enabled:
+        d = exp.deploy
+        missing = [m for m in (d.base, d.reference) if m not in exp.methods]
+        if missing:
+            raise ConfigError(f"{where}.deploy names methods {missing} that {where}.methods lacks; choose from {list(exp.methods)}")
+        if d.label in exp.methods:
+            raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
+        if not d.directional > 0:
+            raise ConfigError(f"{where}.deploy.directional must be positive, got {d.directional}")
     for label in list(exp.rows) + list(exp.methods):
         if not label or "/" in label or label.startswith("."):
             raise ConfigError(f"{where}: row/method label {label!r} must be a plain name (no '/')")

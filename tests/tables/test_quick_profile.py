@@ -56,7 +56,11 @@ def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
     assert all(r["stability_starts"] == "16" for r in stab)
     for shape in ("Angle", "Sshape"):
         assert (out / "figures" / "lasa" / f"{shape}.png").is_file()
-    assert (out / "figures" / "lasa" / "overview_second_order.png").is_file()
+    for method in ("second_order", "second_order_dd"):
+        assert (out / "figures" / "lasa" / f"overview_{method}.png").is_file()
+    assert {r["method"] for r in stab} == {"euclideanizing_flow", "first_order", "second_order", "second_order_dd"}
     m = json.loads((out / "metrics.json").read_text())
-    assert m["jobs"] == 6 and m["jobs_failed"] == 0
-    assert sum(m[f"lasa_{k}_dtwd_wins"] for k in ("euclideanizing_flow", "first_order", "second_order")) == pytest.approx(2)
+    assert m["jobs"] == 6 and m["jobs_failed"] == 0  # the deployment column trains nothing
+    methods = ("euclideanizing_flow", "first_order", "second_order", "second_order_dd")
+    assert sum(m[f"lasa_{k}_dtwd_wins"] for k in methods) == pytest.approx(2)
+    assert len(list((tmp_path / "jobs").rglob("deployed-*/metrics.json"))) == 2

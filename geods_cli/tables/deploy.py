@@ -1,0 +1,99 @@
+"""A second-order model as the paper deploys it: with directional dissipation.
+
+The paper (§ "Directional & Exponential Dissipation") adds −λ_dir(ẋ/|ẋ| − f₁(x)/|f₁(x)|) to a
+learned second-order DS, f₁ a first-order model of the same task, so that the motion keeps to the
+demonstrated directions whatever the current velocity (authors: λ_dir = 20 in simulation, 15 on the
+robot). On LASA this is what makes the second order usable: the recordings stop at the target
+while still moving, the plain fit answers with a steep ψ around x* and a collapsed stiffness, and
+most grid starts stall short of x* (``geods_cli/tables/lasa.py``); the directional term drives
+them along f₁ (measured on ``lasa/Angle``, split seed 0, Euclidean damping, 300 s: 95/100 stalled
+plain, 0/100 with λ_dir = 5 or 20).
+
+No training is involved: for every (row, rep) whose ``base`` (second order) and ``reference``
+(first order) jobs are finished, this module evaluates ``DirectionalDissipation(base, reference)``
+with the base job's evaluation and stability settings and returns a job-like record under the
+method label ``deploy.label``. The measurements are cached next to the base job::
+
+    <base job>/deployed-<key>/metrics.json   the record (present = finished)
+    <base job>/deployed-<key>/stability.npz  the grid rollouts (figures)
+
+``key`` hashes the two job keys and the deployment settings, so a retrained model or another
+λ_dir never reuses a stale measurement. It runs in the reproducing process after the sweep
+(one measurement per pair, no concurrent writers).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Sequence
+
+from geods_cli import runs
+
+__all__ = ["deployed_records", "deploy_key"]
+
+_METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
+
+
+def deploy_key(base: dict, reference: dict, directional: float) -> str:
+    """8 hex digits naming one deployment of ``base`` steered by ``reference``."""
+    blob = json.dumps({"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)},
+                      sort_keys=True).encode()
+    return hashlib.sha1(blob).hexdigest()[:8]
+
+
+def _spec(record: dict) -> dict:
+    return json.loads((Path(record["train_run"]).parent / "job.json").read_text())
+
+
+def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
+    import torch
+
+    from geods_cli.dynamics.modifiers import DirectionalDissipation
+    from geods_cli.evaluation import evaluate
+    from geods_cli.tables.jobs import STABILITY, _stability
+
+    spec = _spec(base)
+    second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
+    if second.model.order != 2 or first.model.order != 1:
+        raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
+                         f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
+    model = DirectionalDissipation(second.model.to(torch.float64), first.model.to(torch.float64), strength=directional)
+    folder.mkdir(parents=True, exist_ok=True)
+    record = {k: v for k, v in base.items() if not k.startswith(_METRIC_PREFIXES)}
+    record.update({"method": label, "deployed_from": base["method"], "reference_method": reference["method"],
+                   "reference_run": reference["train_run"], "directional": float(directional)})
+    if spec.get("evaluate", True):
+        summary = evaluate(model, second.test, dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"])["summary"]
+        record.update({k: v for k, v in summary.items() if k.startswith(("rmse_", "cs_", "dtwd_")) or k == "final_distance"})
+    if spec.get("stability"):
+        loaded = runs.LoadedRun(second.path, second.config, model, second.train, second.test, second.metrics)
+        record.update(_stability(loaded, spec["stability"], folder))
+        record["stability_npz"] = str(folder / STABILITY)
+    runs.write_metrics(folder, record)
+    return record
+
+
+def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float) -> list[dict]:
+    """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
+    both jobs finished (measured once, then read from the cache)."""
+    done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
+    out = []
+    for (row, rep, method), b in done.items():
+        if method != base or (row, rep, reference) not in done:
+            continue
+        ref = done[(row, rep, reference)]
+        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional)}"
+        cached = None
+        if (folder / runs.METRICS).is_file():
+            try:
+                cached = runs.read_metrics(folder)
+            except Exception:  # noqa: BLE001 - an unreadable cache is measured again
+                cached = None
+        if cached is None:
+            runs.log.info("deploy: %s/%s rep%d + directional dissipation (lambda %g) toward %s", row, base, rep,
+                          directional, reference)
+            cached = _measure(b, ref, directional, label, folder)
+        out.append(cached)
+    return out

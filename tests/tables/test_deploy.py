@@ -1,0 +1,80 @@
+"""The deployment column: a trained second-order job plus directional dissipation toward the
+first-order job of the same split, measured once (no training) and cached next to the base job."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from geods_cli import runs
+from geods_cli.dynamics.modifiers import DirectionalDissipation
+from geods_cli.errors import ConfigError
+from geods_cli.evaluation import evaluate
+from geods_cli.tables.deploy import deployed_records
+from geods_cli.tables.experiment import compose_train
+from geods_cli.tables.jobs import job_dir, make_spec, run_job
+from geods_cli.tables.schema import DeployConfig, ExperimentConfig, check_experiment
+
+TINY = ["data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=25", "train.checkpoint_every=25"]
+STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
+
+
+@pytest.fixture(scope="module")
+def pair(data_root, tmp_path_factory):
+    root = tmp_path_factory.mktemp("jobs")
+    records = []
+    for method in ("first_order", "second_order"):
+        cfg = compose_train([f"model={method}", *TINY, f"data.root={data_root}"])
+        spec = make_spec("t", "a", method, 0, cfg, eval_dt=0.05, eval_horizon=4.0, stability=STAB)
+        records.append(run_job(spec, job_dir(root, spec)))
+    return records
+
+
+def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
+    first, second = pair
+    out = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)
+    assert len(out) == 1
+    rec = out[0]
+    assert rec["method"] == "dd" and rec["row"] == "a" and rec["rep"] == 0 and rec["status"] == "done"
+    assert rec["deployed_from"] == "second_order" and rec["reference_run"] == first["train_run"]
+    assert rec["stability_starts"] == 9 and np.load(rec["stability_npz"])["paths"].shape[1] == 9
+    # the numbers are those of DirectionalDissipation(second, first), not of the plain second order
+    s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
+    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0)
+    ref = evaluate(model, s.test, dt=0.05, horizon=4.0)["summary"]
+    assert rec["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert rec["dtwd_paper_code"] != pytest.approx(second["dtwd_paper_code"], rel=1e-6)
+    # measured once: a second call reads the cache; another lambda is another measurement
+    cache = sorted(p for p in (Path(second["train_run"]).parent).glob("deployed-*/metrics.json"))
+    stamp = cache[0].stat().st_mtime_ns
+    again = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)
+    assert again[0]["dtwd_paper_code"] == rec["dtwd_paper_code"] and cache[0].stat().st_mtime_ns == stamp
+    other = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=5.0)
+    assert other[0]["directional"] == 5.0
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 2
+    json.dumps(rec)  # a plain JSON record like every job's
+
+
+def test_pairs_need_both_finished_jobs(pair):
+    first, second = pair
+    assert deployed_records([second], base="second_order", reference="first_order", label="dd", directional=20.0) == []
+    missing = {**first, "status": "error"}
+    assert deployed_records([missing, second], base="second_order", reference="first_order", label="dd",
+                            directional=20.0) == []
+
+
+def test_deploy_config_names_trained_methods():
+    exp = ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
+                           deploy=DeployConfig(enabled=True))
+    check_experiment(exp, "lasa")
+    bad = ExperimentConfig(rows={"a": []}, methods={"second_order": []}, deploy=DeployConfig(enabled=True))
+    with pytest.raises(ConfigError, match="first_order"):
+        check_experiment(bad, "lasa")
+    clash = ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
+                             deploy=DeployConfig(enabled=True, label="first_order"))
+    with pytest.raises(ConfigError, match="label"):
+        check_experiment(clash, "lasa")
