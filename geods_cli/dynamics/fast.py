@@ -99,3 +99,106 @@ class NumpyDS:
             return -(w - g * (g @ w) / (1.0 + g @ g))
         w = self.K @ e + g * hvv
         return -(w - g * (g @ w) / (1.0 + g @ g)) - self.D @ v
+
+    # ------------------------------------------------------------------ batches of states
+
+    def jet_batch(self, x: np.ndarray, v: np.ndarray | None = None):
+        """:meth:`jet` for a batch: ψ (B,), ∇ψ (B, d) and vᵀHv (B,) (or None) at x (B, d).
+
+        ∇ψ by one reverse sweep (a (B, w) matrix product per layer), vᵀHv by the forward
+        directional pass of :meth:`jet`; no per-sample Jacobians."""
+        W, b = self.W, self.b
+        z = x @ W[0].T + b[0]  # (B, w)
+        t = None if v is None else v @ W[0].T
+        s = None if v is None else np.zeros_like(z)
+        slopes = []
+        for Wl, bl in zip(W[1:], b[1:]):
+            y, d1, d2 = self.act(z)
+            slopes.append(d1)
+            if v is not None:
+                s = (d1 * s + d2 * t * t) @ Wl.T
+                t = (d1 * t) @ Wl.T
+            z = y @ Wl.T + bl
+        up = np.broadcast_to(W[-1][0], slopes[-1].shape) if slopes else None
+        for l in range(len(slopes) - 1, -1, -1):  # reverse sweep: ∂ψ/∂y_l -> ∂ψ/∂y_{l-1}
+            up = (up * slopes[l]) @ W[l]
+        g = up if slopes else np.broadcast_to(W[0][0], x.shape).copy()
+        psi, hvv = z[:, 0], (None if v is None else s[:, 0])
+        for c, sig, w in self.kernels:
+            e = x - c
+            k = w * np.exp(-(e * e).sum(-1) / (2.0 * sig * sig))
+            psi, g = psi + k, g - k[:, None] * e / (sig * sig)
+            if v is not None:
+                hvv = hvv + k * (((v * e).sum(-1)) ** 2 / sig**4 - (v * v).sum(-1) / (sig * sig))
+        return psi, g, hvv
+
+    def batch(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
+        """ẋ (order 1) or ẍ (order 2) at a batch of states x, v of shape (B, d)."""
+        x = np.asarray(x, dtype=np.float64)
+        e = x - self.attractor
+        if self.order == 1:
+            _, g, _ = self.jet_batch(x)
+            w = e @ self.K.T
+        else:
+            v = np.asarray(v, dtype=np.float64)
+            _, g, hvv = self.jet_batch(x, v)
+            w = e @ self.K.T + g * hvv[:, None]
+            if self.damping_mode == "riemannian":
+                w = w + v @ self.D.T
+        out = -(w - g * ((g * w).sum(-1) / (1.0 + (g * g).sum(-1)))[:, None])
+        if self.order == 2 and self.damping_mode != "riemannian":
+            out = out - v @ self.D.T
+        return out
+
+
+class BatchedNumpySystem:
+    """A torch-facing wrapper of :meth:`NumpyDS.batch` for :func:`~geods_cli.dynamics.integrate.rollout`:
+    (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem.
+
+    ``reference`` and ``directional`` add the paper's directional dissipation
+    −λ(ẋ/|ẋ| − f₁(x)/|f₁(x)|) toward a first-order :class:`NumpyDS` (norms clamped at ``eps``,
+    as in :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`).
+    """
+
+    def __init__(self, ds: NumpyDS, reference: NumpyDS | None = None, directional: float = 0.0, eps: float = 1e-9):
+        import torch
+
+        self.ds, self.reference, self.directional, self.eps = ds, reference, float(directional), float(eps)
+        self.order, self.dim = ds.order, ds.dim
+        self.attractor = torch.as_tensor(ds.attractor, dtype=torch.float64)
+
+    def _unit(self, u: np.ndarray) -> np.ndarray:
+        return u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), self.eps)
+
+    def __call__(self, x, v=None):
+        import torch
+
+        xn = x.detach().cpu().numpy()
+        vn = None if v is None else v.detach().cpu().numpy()
+        out = self.ds.batch(xn, vn)
+        if self.reference is not None and self.directional:
+            out = out - self.directional * (self._unit(vn) - self._unit(self.reference.batch(xn)))
+        return torch.from_numpy(out)
+
+
+def batched(model) -> BatchedNumpySystem | None:
+    """The numpy batch path of ``model`` when it has one (a plain first- or second-order manifold DS
+    with a one-component PsiMLP, optionally wrapped in DirectionalDissipation), else None."""
+    from geods_cli.dynamics.modifiers import DirectionalDissipation
+    from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+
+    def plain(m):
+        if type(m) not in (FirstOrderDS, SecondOrderDS):
+            return None
+        try:
+            return NumpyDS.from_model(m)
+        except TypeError:
+            return None
+
+    if type(model) is DirectionalDissipation:
+        base, ref = plain(model.base), plain(model.reference)
+        if base is None or ref is None or ref.order != 1:
+            return None
+        return BatchedNumpySystem(base, ref, model.strength, model.eps)
+    ds = plain(model)
+    return None if ds is None else BatchedNumpySystem(ds)

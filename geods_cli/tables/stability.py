@@ -116,6 +116,7 @@ def stability_check(
     dt: float = 0.01,
     record_every: int = 10,
     method: str | None = None,
+    fast: bool = True,
 ) -> StabilityResult:
     """Count grid starts that do not reach the attractor.
 
@@ -133,6 +134,11 @@ def stability_check(
         Stride of the recorded paths (figures).
     method : {None, "euler", "semi_implicit", "rk4"}
         Integrator; None: explicit Euler (order 1) / semi-implicit Euler (order 2).
+    fast : bool
+        Evaluate the field with the batched numpy closed forms
+        (:func:`geods_cli.dynamics.fast.batched`) when the model has them (plain manifold systems,
+        also under directional dissipation): the same numbers to 1e-10, several times faster than
+        torch's per-op overhead on a 100-start batch. Other models use torch.
 
     Returns
     -------
@@ -149,9 +155,14 @@ def stability_check(
         method = "euler" if getattr(model, "order", 1) == 1 else "semi_implicit"
     if hasattr(model, "to"):
         model = model.to(torch.float64).eval()
+    system = model
+    if fast:
+        from geods_cli.dynamics.fast import batched
+
+        system = batched(model) or model
     steps = int(round(horizon / dt))
     with np.errstate(all="ignore"):
-        out = rollout(model, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
+        out = rollout(system, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
     paths = out.x.numpy()
     final = paths[-1]
     dist = np.linalg.norm(final - att, axis=-1)

@@ -59,3 +59,31 @@ def test_numpy_kernels_equal_torch_sum_of_psi_and_gaussian():
         val, g2, hvv = fast.jet(x, v)
         np.testing.assert_allclose(g2, g, atol=1e-10)
         np.testing.assert_allclose(hvv, v @ h @ v, atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", ["riemannian", "euclidean"])
+def test_numpy_batch_path_equals_torch_and_rolls_out_identically(mode):
+    """The batched numpy path (grid stability checks) equals the torch model, also under
+    directional dissipation, and a rollout through it matches the torch rollout."""
+    from geods_cli.dynamics.fast import batched
+    from geods_cli.dynamics.integrate import rollout
+    from geods_cli.dynamics.modifiers import DirectionalDissipation, ExponentialDissipation
+
+    torch.manual_seed(3)
+    psi = PsiMLP(2, (16, 16)).double()
+    k = SPDMatrix(2, "full", torch.tensor([[2.0, 0.3], [0.3, 1.0]], dtype=torch.float64))
+    second = SecondOrderDS(psi, k, SPDMatrix(2, "full", torch.eye(2, dtype=torch.float64)),
+                           torch.tensor([0.1, -0.2], dtype=torch.float64), damping_mode=mode).double()
+    first = FirstOrderDS(PsiMLP(2, (8,)).double(), k, second.attractor).double()
+    dd = DirectionalDissipation(second, first, strength=20.0)
+    x = torch.randn(50, 2, dtype=torch.float64)
+    v = torch.randn(50, 2, dtype=torch.float64)
+    with torch.no_grad():
+        for model, args in ((first, (x,)), (second, (x, v)), (dd, (x, v))):
+            fast = batched(model)
+            assert fast is not None and fast.order == model.order
+            np.testing.assert_allclose(fast(*args).numpy(), model(*args).numpy(), atol=1e-12, rtol=1e-10)
+    a = rollout(dd, x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
+    b = rollout(batched(dd), x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
+    np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-9)
+    assert batched(ExponentialDissipation(second)) is None  # no batch path: callers fall back to torch
