@@ -24,10 +24,9 @@ stability:
   grid: 10                 # 10 x 10 starts
   margin: 0.3              # over the bounding box enlarged by 30 %
   tol: 0.01                # fail: final distance > 1 % of the data's extent (largest box side)
-  horizon: 1500.0          # s from each start (2nd order from rest; demos last 2-8 s). 300 s is too short for the 2nd order:
-                           # it stalls near x* (steep psi, see geods_cli/tables/lasa.py); seed 0 at 300 s / 1500 s:
-                           # Angle 37 -> 0, Sshape 83 -> 0 of 100 (all settled by 1000 s and 1200 s)
-  dt: 0.01
+  horizon: 300.0           # s from each start (2nd order from rest; demos last 2-8 s)
+  dt: 0.002                # semi-implicit Euler at 0.01 blows up where psi is steep (Angle, 2nd order + dir. diss.,
+                           # seed 0: 5/100 starts at dt 0.01; 0/100 at 0.002, all settled within 90 s)
   method: null             # integrator of the grid rollouts: null = Euler (1st) / semi-implicit Euler (2nd); rk4
 recovery:
   retries: 2

@@ -221,13 +221,14 @@ STABILITY = "stability.npz"
 
 
 def _stability(loaded, settings: dict, folder: Path) -> dict:
-    """Grid stability check; the rollouts (every 40th step, float32) go to ``stability.npz``."""
+    """Grid stability check; the rollouts (every 0.4 s, float32) go to ``stability.npz``."""
     from geods_cli.tables.stability import stability_check
 
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
     res = stability_check(
         loaded.model, pts, loaded.attractor, grid=settings["grid"], margin=settings["margin"],
-        tol=settings["tol"], horizon=settings["horizon"], dt=settings["dt"], record_every=10,
+        tol=settings["tol"], horizon=settings["horizon"], dt=settings["dt"],
+        record_every=max(1, int(round(0.1 / settings["dt"]))),  # a recorded state every 0.1 s
         method=settings.get("method"),
     )
     keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
