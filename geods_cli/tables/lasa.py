@@ -16,23 +16,24 @@ converted back (DTWD and RMSE ÷ length_scale, CS is scale free) and reported in
 ``lasa/Angle`` (first order, 1500 epochs, split seed 0): DTWD (paper_code) 64.6 mm trained in mm,
 51.0 mm in cm, 409 mm in dm — see the README.
 
-Second order on LASA: the grid failures are slow convergence, not instability (measured on
-``lasa/Angle`` and ``lasa/Sshape``, split seed 0, full budget, cm). The LASA recordings stop at the
-target while still moving: the last kept sample of a demonstration has |ẋ| = 4.9 mm/s (median
-over the 210 demonstrations; 17 mm/s for Angle_1; 156/210 end faster than 10 % of their peak
-speed), often still accelerating towards x*. A second-order DS with its equilibrium at (x*, 0)
-cannot reproduce that, and the fit brakes with the geometry: ψ grows a steep wall right around
-the attractor (|∇ψ| = 30–90 for Angle, ≈ 380 for Sshape at the stalled states, 0.05–0.16 cm from
-x*) where the pull G⁻¹K(x − x*) is divided by up to 1 + |∇ψ|² ≈ 10⁵, and K's smaller eigenvalue
-collapses (0.028 Angle, 0.016 Sshape; first order: 3.7 and 4.6). V decreases monotonically along
-every stalled rollout; the distance decays at ≈ 0.015 /s (Angle), so 37/100 starts are still
-farther than 1 % of the extent after 300 s. Incremental learning (``init_from`` the first-order
-run) keeps K large (29/90 Angle) but the wall remains (Sshape 97/100 stalled) and makes the
-system stiff: semi-implicit Euler at dt = 0.01 blows up from 8/100 Angle starts (none at
-dt = 0.002, where 51/100 stall), RK4 at dt = 0.01 from 90/100. Without incremental learning the
-integrator is not the issue (Angle: 37/100 semi-implicit, 31/100 RK4 at 300 s; 0/100 after
-1000 s). ``stability_diverged`` and ``stability_max_settle_time`` in the job records separate
-blow-ups from stalls and say how slow the slowest start is.
+Second order on LASA: the plain model stalls, the deployed one converges. The LASA recordings
+stop at the target while still moving: the last kept sample of a demonstration has |ẋ| = 4.9 mm/s
+(median over the 210 demonstrations; 17 mm/s for Angle_1; 156/210 end faster than 10 % of their
+peak speed), often still accelerating towards x*. A second-order DS with its equilibrium at (x*, 0)
+cannot reproduce that, and the fit brakes with the geometry: ψ grows a steep wall around the
+attractor (|∇ψ| = 10–90 for Angle at the stalled states) where the pull G⁻¹K(x − x*) is divided
+by 1 + |∇ψ|², and K's smaller eigenvalue collapses (0.009–0.03 for Angle; first order: 3.7). V
+decreases along every stalled rollout, but most grid starts are still short of x* after 300 s
+(Angle, split seed 0, Euclidean damping: 95/100, up to 3.5 cm away). The paper's remedy for
+second-order DS in LfD, directional dissipation toward a first-order model of the same task
+(``deploy`` in the protocol, :mod:`geods_cli.tables.deploy`), is a column of the table measured
+without retraining: the same Angle model with λ_dir = 20 sends 0/100 starts astray. The grid
+check integrates at dt = 0.002: at 0.01 semi-implicit Euler blows up where ψ is steep (Angle,
+Theorem-1 damping + directional dissipation: 5/100 starts at dt 0.01, 0/100 at 0.002, the slowest
+settling after 90 s). Incremental learning (``init_from`` the first-order run) keeps K large
+but not the wall away (Sshape 97/100 stalled). ``stability_diverged`` and
+``stability_max_settle_time`` in the job records separate blow-ups from stalls and say how slow
+the slowest start is.
 """
 
 from __future__ import annotations
