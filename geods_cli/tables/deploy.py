@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from pathlib import Path
 from typing import Sequence
 
@@ -75,11 +76,23 @@ def _measure(base: dict, reference: dict, directional: float, label: str, folder
     return record
 
 
-def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float) -> list[dict]:
+def _measure_in_worker(base: dict, reference: dict, directional: float, label: str, folder: str) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    return _measure(base, reference, directional, label, Path(folder))
+
+
+def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
+                     n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
-    both jobs finished (measured once, then read from the cache)."""
+    both jobs finished (measured once, then read from the cache).
+
+    ``n_jobs`` measurements run at once (joblib processes; None: one per core, 1: in this process).
+    """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
-    out = []
+    out: list[dict | None] = []
+    todo: list[tuple[int, dict, dict, Path]] = []
     for (row, rep, method), b in done.items():
         if method != base or (row, rep, reference) not in done:
             continue
@@ -91,9 +104,20 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
                 cached = runs.read_metrics(folder)
             except Exception:  # noqa: BLE001 - an unreadable cache is measured again
                 cached = None
-        if cached is None:
-            runs.log.info("deploy: %s/%s rep%d + directional dissipation (lambda %g) toward %s", row, base, rep,
-                          directional, reference)
-            cached = _measure(b, ref, directional, label, folder)
         out.append(cached)
-    return out
+        if cached is None:
+            todo.append((len(out) - 1, b, ref, folder))
+    if todo:
+        runs.log.info("deploy: measuring %d x %s + directional dissipation (lambda %g) toward %s", len(todo), base,
+                      directional, reference)
+        workers = min(len(todo), n_jobs or os.cpu_count() or 1)
+        if workers <= 1:
+            results = [_measure(b, ref, directional, label, folder) for _, b, ref, folder in todo]
+        else:
+            from joblib import Parallel, delayed
+
+            results = Parallel(n_jobs=workers)(delayed(_measure_in_worker)(b, ref, directional, label, str(folder))
+                                               for _, b, ref, folder in todo)
+        for (i, *_), rec in zip(todo, results):
+            out[i] = rec
+    return [r for r in out if r is not None]

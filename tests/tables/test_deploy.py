@@ -53,9 +53,13 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     stamp = cache[0].stat().st_mtime_ns
     again = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)
     assert again[0]["dtwd_paper_code"] == rec["dtwd_paper_code"] and cache[0].stat().st_mtime_ns == stamp
-    other = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=5.0)
-    assert other[0]["directional"] == 5.0
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 2
+    # two pending measurements (another lambda; a second row) run in two worker processes
+    twin = [{**first, "row": "b", "key": "twin1"}, {**second, "row": "b", "key": "twin2"}]
+    other = deployed_records([*pair, *twin], base="second_order", reference="first_order", label="dd",
+                             directional=5.0, n_jobs=2)
+    assert [r["row"] for r in other] == ["a", "b"] and all(r["directional"] == 5.0 for r in other)
+    assert other[0]["dtwd_paper_code"] == pytest.approx(other[1]["dtwd_paper_code"], rel=1e-12)
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 3
     json.dumps(rec)  # a plain JSON record like every job's
 
 
