@@ -1,4 +1,5 @@
-"""Single-state evaluation of a trained manifold DS in numpy, for control loops.
+"""Evaluation of a trained manifold DS in numpy: single states for control loops, batches for
+grid rollouts.
 
 A control tick queries the DS at one state; torch's per-call overhead (tens of µs per op)
 dominates there. :class:`NumpyDS` copies ψ's weights into float64 numpy arrays and evaluates the
@@ -6,8 +7,13 @@ same closed forms (DESIGN.md §1) with a handful of small matrix-vector products
 
     ẋ = −G⁻¹K(x − x*),    ẍ = −G⁻¹(K(x − x*) + Dẋ + g (ẋᵀHẋ))   (n = 1, Sherman–Morrison)
 
+:meth:`NumpyDS.batch` does the same for a (B, d) batch (∇ψ by one reverse sweep, ẋᵀHẋ by the
+forward directional pass), and :func:`batched` wraps it, optionally with directional dissipation,
+for :func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables).
+
 Only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component are supported;
-``tests/dynamics/test_fast.py`` proves equality with the torch model to 1e-6.
+``tests/dynamics/test_fast.py`` proves equality with the torch model (1e-6 in float32, 1e-10 in
+float64).
 """
 
 from __future__ import annotations
