@@ -97,13 +97,20 @@ def bench_field(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple
     return [("field eval, order 2 (no grad)", closed, orac)]
 
 
-def bench_rollout(batch: int = 100, steps: int = 2000) -> float:
+def bench_rollout(batch: int = 100, steps: int = 2000) -> tuple[float, float]:
+    """Seconds of a second-order grid rollout through torch and through the batched numpy path
+    (:func:`geods_cli.dynamics.fast.batched`, what the stability check uses)."""
+    from geods_cli.dynamics.fast import batched
+
     torch.manual_seed(0)
     m = SecondOrderDS(PsiMLP(2, (64, 64)), SPDMatrix(2), SPDMatrix(2)).double()
     x0 = torch.randn(batch, 2, dtype=torch.float64)
-    t = time.perf_counter()
-    rollout(m, x0, dt=0.01, steps=steps, method="semi_implicit")
-    return time.perf_counter() - t
+    out = []
+    for system in (m, batched(m)):
+        t = time.perf_counter()
+        rollout(system, x0, dt=0.01, steps=steps, method="semi_implicit")
+        out.append(time.perf_counter() - t)
+    return out[0], out[1]
 
 
 def main(argv=None) -> None:
@@ -119,8 +126,9 @@ def main(argv=None) -> None:
     print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s}")
     for name, c, o in bench_training(repeats=args.repeats) + bench_field(repeats=args.repeats):
         print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
-    sec = bench_rollout()
-    print(f"rollout order 2, 100 starts x 2000 steps (float64): {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step")
+    sec, fast = bench_rollout()
+    print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
+          f"batched numpy {fast:.2f} s = {1e6 * fast / 2000:.0f} us/step, {sec / fast:.1f}x")
     if not args.no_robot:
         try:
             from geods_cli.robot.bench import bench_controllers
