@@ -7,8 +7,9 @@ same closed forms (DESIGN.md §1) with a handful of small matrix-vector products
 
     ẋ = −G⁻¹K(x − x*),    ẍ = −G⁻¹(K(x − x*) + Dẋ + g (ẋᵀHẋ))   (n = 1, Sherman–Morrison)
 
-:meth:`NumpyDS.batch` does the same for a (B, d) batch (∇ψ by one reverse sweep, ẋᵀHẋ by the
-forward directional pass), and :func:`batched` wraps it, optionally with directional dissipation,
+:meth:`NumpyDS.batch` evaluates them for a (B, d) batch (∇ψ by one reverse sweep, ẋᵀHẋ by the
+forward directional pass; a single state is a batch of one, ≈ 40 µs per query for a 2×64 ψ), and
+:func:`batched` wraps it, optionally with directional dissipation,
 for :func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables).
 
 Only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component are supported;
@@ -70,41 +71,15 @@ class NumpyDS:
         )
 
     def jet(self, x: np.ndarray, v: np.ndarray | None = None):
-        """ψ(x), ∇ψ(x) (d,), and vᵀHv (or None)."""
-        W, b = self.W, self.b
-        z = W[0] @ x + b[0]
-        J = W[0]  # (w, d): ∂z/∂x
-        t = None if v is None else W[0] @ v
-        s = None if v is None else np.zeros_like(z)
-        for Wl, bl in zip(W[1:], b[1:]):
-            y, d1, d2 = self.act(z)
-            J = Wl @ (d1[:, None] * J)
-            if v is not None:
-                s = Wl @ (d1 * s + d2 * t * t)
-                t = Wl @ (d1 * t)
-            z = Wl @ y + bl
-        psi, g, hvv = z[0], J[0], (None if v is None else s[0])
-        for c, sig, w in self.kernels:  # k = exp(−|e|²/2σ²): ∇k = −k e/σ², vᵀHv = k((v·e)²/σ⁴ − |v|²/σ²)
-            e = x - c
-            k = w * np.exp(-(e @ e) / (2.0 * sig * sig))
-            psi, g = psi + k, g - k * e / (sig * sig)
-            if v is not None:
-                hvv = hvv + k * ((v @ e) ** 2 / sig**4 - (v @ v) / (sig * sig))
-        return psi, g, hvv
+        """ψ(x), ∇ψ(x) (d,), and vᵀHv (or None) at one state (:meth:`jet_batch` of a batch of one)."""
+        x = np.asarray(x, dtype=np.float64)[None]
+        psi, g, hvv = self.jet_batch(x, None if v is None else np.asarray(v, dtype=np.float64)[None])
+        return psi[0], g[0], (None if hvv is None else hvv[0])
 
     def __call__(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
-        e = np.asarray(x, dtype=np.float64) - self.attractor
-        if self.order == 1:
-            _, g, _ = self.jet(np.asarray(x, dtype=np.float64))
-            w = self.K @ e
-            return -(w - g * (g @ w) / (1.0 + g @ g))
-        v = np.asarray(v, dtype=np.float64)
-        _, g, hvv = self.jet(np.asarray(x, dtype=np.float64), v)
-        if self.damping_mode == "riemannian":
-            w = self.K @ e + self.D @ v + g * hvv
-            return -(w - g * (g @ w) / (1.0 + g @ g))
-        w = self.K @ e + g * hvv
-        return -(w - g * (g @ w) / (1.0 + g @ g)) - self.D @ v
+        """ẋ (order 1) or ẍ (order 2) at one state (1-D arrays of length d)."""
+        x = np.asarray(x, dtype=np.float64)[None]
+        return self.batch(x, None if v is None else np.asarray(v, dtype=np.float64)[None])[0]
 
     # ------------------------------------------------------------------ batches of states
 
