@@ -156,8 +156,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 def _methods(exp) -> list[str]:
     """The table's method columns: the trained methods selected, then the deployed one (if any)."""
     out = [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
-    d = getattr(exp, "deploy", None)
-    if d is not None and d.enabled and d.base in out and d.reference in out:
+    d = exp.deploy
+    if d.enabled and d.base in out and d.reference in out:
         out.append(d.label)
     return out
 
