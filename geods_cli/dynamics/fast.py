@@ -134,37 +134,25 @@ class NumpyDS:
 
 class BatchedNumpySystem:
     """A torch-facing wrapper of :meth:`NumpyDS.batch` for :func:`~geods_cli.dynamics.integrate.rollout`:
-    (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem.
+    (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem."""
 
-    ``reference`` and ``directional`` add the paper's directional dissipation
-    −λ(ẋ/|ẋ| − f₁(x)/|f₁(x)|) toward a first-order :class:`NumpyDS` (norms clamped at ``eps``,
-    as in :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`).
-    """
-
-    def __init__(self, ds: NumpyDS, reference: NumpyDS | None = None, directional: float = 0.0, eps: float = 1e-9):
+    def __init__(self, ds: NumpyDS):
         import torch
 
-        self.ds, self.reference, self.directional, self.eps = ds, reference, float(directional), float(eps)
-        self.order, self.dim = ds.order, ds.dim
+        self.ds, self.order, self.dim = ds, ds.order, ds.dim
         self.attractor = torch.as_tensor(ds.attractor, dtype=torch.float64)
-
-    def _unit(self, u: np.ndarray) -> np.ndarray:
-        return u / np.maximum(np.linalg.norm(u, axis=-1, keepdims=True), self.eps)
 
     def __call__(self, x, v=None):
         import torch
 
-        xn = x.detach().cpu().numpy()
-        vn = None if v is None else v.detach().cpu().numpy()
-        out = self.ds.batch(xn, vn)
-        if self.reference is not None and self.directional:
-            out = out - self.directional * (self._unit(vn) - self._unit(self.reference.batch(xn)))
-        return torch.from_numpy(out)
+        return torch.from_numpy(self.ds.batch(x.detach().cpu().numpy(), None if v is None else v.detach().cpu().numpy()))
 
 
-def batched(model) -> BatchedNumpySystem | None:
-    """The numpy batch path of ``model`` when it has one (a plain first- or second-order manifold DS
-    with a one-component PsiMLP, optionally wrapped in DirectionalDissipation), else None."""
+def batched(model):
+    """The numpy batch path of ``model`` when it has one, else None: a plain first- or second-order
+    manifold DS with a one-component PsiMLP becomes a :class:`BatchedNumpySystem`; a
+    DirectionalDissipation of such systems keeps its own (torch) term around numpy base and
+    reference fields."""
     from geods_cli.dynamics.modifiers import DirectionalDissipation
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
 
@@ -172,14 +160,13 @@ def batched(model) -> BatchedNumpySystem | None:
         if type(m) not in (FirstOrderDS, SecondOrderDS):
             return None
         try:
-            return NumpyDS.from_model(m)
+            return BatchedNumpySystem(NumpyDS.from_model(m))
         except TypeError:
             return None
 
     if type(model) is DirectionalDissipation:
         base, ref = plain(model.base), plain(model.reference)
-        if base is None or ref is None or ref.order != 1:
+        if base is None or ref is None:
             return None
-        return BatchedNumpySystem(base, ref, model.strength, model.eps)
-    ds = plain(model)
-    return None if ds is None else BatchedNumpySystem(ds)
+        return DirectionalDissipation(base, ref, model.strength, model.eps)
+    return plain(model)

@@ -18,8 +18,8 @@ method label ``deploy.label``. The measurements are cached next to the base job:
     <base job>/deployed-<key>/stability.npz  the grid rollouts (figures)
 
 ``key`` hashes the two job keys and the deployment settings, so a retrained model or another
-λ_dir never reuses a stale measurement. It runs in the reproducing process after the sweep
-(one measurement per pair, no concurrent writers).
+λ_dir never reuses a stale measurement. It runs after the sweep, one process per pair (each
+writes only its own folder).
 """
 
 from __future__ import annotations

@@ -137,8 +137,12 @@ def stability_check(
     fast : bool
         Evaluate the field with the batched numpy closed forms
         (:func:`geods_cli.dynamics.fast.batched`) when the model has them (plain manifold systems,
-        also under directional dissipation): the same numbers to 1e-10, several times faster than
-        torch's per-op overhead on a 100-start batch. Other models use torch.
+        also under directional dissipation), ≈ 2.5× faster than torch on a 100-start batch. The
+        field values agree with torch to 1e-11; plain systems' final states to 1e-12 after 30 s.
+        Under directional dissipation the rollouts are sensitive to rounding (the unit vectors
+        switch direction near x* and along f₁'s ridges): on lasa/Angle, seed 0, 20 s at dt 0.002,
+        final states differ by up to 0.23 cm between the two paths while the failed starts are
+        the same 53/100. Other models use torch.
 
     Returns
     -------
