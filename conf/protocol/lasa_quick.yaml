@@ -36,3 +36,6 @@ deploy:
   base: second_order
   reference: first_order
   directional: 20.0
+followup:
+  horizon: 60.0
+  methods: []

@@ -18,21 +18,21 @@ method label ``deploy.label``. The measurements are cached next to the base job:
     <base job>/deployed-<key>/stability.npz  the grid rollouts (figures)
 
 ``key`` hashes the two job keys and the deployment settings, so a retrained model or another
-λ_dir never reuses a stale measurement. It runs after the sweep, one process per pair (each
-writes only its own folder).
+λ_dir never reuses a stale measurement. It runs after the sweep, one process per pair
+(:mod:`geods_cli.tables.posthoc`).
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 from typing import Sequence
 
 from geods_cli import runs
+from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "deploy_key"]
+__all__ = ["deployed_records", "deployed_model", "deploy_key"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
@@ -48,10 +48,22 @@ def _spec(record: dict) -> dict:
     return json.loads((Path(record["train_run"]).parent / "job.json").read_text())
 
 
-def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
+def _directional(second, first, directional: float):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
+
+    return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional)
+
+
+def deployed_model(record: dict):
+    """The system a deployed record measured: its base (second-order) model plus directional
+    dissipation toward its reference (first-order) model, rebuilt from the two runs."""
+    second, first = runs.load_run(record["train_run"]), runs.load_run(record["reference_run"])
+    return _directional(second.model, first.model, float(record["directional"]))
+
+
+def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
     from geods_cli.evaluation import evaluate
     from geods_cli.tables.jobs import STABILITY, _stability
 
@@ -60,7 +72,7 @@ def _measure(base: dict, reference: dict, directional: float, label: str, folder
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
-    model = DirectionalDissipation(second.model.to(torch.float64), first.model.to(torch.float64), strength=directional)
+    model = _directional(second.model, first.model, directional)
     folder.mkdir(parents=True, exist_ok=True)
     record = {k: v for k, v in base.items() if not k.startswith(_METRIC_PREFIXES)}
     record.update({"method": label, "deployed_from": base["method"], "reference_method": reference["method"],
@@ -76,13 +88,6 @@ def _measure(base: dict, reference: dict, directional: float, label: str, folder
     return record
 
 
-def _measure_in_worker(base: dict, reference: dict, directional: float, label: str, folder: str) -> dict:
-    import torch
-
-    torch.set_num_threads(1)
-    return _measure(base, reference, directional, label, Path(folder))
-
-
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
                      n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
@@ -91,33 +96,12 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     ``n_jobs`` measurements run at once (joblib processes; None: one per core, 1: in this process).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
-    out: list[dict | None] = []
-    todo: list[tuple[int, dict, dict, Path]] = []
+    tasks: list[tuple[Path, tuple]] = []
     for (row, rep, method), b in done.items():
         if method != base or (row, rep, reference) not in done:
             continue
         ref = done[(row, rep, reference)]
         folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional)}"
-        cached = None
-        if (folder / runs.METRICS).is_file():
-            try:
-                cached = runs.read_metrics(folder)
-            except Exception:  # noqa: BLE001 - an unreadable cache is measured again
-                cached = None
-        out.append(cached)
-        if cached is None:
-            todo.append((len(out) - 1, b, ref, folder))
-    if todo:
-        runs.log.info("deploy: measuring %d x %s + directional dissipation (lambda %g) toward %s", len(todo), base,
-                      directional, reference)
-        workers = min(len(todo), n_jobs or os.cpu_count() or 1)
-        if workers <= 1:
-            results = [_measure(b, ref, directional, label, folder) for _, b, ref, folder in todo]
-        else:
-            from joblib import Parallel, delayed
-
-            results = Parallel(n_jobs=workers)(delayed(_measure_in_worker)(b, ref, directional, label, str(folder))
-                                               for _, b, ref, folder in todo)
-        for (i, *_), rec in zip(todo, results):
-            out[i] = rec
-    return [r for r in out if r is not None]
+        tasks.append((folder, (b, ref, directional, label)))
+    return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation, lambda "
+                                                    f"{directional:g}, toward {reference})")

@@ -119,7 +119,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
         from geods_cli.tables.lasa import stability_note
 
-        lasa_records = lasa_records + _deployed(lasa_records, cfg.lasa)
+        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa), cfg.lasa)
         t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
@@ -177,6 +177,22 @@ def _deployed(records: list[dict], exp) -> list[dict]:
         return []
 
 
+def _followup(records: list[dict], exp) -> list[dict]:
+    """``records`` with the grid follow-up's fields (see :mod:`geods_cli.tables.followup`)."""
+    f = exp.followup
+    if f.horizon is None:
+        return records
+    from geods_cli.tables.followup import followup_records
+
+    try:
+        return followup_records(records, horizon=f.horizon, methods=f.methods)
+    except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
+        runs.log.warning("stability follow-up failed: %s", err)
+        print(f"[geods reproduce] the stability follow-up to {f.horizon:g} s failed ({err}); the table omits it",
+              file=sys.stderr)
+        return records
+
+
 def _row_datasets(jobs) -> dict[str, str]:
     out: dict[str, str] = {}
     for spec, _ in jobs:
@@ -210,6 +226,8 @@ def _lasa_checks(rows: list[dict], methods: list[str]) -> dict:
         elif r["metric"] == "unstable_starts":
             out[f"lasa_{r['method']}_unstable_starts"] = r["stability_failed"]
             out[f"lasa_{r['method']}_grid_starts"] = r["stability_starts"]
+            if r.get("stability_followup_failed") is not None:
+                out[f"lasa_{r['method']}_unstable_starts_at_{r['stability_followup_horizon']:g}s"] = r["stability_followup_failed"]
     return out
 
 

@@ -78,6 +78,15 @@ class DeployConfig:
 
 
 @dataclass
+class FollowupConfig:
+    """After the sweep, re-run each listed method's failed grid starts to ``horizon`` s (None: off)
+    to tell slow convergence from a stuck start (:mod:`geods_cli.tables.followup`)."""
+
+    horizon: Optional[float] = None
+    methods: list[str] = field(default_factory=list)  # empty: every method with a grid check (deployed one included)
+
+
+@dataclass
 class ExperimentConfig:
     """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
 
@@ -99,6 +108,7 @@ class ExperimentConfig:
     stability: StabilityConfig = field(default_factory=StabilityConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     deploy: DeployConfig = field(default_factory=DeployConfig)
+    followup: FollowupConfig = field(default_factory=FollowupConfig)
 
 
 @dataclass
@@ -176,6 +186,17 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
         if not d.directional > 0:
             raise ConfigError(f"{where}.deploy.directional must be positive, got {d.directional}")
+    f = exp.followup
+    if f.horizon is not None:
+        if not exp.stability.enabled:
+            raise ConfigError(f"{where}.followup needs {where}.stability.enabled=true (it re-runs the grid's failed starts)")
+        if not f.horizon > exp.stability.horizon:
+            raise ConfigError(f"{where}.followup.horizon ({f.horizon:g} s) must exceed {where}.stability.horizon "
+                              f"({exp.stability.horizon:g} s); or set it to null to turn the follow-up off")
+        known = list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
+        unknown = sorted(set(f.methods) - set(known))
+        if unknown:
+            raise ConfigError(f"{where}.followup.methods names unknown methods {unknown}; choose from {known}")
     for label in list(exp.rows) + list(exp.methods):
         if not label or "/" in label or label.startswith("."):
             raise ConfigError(f"{where}: row/method label {label!r} must be a plain name (no '/')")

@@ -117,6 +117,7 @@ def stability_check(
     record_every: int = 10,
     method: str | None = None,
     fast: bool = True,
+    starts: np.ndarray | None = None,
 ) -> StabilityResult:
     """Count grid starts that do not reach the attractor.
 
@@ -143,6 +144,10 @@ def stability_check(
         switch direction near x* and along f₁'s ridges): on lasa/Angle, seed 0, 20 s at dt 0.002,
         final states differ by up to 0.23 cm between the two paths while the failed starts are
         the same 53/100. Other models use torch.
+    starts : ndarray (S, d), optional
+        Roll out from these starts instead of the grid (e.g. a grid's failed starts again, to a
+        longer horizon: :mod:`geods_cli.tables.followup`); the threshold still comes from
+        ``points``.
 
     Returns
     -------
@@ -154,7 +159,9 @@ def stability_check(
     if attractor is None:
         attractor = np.asarray(torch.as_tensor(model.attractor, dtype=torch.float64))
     att = np.asarray(attractor, dtype=np.float64).reshape(-1)
-    starts = grid_starts(lo, hi, grid, margin)
+    if starts is None:
+        starts = grid_starts(lo, hi, grid, margin)
+    starts = np.asarray(starts, dtype=np.float64).reshape(-1, pts.shape[-1])
     if method is None:
         method = "euler" if getattr(model, "order", 1) == 1 else "semi_implicit"
     if hasattr(model, "to"):

@@ -1,0 +1,115 @@
+"""Failed grid starts, run again to a longer horizon: slow, or stuck?
+
+The grid check (:mod:`geods_cli.tables.stability`) counts the starts still farther than 1 % of
+the data's extent from x* after its horizon. For the first-order model that count cannot mean a
+spurious attractor: ẋ = −G⁻¹K(x − x*) vanishes only at x* (G⁻¹ is positive definite), and
+φ = ½(x − x*)ᵀK(x − x*) decreases along every path. It means *slow*: where ∇ψ is steep and
+K(x − x*) nearly parallel to it, the speed is |K(x − x*)| / (1 + |∇ψ|²). Measured on LASA (seed 0,
+first order): BendedLine's 18 failed starts sit 0.4–0.5 cm from x* with |∇ψ| = 70–110,
+cos(K(x − x*), ∇ψ) = 1.0000 and speeds ≈ 2e-3 cm/s; run to 3000 s, all 18 arrive (the slowest
+after 370 s; Snake's 88 after at most 1370 s). For the deployed second order (directional
+dissipation) a stall can also be a limit cycle or a point where the directional term balances the
+pull, so the same question is worth asking.
+
+This module re-runs, after the sweep, each listed method's failed starts (the ``starts`` and
+``failed`` saved in the job's ``stability.npz``) from the same initial states with the same step,
+integrator and threshold, to ``followup.horizon``, and adds to the job's record:
+
+- ``stability_followup_horizon``: the longer horizon (s);
+- ``stability_followup_failed``: starts still failing there (of the whole grid);
+- ``stability_followup_diverged``: of which blew up or ended farther than one extent;
+- ``stability_followup_max_settle_time``: the whole grid's slowest settling time at the longer
+  horizon (inf if any start still fails; the re-run starts are the slowest, having failed before).
+
+The measurement is cached in ``<folder of stability.npz>/followup-<key>/metrics.json`` (``key``:
+the job, or the deployment, and the follow-up settings), so a rerun of the tables reads it back.
+A record without failures gets the fields at once (0 failing). The headline count stays the one at
+the protocol's horizon; the follow-up says what that count is made of.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from geods_cli import runs
+from geods_cli.tables.posthoc import measure_all
+
+__all__ = ["followup_records", "followup_key", "FIELDS"]
+
+FIELDS = ("stability_followup_horizon", "stability_followup_failed", "stability_followup_diverged",
+          "stability_followup_max_settle_time")
+
+
+def _npz(record: dict) -> Path:
+    from geods_cli.tables.jobs import STABILITY
+
+    return Path(record.get("stability_npz") or Path(record["train_run"]).parent / STABILITY)
+
+
+def _settings(record: dict) -> dict:
+    spec = json.loads((Path(record["train_run"]).parent / "job.json").read_text())
+    if not spec.get("stability"):
+        raise ValueError(f"{record['row']}/{record['method']}/rep{record['rep']}: its job ran no stability check")
+    return spec["stability"]
+
+
+def followup_key(record: dict, horizon: float) -> str:
+    """8 hex digits naming the follow-up of one record's grid check to ``horizon``."""
+    what = {"key": record.get("key"), "npz": _npz(record).parent.name, "horizon": float(horizon)}
+    return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
+
+
+def _model(record: dict):
+    import torch
+
+    if record.get("deployed_from"):
+        from geods_cli.tables.deploy import deployed_model
+
+        return deployed_model(record)
+    return runs.load_run(record["train_run"]).model.to(torch.float64)
+
+
+def _measure(record: dict, horizon: float, folder: Path) -> dict:
+    from geods_cli.tables.stability import stability_check
+
+    st = _settings(record)
+    grid = np.load(_npz(record))
+    starts = np.asarray(grid["starts"], dtype=np.float64)[np.asarray(grid["failed"], dtype=bool)]
+    loaded = runs.load_run(record["train_run"])
+    pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
+    res = stability_check(_model(record), pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=st["dt"],
+                          record_every=max(1, int(round(1.0 / st["dt"]))), method=st.get("method"), starts=starts)
+    out = {"stability_followup_horizon": float(horizon), "stability_followup_failed": res.n_failed,
+           "stability_followup_diverged": res.n_diverged,
+           "stability_followup_max_settle_time": float(np.max(res.settle_time)),
+           "stability_followup_starts": len(starts)}
+    folder.mkdir(parents=True, exist_ok=True)
+    runs.write_metrics(folder, out)
+    return out
+
+
+def followup_records(records: Sequence[dict], *, horizon: float, methods: Sequence[str] = (),
+                     n_jobs: int | None = None) -> list[dict]:
+    """``records`` with the follow-up fields (:data:`FIELDS`) added to every finished record of
+    ``methods`` (empty: all) that ran a grid check; the others are returned unchanged."""
+    out = [dict(r) for r in records]
+    tasks: list[tuple[Path, tuple]] = []
+    where: list[int] = []
+    for i, r in enumerate(out):
+        if r.get("status") != "done" or r.get("stability_starts") is None or (methods and r["method"] not in methods):
+            continue
+        if int(r.get("stability_failed") or 0) == 0:
+            r.update({"stability_followup_horizon": float(horizon), "stability_followup_failed": 0,
+                      "stability_followup_diverged": 0,
+                      "stability_followup_max_settle_time": r.get("stability_max_settle_time")})
+            continue
+        tasks.append((_npz(r).parent / f"followup-{followup_key(r, horizon)}", (r, float(horizon))))
+        where.append(i)
+    for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=f"stability follow-up to {horizon:g} s")):
+        out[i].update({k: v for k, v in extra.items() if k in FIELDS})
+    return out

@@ -1,0 +1,61 @@
+"""Measurements made after the sweep from finished jobs, cached one folder each.
+
+Two parts of the LASA table are measured without training, from the models the sweep left
+behind: the deployed second-order column (:mod:`geods_cli.tables.deploy`) and the longer re-run
+of failed grid starts (:mod:`geods_cli.tables.followup`). Both follow one rule: a measurement
+lives in its own folder (``<folder>/metrics.json`` present = finished), is read back instead of
+being measured again, and runs in its own process when there are several (joblib, one
+per core), each writing only its own folder.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Callable, Sequence
+
+from geods_cli import runs
+
+__all__ = ["cached", "measure_all"]
+
+
+def cached(folder: Path) -> dict | None:
+    """The record in ``folder/metrics.json``, or None when absent or unreadable (measured again)."""
+    if not (Path(folder) / runs.METRICS).is_file():
+        return None
+    try:
+        return runs.read_metrics(folder)
+    except Exception:  # noqa: BLE001 - an unreadable cache is measured again
+        return None
+
+
+def _in_worker(measure: Callable, args: tuple, folder: str) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    return measure(*args, Path(folder))
+
+
+def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: int | None = None,
+                what: str = "measurements") -> list[dict]:
+    """``measure(*args, folder) -> record`` for every ``(folder, args)`` whose folder holds no
+    record yet; the others are read back. Returns the records in the order of ``tasks``.
+
+    ``measure`` must be a module-level function (it is sent to worker processes); ``n_jobs``
+    processes at once (None: one per core; 1: in this process).
+    """
+    out = [cached(folder) for folder, _ in tasks]
+    todo = [i for i, r in enumerate(out) if r is None]
+    if not todo:
+        return out  # type: ignore[return-value]
+    runs.log.info("%s: measuring %d of %d", what, len(todo), len(tasks))
+    workers = min(len(todo), n_jobs or os.cpu_count() or 1)
+    if workers <= 1:
+        results = [measure(*tasks[i][1], Path(tasks[i][0])) for i in todo]
+    else:
+        from joblib import Parallel, delayed
+
+        results = Parallel(n_jobs=workers)(delayed(_in_worker)(measure, tasks[i][1], str(tasks[i][0])) for i in todo)
+    for i, rec in zip(todo, results):
+        out[i] = rec
+    return out  # type: ignore[return-value]

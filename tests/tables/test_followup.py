@@ -1,0 +1,118 @@
+"""The grid follow-up: a job's failed grid starts run again, after the sweep, to a longer horizon
+(slow convergence or a stuck start?), cached next to the grid check and shown in the LASA table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geods_cli import runs
+from geods_cli.errors import ConfigError
+from geods_cli.tables import builders as B
+from geods_cli.tables.deploy import deployed_records
+from geods_cli.tables.experiment import compose_train
+from geods_cli.tables.followup import followup_records
+from geods_cli.tables.jobs import job_dir, make_spec, run_job
+from geods_cli.tables.schema import DeployConfig, ExperimentConfig, FollowupConfig, StabilityConfig, check_experiment
+from geods_cli.tables.stability import stability_check
+
+TINY = ["data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=25", "train.checkpoint_every=25"]
+# a horizon far too short for most starts: the follow-up has something to do
+STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 1.0, "dt": 0.05}
+
+
+@pytest.fixture(scope="module")
+def pair(data_root, tmp_path_factory):
+    root = tmp_path_factory.mktemp("jobs")
+    records = []
+    for method in ("first_order", "second_order"):
+        cfg = compose_train([f"model={method}", *TINY, f"data.root={data_root}"])
+        spec = make_spec("t", "a", method, 0, cfg, eval_dt=0.05, eval_horizon=4.0, stability=STAB)
+        records.append(run_job(spec, job_dir(root, spec)))
+    return records
+
+
+def _grid_points(record):
+    loaded = runs.load_run(record["train_run"])
+    return loaded, np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
+
+
+def test_failed_starts_rerun_to_the_longer_horizon(pair):
+    first = pair[0]
+    assert 0 < first["stability_failed"] <= 9, "the fixture's horizon should leave starts short of x*"
+    out = followup_records([first], horizon=60.0)
+    rec = out[0]
+    assert rec["stability_followup_horizon"] == 60.0
+    # the first-order gradient flow has no other equilibrium: given time, the starts arrive
+    assert rec["stability_followup_failed"] < first["stability_failed"]
+    # the same count as the whole grid at 60 s, restricted to the starts that failed at 1 s
+    loaded, pts = _grid_points(first)
+    full = stability_check(loaded.model, pts, loaded.attractor, grid=3, tol=0.01, horizon=60.0, dt=0.05)
+    before = np.load(Path(first["train_run"]).parent / "stability.npz")["failed"]
+    assert rec["stability_followup_failed"] == int((full.failed & before).sum())
+    extent = float((pts.max(0) - pts.min(0)).max())
+    blew_up = ~(np.linalg.norm(full.final - np.asarray(loaded.attractor), axis=1) <= extent)
+    assert rec["stability_followup_diverged"] == int((before & blew_up).sum())
+    if rec["stability_followup_failed"] == 0:
+        assert np.isfinite(rec["stability_followup_max_settle_time"]) and rec["stability_followup_max_settle_time"] > 1.0
+    # cached: read back, not measured again; another horizon is another measurement
+    cache = list(Path(first["train_run"]).parent.glob("followup-*/metrics.json"))
+    assert len(cache) == 1
+    stamp = cache[0].stat().st_mtime_ns
+    assert followup_records([first], horizon=60.0)[0]["stability_followup_failed"] == rec["stability_followup_failed"]
+    assert cache[0].stat().st_mtime_ns == stamp
+    followup_records([first], horizon=30.0)
+    assert len(list(Path(first["train_run"]).parent.glob("followup-*/metrics.json"))) == 2
+
+
+def test_method_filter_and_records_without_failures(pair):
+    first, second = pair
+    clean = {**first, "stability_failed": 0, "stability_max_settle_time": 0.7, "key": "clean"}
+    out = followup_records([clean, second], horizon=60.0, methods=["first_order"])
+    assert out[0]["stability_followup_failed"] == 0 and out[0]["stability_followup_max_settle_time"] == 0.7
+    assert "stability_followup_failed" not in out[1]  # not a listed method: unchanged
+    assert "stability_followup_failed" not in second  # the input records are not modified
+
+
+def test_deployed_records_are_followed_up_with_the_deployed_system(pair):
+    dd = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0, n_jobs=1)
+    if dd[0]["stability_failed"] == 0:
+        pytest.skip("the deployed fixture converged within the short horizon")
+    rec = followup_records(dd, horizon=30.0, methods=["dd"])[0]
+    assert 0 <= rec["stability_followup_failed"] <= dd[0]["stability_failed"]
+    assert list(Path(dd[0]["stability_npz"]).parent.glob("followup-*/metrics.json"))
+
+
+def test_followup_config_is_checked():
+    def exp(**kw):
+        return ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
+                                stability=StabilityConfig(enabled=True, horizon=300.0), **kw)
+
+    check_experiment(exp(followup=FollowupConfig(horizon=3000.0, methods=["first_order"])), "lasa")
+    check_experiment(exp(deploy=DeployConfig(enabled=True), followup=FollowupConfig(horizon=3000.0,
+                                                                                    methods=["second_order_dd"])), "lasa")
+    with pytest.raises(ConfigError, match="must exceed"):
+        check_experiment(exp(followup=FollowupConfig(horizon=100.0)), "lasa")
+    with pytest.raises(ConfigError, match="unknown methods"):
+        check_experiment(exp(followup=FollowupConfig(horizon=3000.0, methods=["second_order_dd"])), "lasa")
+    off = ExperimentConfig(rows={"a": []}, methods={"first_order": []}, followup=FollowupConfig(horizon=3000.0))
+    with pytest.raises(ConfigError, match="stability.enabled"):
+        check_experiment(off, "lasa")
+
+
+def test_lasa_table_shows_the_followup():
+    recs = [{"row": s, "method": "first_order", "rep": k, "status": "done", "dtwd_paper_code": 1.0,
+             "rmse_paper_code": 1.0, "cs_paper_code": 0.1, "stability_failed": f, "stability_starts": 100,
+             "stability_followup_failed": g, "stability_followup_horizon": 3000.0}
+            for s, k, f, g in (("Angle", 0, 18, 0), ("Angle", 1, 5, 2), ("Sshape", 0, 0, 0))]
+    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=["first_order"])
+    assert "23/200 → 2 at 3000 s" in t.markdown
+    assert "0/100 →" not in t.markdown  # nothing to follow up
+    summary = [r for r in t.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
+    assert summary["stability_followup_failed"] == 2 and summary["stability_followup_horizon"] == 3000.0
+    assert r"$\to$ 2 at 3000 s" in t.latex
+    # a record without the follow-up: the cell and the summary say nothing about it
+    t2 = B.lasa_table(recs[:1] + [{**recs[1], "stability_followup_failed": None}], ["Angle"], methods=["first_order"])
+    assert not [ln for ln in t2.markdown.splitlines() if ln.startswith("| ") and "→" in ln]
