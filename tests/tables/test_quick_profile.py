@@ -64,3 +64,7 @@ def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
     methods = ("euclideanizing_flow", "first_order", "second_order", "second_order_dd")
     assert sum(m[f"lasa_{k}_dtwd_wins"] for k in methods) == pytest.approx(2)
     assert len(list((tmp_path / "jobs").rglob("deployed-*/metrics.json"))) == 2
+    # the follow-up (lasa_quick: every method, 60 s): a count per method, never above the 20-s one
+    for k in methods:
+        assert 0 <= m[f"lasa_{k}_unstable_starts_at_60s"] <= m[f"lasa_{k}_unstable_starts"]
+    assert all(r["stability_followup_horizon"] == "60.0" for r in stab)
