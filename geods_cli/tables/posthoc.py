@@ -42,14 +42,14 @@ def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: 
     record yet; the others are read back. Returns the records in the order of ``tasks``.
 
     ``measure`` must be a module-level function (it is sent to worker processes); ``n_jobs``
-    processes at once (None: one per core; 1: in this process).
+    processes at once (None or -1: one per core; 1: in this process).
     """
     out = [cached(folder) for folder, _ in tasks]
     todo = [i for i, r in enumerate(out) if r is None]
     if not todo:
         return out  # type: ignore[return-value]
     runs.log.info("%s: measuring %d of %d", what, len(todo), len(tasks))
-    workers = min(len(todo), n_jobs or os.cpu_count() or 1)
+    workers = min(len(todo), n_jobs if n_jobs and n_jobs > 0 else os.cpu_count() or 1)
     if workers <= 1:
         results = [measure(*tasks[i][1], Path(tasks[i][0])) for i in todo]
     else:

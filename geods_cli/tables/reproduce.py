@@ -119,7 +119,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
         from geods_cli.tables.lasa import stability_note
 
-        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa), cfg.lasa)
+        workers = cfg.sweep.n_jobs  # the post-sweep measurements use as many processes as the sweep
+        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa, workers), cfg.lasa, workers)
         t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
@@ -162,7 +163,7 @@ def _methods(exp) -> list[str]:
     return out
 
 
-def _deployed(records: list[dict], exp) -> list[dict]:
+def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
     """Records of the deployment column (see :mod:`geods_cli.tables.deploy`); none when disabled."""
     d = exp.deploy
     if not d.enabled:
@@ -170,14 +171,15 @@ def _deployed(records: list[dict], exp) -> list[dict]:
     from geods_cli.tables.deploy import deployed_records
 
     try:
-        return deployed_records(records, base=d.base, reference=d.reference, label=d.label, directional=d.directional)
+        return deployed_records(records, base=d.base, reference=d.reference, label=d.label, directional=d.directional,
+                                n_jobs=n_jobs)
     except Exception as err:  # noqa: BLE001 - a failed measurement must not lose the trained columns
         runs.log.warning("deployment column %s failed: %s", d.label, err)
         print(f"[geods reproduce] the {d.label} column failed ({err}); the table shows it missing", file=sys.stderr)
         return []
 
 
-def _followup(records: list[dict], exp) -> list[dict]:
+def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
     """``records`` with the grid follow-up's fields (see :mod:`geods_cli.tables.followup`)."""
     f = exp.followup
     if f.horizon is None:
@@ -185,7 +187,7 @@ def _followup(records: list[dict], exp) -> list[dict]:
     from geods_cli.tables.followup import followup_records
 
     try:
-        return followup_records(records, horizon=f.horizon, methods=f.methods)
+        return followup_records(records, horizon=f.horizon, methods=f.methods, n_jobs=n_jobs)
     except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
         runs.log.warning("stability follow-up failed: %s", err)
         print(f"[geods reproduce] the stability follow-up to {f.horizon:g} s failed ({err}); the table omits it",

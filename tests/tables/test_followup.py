@@ -116,3 +116,22 @@ def test_lasa_table_shows_the_followup():
     # a record without the follow-up: the cell and the summary say nothing about it
     t2 = B.lasa_table(recs[:1] + [{**recs[1], "stability_followup_failed": None}], ["Angle"], methods=["first_order"])
     assert not [ln for ln in t2.markdown.splitlines() if ln.startswith("| ") and "→" in ln]
+
+
+def test_measure_all_reads_back_and_counts_workers(tmp_path, monkeypatch):
+    from geods_cli.tables import posthoc
+
+    calls = []
+
+    def measure(x, folder):
+        calls.append(x)
+        folder.mkdir(parents=True, exist_ok=True)
+        runs.write_metrics(folder, {"x": x})
+        return {"x": x}
+
+    tasks = [(tmp_path / "a", (1,)), (tmp_path / "b", (2,))]
+    assert posthoc.measure_all(tasks, measure, n_jobs=1) == [{"x": 1}, {"x": 2}]
+    assert posthoc.measure_all(tasks, measure, n_jobs=1) == [{"x": 1}, {"x": 2}] and calls == [1, 2]  # read back
+    (tmp_path / "b" / runs.METRICS).write_text("{not json")  # an unreadable record is measured again
+    monkeypatch.setattr(posthoc.os, "cpu_count", lambda: 1)  # -1 = one per core (here: one, in-process)
+    assert posthoc.measure_all(tasks, measure, n_jobs=-1)[1] == {"x": 2} and calls == [1, 2, 2]
