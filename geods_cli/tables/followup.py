@@ -25,6 +25,13 @@ The measurement is cached in ``<folder of stability.npz>/followup-<key>/metrics.
 the job, or the deployment, and the follow-up settings), so a rerun of the tables reads it back.
 A record without failures gets the fields at once (0 failing). The headline count stays the one at
 the protocol's horizon; the follow-up says what that count is made of.
+
+Measured on LASA, seed 0 (README): first order 379 → 131 failed starts at 3000 s (five of the
+eight shapes arrive; Khamesh, JShape_2 and DoubleBendedLine still creep at ≈ 2e-4 cm/s); deployed
+second order 32 → 26, most of them blow-ups. Caveat for the deployed system: its rollouts are
+rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
+smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
+run alone), so its follow-up counts are robust as counts, not start by start.
 """
 
 from __future__ import annotations
@@ -64,25 +71,19 @@ def followup_key(record: dict, horizon: float) -> str:
     return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
 
 
-def _model(record: dict):
+def _measure(record: dict, horizon: float, folder: Path) -> dict:
     import torch
 
-    if record.get("deployed_from"):
-        from geods_cli.tables.deploy import deployed_model
-
-        return deployed_model(record)
-    return runs.load_run(record["train_run"]).model.to(torch.float64)
-
-
-def _measure(record: dict, horizon: float, folder: Path) -> dict:
+    from geods_cli.tables.deploy import deployed_model
     from geods_cli.tables.stability import stability_check
 
     st = _settings(record)
     grid = np.load(_npz(record))
     starts = np.asarray(grid["starts"], dtype=np.float64)[np.asarray(grid["failed"], dtype=bool)]
     loaded = runs.load_run(record["train_run"])
+    model = deployed_model(record) if record.get("deployed_from") else loaded.model.to(torch.float64)
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
-    res = stability_check(_model(record), pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=st["dt"],
+    res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=st["dt"],
                           record_every=max(1, int(round(1.0 / st["dt"]))), method=st.get("method"), starts=starts)
     out = {"stability_followup_horizon": float(horizon), "stability_followup_failed": res.n_failed,
            "stability_followup_diverged": res.n_diverged,
