@@ -28,7 +28,7 @@ the protocol's horizon; the follow-up says what that count is made of.
 
 Measured on LASA, seed 0 (README): first order 379 → 131 failed starts at 3000 s (five of the
 eight shapes arrive; Khamesh, JShape_2 and DoubleBendedLine still creep at ≈ 2e-4 cm/s); deployed
-second order 32 → 26, most of them blow-ups. Caveat for the deployed system: its rollouts are
+second order 32 → 26 (29 of the 32 had ended farther than one extent from x* or blown up). Caveat for the deployed system: its rollouts are
 rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
