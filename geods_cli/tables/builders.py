@@ -446,7 +446,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
     wins = {m: 0.0 for m in methods}
     ranks: dict[str, list[float]] = {m: [] for m in methods}
     unstable_total = {m: [0, 0] for m in methods}
-    followup_total: dict[str, list] = {m: [0, None, True] for m in methods}  # failing at the longer horizon, horizon, all known
+    checked: dict[tuple[str, str], list] = {}  # (shape, method) -> finished records with a grid check
     for shape in shapes:
         cells = {(metric, m): cell(groups.get((shape, m), []), f"{metric}_{convention}") for metric in P.METRICS for m in methods}
         dt = {m: cells[("dtwd", m)].mean for m in methods}
@@ -466,7 +466,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                 ranks[m].append(shape_rank[m])
         stab = {}
         for m in methods:
-            rs = [r for r in groups.get((shape, m), []) if r.get("status") == "done" and r.get("stability_starts") is not None]
+            rs = checked[(shape, m)] = [r for r in groups.get((shape, m), [])
+                                        if r.get("status") == "done" and r.get("stability_starts") is not None]
             failed = sum(int(r["stability_failed"]) for r in rs)
             starts = sum(int(r["stability_starts"]) for r in rs)
             diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
@@ -474,12 +475,6 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             stab[m] = (failed, starts, diverged, later)
             unstable_total[m][0] += failed
             unstable_total[m][1] += starts
-            if starts:
-                if later is None:
-                    followup_total[m][2] = False
-                else:
-                    followup_total[m][0] += later[0]
-                    followup_total[m][1] = later[1]
         for metric in P.METRICS:
             for m in methods:
                 c = cells[(metric, m)]
@@ -502,8 +497,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
         tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
                         + [_unstable_cell(*stab[m], latex=True) for m in methods])
     mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] else None) for m in methods}
-    later_total = {m: ((followup_total[m][0], followup_total[m][1]) if followup_total[m][2] and followup_total[m][1] is not None
-                       else None) for m in methods}
+    later_total = {m: _followup([r for shape in shapes for r in checked[(shape, m)]]) for m in methods}
     summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
                  [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m]) for m in methods]
     md_body.append(summary_md)

@@ -12,26 +12,17 @@ from geods_cli import runs
 from geods_cli.errors import ConfigError
 from geods_cli.tables import builders as B
 from geods_cli.tables.deploy import deployed_records
-from geods_cli.tables.experiment import compose_train
 from geods_cli.tables.followup import followup_records
-from geods_cli.tables.jobs import job_dir, make_spec, run_job
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, FollowupConfig, StabilityConfig, check_experiment
 from geods_cli.tables.stability import stability_check
 
-TINY = ["data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=25", "train.checkpoint_every=25"]
 # a horizon far too short for most starts: the follow-up has something to do
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 1.0, "dt": 0.05}
 
 
 @pytest.fixture(scope="module")
-def pair(data_root, tmp_path_factory):
-    root = tmp_path_factory.mktemp("jobs")
-    records = []
-    for method in ("first_order", "second_order"):
-        cfg = compose_train([f"model={method}", *TINY, f"data.root={data_root}"])
-        spec = make_spec("t", "a", method, 0, cfg, eval_dt=0.05, eval_horizon=4.0, stability=STAB)
-        records.append(run_job(spec, job_dir(root, spec)))
-    return records
+def pair(train_pair):
+    return train_pair(STAB)
 
 
 def _grid_points(record):
