@@ -44,10 +44,6 @@ def deploy_key(base: dict, reference: dict, directional: float) -> str:
     return hashlib.sha1(blob).hexdigest()[:8]
 
 
-def _spec(record: dict) -> dict:
-    return json.loads((Path(record["train_run"]).parent / "job.json").read_text())
-
-
 def _directional(second, first, directional: float):
     import torch
 
@@ -65,9 +61,9 @@ def deployed_model(record: dict):
 
 def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
     from geods_cli.evaluation import evaluate
-    from geods_cli.tables.jobs import STABILITY, _stability
+    from geods_cli.tables.jobs import STABILITY, _stability, record_spec
 
-    spec = _spec(base)
+    spec = record_spec(base)
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "

@@ -7,7 +7,7 @@ spurious attractor: ẋ = −G⁻¹K(x − x*) vanishes only at x* (G⁻¹ is po
 K(x − x*) nearly parallel to it, the speed is |K(x − x*)| / (1 + |∇ψ|²). Measured on LASA (seed 0,
 first order): BendedLine's 18 failed starts sit 0.4–0.5 cm from x* with |∇ψ| = 70–110,
 cos(K(x − x*), ∇ψ) = 1.0000 and speeds ≈ 2e-3 cm/s; run to 3000 s, all 18 arrive (the slowest
-after 370 s; Snake's 88 after at most 1370 s). For the deployed second order (directional
+after 369 s; Snake's 88 after at most 1367 s). For the deployed second order (directional
 dissipation) a stall can also be a limit cycle or a point where the directional term balances the
 pull, so the same question is worth asking.
 
@@ -28,8 +28,8 @@ the protocol's horizon; the follow-up says what that count is made of.
 
 Measured on LASA, seed 0 (README): first order 379 → 131 failed starts at 3000 s (five of the
 eight shapes arrive; Khamesh, JShape_2 and DoubleBendedLine still creep at ≈ 2e-4 cm/s); deployed
-second order 32 → 26 (29 of the 32 had ended farther than one extent from x* or blown up). Caveat for the deployed system: its rollouts are
-rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
+second order 32 → 26 (29 of the 32 had ended farther than one extent from x* or blown up).
+Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
 """
@@ -44,6 +44,7 @@ from typing import Sequence
 import numpy as np
 
 from geods_cli import runs
+from geods_cli.tables.jobs import record_spec, stability_file
 from geods_cli.tables.posthoc import measure_all
 
 __all__ = ["followup_records", "followup_key", "FIELDS"]
@@ -52,14 +53,8 @@ FIELDS = ("stability_followup_horizon", "stability_followup_failed", "stability_
           "stability_followup_max_settle_time")
 
 
-def _npz(record: dict) -> Path:
-    from geods_cli.tables.jobs import STABILITY
-
-    return Path(record.get("stability_npz") or Path(record["train_run"]).parent / STABILITY)
-
-
 def _settings(record: dict) -> dict:
-    spec = json.loads((Path(record["train_run"]).parent / "job.json").read_text())
+    spec = record_spec(record)
     if not spec.get("stability"):
         raise ValueError(f"{record['row']}/{record['method']}/rep{record['rep']}: its job ran no stability check")
     return spec["stability"]
@@ -67,7 +62,7 @@ def _settings(record: dict) -> dict:
 
 def followup_key(record: dict, horizon: float) -> str:
     """8 hex digits naming the follow-up of one record's grid check to ``horizon``."""
-    what = {"key": record.get("key"), "npz": _npz(record).parent.name, "horizon": float(horizon)}
+    what = {"key": record.get("key"), "npz": stability_file(record).parent.name, "horizon": float(horizon)}
     return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
 
 
@@ -78,7 +73,7 @@ def _measure(record: dict, horizon: float, folder: Path) -> dict:
     from geods_cli.tables.stability import stability_check
 
     st = _settings(record)
-    grid = np.load(_npz(record))
+    grid = np.load(stability_file(record))
     starts = np.asarray(grid["starts"], dtype=np.float64)[np.asarray(grid["failed"], dtype=bool)]
     loaded = runs.load_run(record["train_run"])
     model = deployed_model(record) if record.get("deployed_from") else loaded.model.to(torch.float64)
@@ -109,7 +104,7 @@ def followup_records(records: Sequence[dict], *, horizon: float, methods: Sequen
                       "stability_followup_diverged": 0,
                       "stability_followup_max_settle_time": r.get("stability_max_settle_time")})
             continue
-        tasks.append((_npz(r).parent / f"followup-{followup_key(r, horizon)}", (r, float(horizon))))
+        tasks.append((stability_file(r).parent / f"followup-{followup_key(r, horizon)}", (r, float(horizon))))
         where.append(i)
     for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=f"stability follow-up to {horizon:g} s")):
         out[i].update({k: v for k, v in extra.items() if k in FIELDS})

@@ -39,6 +39,8 @@ from geods_cli.errors import GeodsError, RunError, TrainingDiverged
 
 __all__ = [
     "RECORD",
+    "record_spec",
+    "stability_file",
     "job_key",
     "job_dir",
     "is_complete",
@@ -101,6 +103,18 @@ def job_dir(jobs_root: Path, spec: dict) -> Path:
     """``<jobs_root>/<experiment>/<row>/<method>/rep<k>-<key>``."""
     safe = lambda s: runs._slug(str(s)) or "_"  # noqa: E731
     return Path(jobs_root) / safe(spec["experiment"]) / safe(spec["row"]) / safe(spec["method"]) / f"rep{spec['rep']}-{spec['key']}"
+
+
+def record_spec(record: dict) -> dict:
+    """The spec (``job.json``) of the job a finished record came from; a deployed record (see
+    :mod:`geods_cli.tables.deploy`) gives its base job's."""
+    return json.loads((Path(record["train_run"]).parent / SPEC).read_text())
+
+
+def stability_file(record: dict) -> Path:
+    """Where a finished record's grid rollouts are: its own ``stability_npz`` (deployed records)
+    or the job folder's ``stability.npz``."""
+    return Path(record.get("stability_npz") or Path(record["train_run"]).parent / STABILITY)
 
 
 def read_record(folder: Path) -> dict | None:

@@ -45,7 +45,7 @@ from typing import Sequence
 import numpy as np
 
 from geods_cli.errors import DataError
-from geods_cli.tables.jobs import STABILITY as STABILITY_FILE
+from geods_cli.tables.jobs import STABILITY as STABILITY_FILE, stability_file
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["scaled_folder", "ensure_scaled", "lasa_experiment", "to_mm", "stability_note", "STABILITY_FILE"]
@@ -160,7 +160,7 @@ def figures(records: Sequence[dict], shapes: Sequence[str], methods: Sequence[st
                 overview[m].append((shape, None, None, None))
                 continue
             loaded = runs.load_run(r["train_run"])
-            grid = Path(r.get("stability_npz") or Path(r["train_run"]).parent / STABILITY_FILE)
+            grid = stability_file(r)
             p = f = None
             if grid.is_file():
                 z = np.load(grid)

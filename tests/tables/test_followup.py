@@ -46,8 +46,10 @@ def test_failed_starts_rerun_to_the_longer_horizon(pair):
     extent = float((pts.max(0) - pts.min(0)).max())
     blew_up = ~(np.linalg.norm(full.final - np.asarray(loaded.attractor), axis=1) <= extent)
     assert rec["stability_followup_diverged"] == int((before & blew_up).sum())
-    if rec["stability_followup_failed"] == 0:
-        assert np.isfinite(rec["stability_followup_max_settle_time"]) and rec["stability_followup_max_settle_time"] > 1.0
+    # the slowest settling time: finite (and past the first horizon) exactly when every start arrived
+    slowest = rec["stability_followup_max_settle_time"]
+    assert np.isfinite(slowest) == (rec["stability_followup_failed"] == 0)
+    assert slowest > 1.0
     # cached: read back, not measured again; another horizon is another measurement
     cache = list(Path(first["train_run"]).parent.glob("followup-*/metrics.json"))
     assert len(cache) == 1
