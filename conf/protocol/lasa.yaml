@@ -39,7 +39,12 @@ deploy:                    # a column without training: 2nd order + directional 
   base: second_order
   reference: first_order
   directional: 20.0        # lambda_dir (authors: 20 in simulation, 15 on the robot)
+speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower
+  enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/tables/deploy.py)
+  label: first_order_sf
+  base: first_order
+  floor: 0.1               # rho; where the trained flow is faster (on the demonstrations) it is unchanged
 followup:                  # after the sweep: each listed method's failed grid starts again, to a longer horizon,
   horizon: 3000.0          # to tell slow from stuck (geods_cli/tables/followup.py); null: off
-  methods: [first_order, second_order_dd]   # empty: all; the plain 2nd order is left out (~1300/3000 failed
+  methods: [first_order, second_order_dd, first_order_sf]   # empty: all; the plain 2nd order is left out (~1300/3000 failed
                            # starts at dt 0.002: hours); the headline count stays the one at stability.horizon

@@ -36,6 +36,11 @@ deploy:
   base: second_order
   reference: first_order
   directional: 20.0
+speed_floor:
+  enabled: true
+  label: first_order_sf
+  base: first_order
+  floor: 0.1
 followup:
   horizon: 60.0
   methods: []

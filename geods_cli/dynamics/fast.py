@@ -141,6 +141,11 @@ class BatchedNumpySystem:
 
         self.ds, self.order, self.dim = ds, ds.order, ds.dim
         self.attractor = torch.as_tensor(ds.attractor, dtype=torch.float64)
+        self._K = torch.as_tensor(ds.K, dtype=torch.float64)
+
+    def stiffness(self):
+        """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.modifiers.SpeedFloor`)."""
+        return self._K
 
     def __call__(self, x, v=None):
         import torch
@@ -151,9 +156,9 @@ class BatchedNumpySystem:
 def batched(model):
     """The numpy batch path of ``model`` when it has one, else None: a plain first- or second-order
     manifold DS with a one-component PsiMLP becomes a :class:`BatchedNumpySystem`; a
-    DirectionalDissipation of such systems keeps its own (torch) term around numpy base and
-    reference fields."""
-    from geods_cli.dynamics.modifiers import DirectionalDissipation
+    DirectionalDissipation or a SpeedFloor of such systems keeps its own (torch) term around numpy
+    base (and reference) fields."""
+    from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
 
     def plain(m):
@@ -169,4 +174,7 @@ def batched(model):
         if base is None or ref is None:
             return None
         return DirectionalDissipation(base, ref, model.strength, model.eps)
+    if type(model) is SpeedFloor:
+        base = plain(model.base)
+        return None if base is None else SpeedFloor(base, model.floor, model.eps)
     return plain(model)

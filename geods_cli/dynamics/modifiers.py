@@ -18,6 +18,10 @@ Two kinds, both returning a :class:`~geods_cli.dynamics.systems.DynamicalSystem`
   - :class:`DirectionalDissipation`   ẍ = f − λ_dir (ẋ/|ẋ| − f₁(x)/|f₁(x)|)
   - :class:`ExponentialDissipation`   ẍ = f − λ_exp exp(−τ|x − x*|²) ẋ
 
+* a **time reparametrisation** of a first-order system (same paths, other speed):
+
+  - :class:`SpeedFloor`   ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|)
+
 Shapes: x, v (B, d); every field returns (B, d).
 """
 
@@ -53,6 +57,7 @@ __all__ = [
     "ExponentialDissipation",
     "HybridDS",
     "Modifier",
+    "SpeedFloor",
     "bump",
     "deform",
     "hybrid",
@@ -353,3 +358,55 @@ class ExponentialDissipation(Modifier):
 
     def rebuild(self, base):
         return ExponentialDissipation(base, self.strength, self.tau)
+
+
+# --------------------------------------------------------------------------------------------
+# Time reparametrisation (first order)
+# --------------------------------------------------------------------------------------------
+
+
+class SpeedFloor(DynamicalSystem):
+    """ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|): a first-order flow never slower than ρ times
+    the flat-space speed |K(x − x*)|.
+
+    The gradient flow f = −G⁻¹K(x − x*) crawls where K(x − x*) is nearly parallel to a steep ∇ψ
+    (speed |K(x − x*)|/(1 + |∇ψ|²)); on LASA a few grid starts take hours of simulated time to
+    arrive (README). A positive scalar factor only reparametrises time: the orbits are those of
+    f, φ = ½(x − x*)ᵀK(x − x*) is still a strict Lyapunov function (φ̇ = s ∇φᵀf =
+    −s (Kx̃)ᵀG⁻¹(Kx̃) < 0 for x̃ = x − x* ≠ 0), and x* is still the only equilibrium. Where f is at
+    least ρ|K(x − x*)| fast (on the demonstrations, as trained) it is f unchanged; elsewhere the
+    speed is ρ|K(x − x*)| along f's direction. s is continuous and ≥ 1, so the field is
+    Lipschitz where f is. (The paper's related work recalls such a rescaling in diffeomorphic DS
+    learning to recover the demonstrated speed profile.)
+
+    Parameters
+    ----------
+    base : DynamicalSystem
+        A first-order system with a ``stiffness()`` (K) and ``attractor``: a trained
+        :class:`~geods_cli.dynamics.systems.FirstOrderDS` or its batched numpy twin.
+    floor : float
+        ρ > 0, the slowest speed allowed as a fraction of |K(x − x*)|.
+    eps : float
+        |f| below eps is clamped (at x*, f = 0 and s = 1).
+    """
+
+    order = 1
+
+    def __init__(self, base, floor: float = 0.1, eps: float = 1e-300):
+        if base.order != 1:
+            raise ValueError(f"SpeedFloor reparametrises a first-order system; got order {base.order}")
+        if not floor > 0:
+            raise ValueError(f"the speed floor must be positive, got {floor}")
+        if not callable(getattr(base, "stiffness", None)):
+            raise ValueError("SpeedFloor needs a base system with a stiffness K (a manifold first-order DS)")
+        super().__init__(base.dim, base.attractor)
+        self.base, self.floor, self.eps = base, float(floor), float(eps)
+
+    def scale(self, x: Tensor, f: Tensor) -> Tensor:
+        """s(x) of shape (B, 1) given f = base(x)."""
+        flat = ((x - self.attractor) @ self.base.stiffness().t()).norm(dim=-1, keepdim=True)
+        return (self.floor * flat / f.norm(dim=-1, keepdim=True).clamp_min(self.eps)).clamp_min(1.0)
+
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        f = self.base(x)
+        return self.scale(x, f) * f

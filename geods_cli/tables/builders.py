@@ -46,7 +46,7 @@ __all__ = [
 CONVENTIONS = ("paper_code", "paper_text")
 METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order": "2nd",
                 "second_order_euclidean": "2nd (Eucl. damping)", "euclideanizing_flow_rana": "EF (Rana)",
-                "second_order_dd": "2nd + dir. diss."}
+                "second_order_dd": "2nd + dir. diss.", "first_order_sf": "1st + speed floor"}
 EVAL_COLUMNS = ["row", "method", "metric", "convention", "mean", "std", "published", "published_std",
                 "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset"]
 

@@ -1,24 +1,33 @@
-"""A second-order model as the paper deploys it: with directional dissipation.
+"""Table columns measured without training: a trained model deployed with a query-time modifier.
 
-The paper (§ "Directional & Exponential Dissipation") adds −λ_dir(ẋ/|ẋ| − f₁(x)/|f₁(x)|) to a
-learned second-order DS, f₁ a first-order model of the same task, so that the motion keeps to the
-demonstrated directions whatever the current velocity (authors: λ_dir = 20 in simulation, 15 on the
-robot). On LASA this is what makes the second order usable: the recordings stop at the target
-while still moving, the plain fit answers with a steep ψ around x* and a collapsed stiffness, and
-most grid starts stall short of x* (``geods_cli/tables/lasa.py``); the directional term drives
-them along f₁ (measured on ``lasa/Angle``, split seed 0, Euclidean damping, 300 s: 95/100 stalled
-plain, 0/100 with λ_dir = 5 or 20).
+Two deployments (both optional, configured per experiment):
 
-No training is involved: for every (row, rep) whose ``base`` (second order) and ``reference``
-(first order) jobs are finished, this module evaluates ``DirectionalDissipation(base, reference)``
-with the base job's evaluation and stability settings and returns a job-like record under the
-method label ``deploy.label``. The measurements are cached next to the base job::
+* **second order + directional dissipation** (``deploy``). The paper (§ "Directional & Exponential
+  Dissipation") adds −λ_dir(ẋ/|ẋ| − f₁(x)/|f₁(x)|) to a learned second-order DS, f₁ a first-order
+  model of the same task, so that the motion keeps to the demonstrated directions whatever the
+  current velocity (authors: λ_dir = 20 in simulation, 15 on the robot). On LASA this is what
+  makes the second order usable: the recordings stop at the target while still moving, the plain
+  fit answers with a steep ψ around x* and a collapsed stiffness, and most grid starts stall short
+  of x* (``geods_cli/tables/lasa.py``); the directional term drives them along f₁ (measured on
+  ``lasa/Angle``, split seed 0, Euclidean damping, 300 s: 95/100 stalled plain, 0/100 with
+  λ_dir = 5 or 20).
+* **first order + speed floor** (``speed_floor``): the trained gradient flow reparametrised in time,
+  ẋ = s(x) f(x) with s = max(1, ρ|K(x − x*)|/|f(x)|)
+  (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`): the same paths and Lyapunov function, the
+  trained speeds wherever the flow is at least ρ × as fast as flat space, and no hour-long crawl
+  where K(x − x*) is parallel to a steep ∇ψ (the first order's only grid failures on LASA,
+  :mod:`geods_cli.tables.followup`).
+
+For every (row, rep) whose base job (and, for the directional term, reference job) is finished,
+this module measures the deployed system with the base job's evaluation and stability settings and
+returns a job-like record under the deployment's label. The measurements are cached next to the
+base job::
 
     <base job>/deployed-<key>/metrics.json   the record (present = finished)
     <base job>/deployed-<key>/stability.npz  the grid rollouts (figures)
 
-``key`` hashes the two job keys and the deployment settings, so a retrained model or another
-λ_dir never reuses a stale measurement. It runs after the sweep, one process per pair
+``key`` hashes the job keys and the deployment settings, so a retrained model or another
+λ_dir or ρ never reuses a stale measurement. It runs after the sweep, one process per job
 (:mod:`geods_cli.tables.posthoc`).
 """
 
@@ -32,7 +41,7 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "deployed_model", "deploy_key"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
@@ -44,6 +53,20 @@ def deploy_key(base: dict, reference: dict, directional: float) -> str:
     return hashlib.sha1(blob).hexdigest()[:8]
 
 
+def floor_key(base: dict, floor: float) -> str:
+    """8 hex digits naming the speed-floor deployment ρ = ``floor`` of the first-order job ``base``."""
+    blob = json.dumps({"base": base.get("key"), "speed_floor": float(floor)}, sort_keys=True).encode()
+    return hashlib.sha1(blob).hexdigest()[:8]
+
+
+def _floored(first, floor: float):
+    import torch
+
+    from geods_cli.dynamics.modifiers import SpeedFloor
+
+    return SpeedFloor(first.to(torch.float64), floor)
+
+
 def _directional(second, first, directional: float):
     import torch
 
@@ -53,35 +76,52 @@ def _directional(second, first, directional: float):
 
 
 def deployed_model(record: dict):
-    """The system a deployed record measured: its base (second-order) model plus directional
-    dissipation toward its reference (first-order) model, rebuilt from the two runs."""
-    second, first = runs.load_run(record["train_run"]), runs.load_run(record["reference_run"])
-    return _directional(second.model, first.model, float(record["directional"]))
+    """The system a deployed record measured, rebuilt from its runs: the base first-order model
+    with its speed floor, or the base second-order model plus directional dissipation toward its
+    reference first-order model."""
+    base = runs.load_run(record["train_run"])
+    if record.get("speed_floor") is not None:
+        return _floored(base.model, float(record["speed_floor"]))
+    first = runs.load_run(record["reference_run"])
+    return _directional(base.model, first.model, float(record["directional"]))
 
 
-def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
+def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict) -> dict:
+    """Evaluate and grid-check ``model`` (deployed from the job ``base``, whose run is ``loaded``)
+    with the base job's settings; the record goes to ``folder/metrics.json``."""
     from geods_cli.evaluation import evaluate
     from geods_cli.tables.jobs import STABILITY, _stability, record_spec
 
     spec = record_spec(base)
+    folder.mkdir(parents=True, exist_ok=True)
+    record = {k: v for k, v in base.items() if not k.startswith(_METRIC_PREFIXES)}
+    record.update({"method": label, "deployed_from": base["method"], **fields})
+    if spec.get("evaluate", True):
+        summary = evaluate(model, loaded.test, dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"])["summary"]
+        record.update({k: v for k, v in summary.items() if k.startswith(("rmse_", "cs_", "dtwd_")) or k == "final_distance"})
+    if spec.get("stability"):
+        deployed = runs.LoadedRun(loaded.path, loaded.config, model, loaded.train, loaded.test, loaded.metrics)
+        record.update(_stability(deployed, spec["stability"], folder))
+        record["stability_npz"] = str(folder / STABILITY)
+    runs.write_metrics(folder, record)
+    return record
+
+
+def _measure(base: dict, reference: dict, directional: float, label: str, folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
-    model = _directional(second.model, first.model, directional)
-    folder.mkdir(parents=True, exist_ok=True)
-    record = {k: v for k, v in base.items() if not k.startswith(_METRIC_PREFIXES)}
-    record.update({"method": label, "deployed_from": base["method"], "reference_method": reference["method"],
-                   "reference_run": reference["train_run"], "directional": float(directional)})
-    if spec.get("evaluate", True):
-        summary = evaluate(model, second.test, dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"])["summary"]
-        record.update({k: v for k, v in summary.items() if k.startswith(("rmse_", "cs_", "dtwd_")) or k == "final_distance"})
-    if spec.get("stability"):
-        loaded = runs.LoadedRun(second.path, second.config, model, second.train, second.test, second.metrics)
-        record.update(_stability(loaded, spec["stability"], folder))
-        record["stability_npz"] = str(folder / STABILITY)
-    runs.write_metrics(folder, record)
-    return record
+    return _measured(base, second, _directional(second.model, first.model, directional), label, folder,
+                     {"reference_method": reference["method"], "reference_run": reference["train_run"],
+                      "directional": float(directional)})
+
+
+def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
+    first = runs.load_run(base["train_run"])
+    if first.model.order != 1:
+        raise ValueError(f"a speed floor needs a first-order base; {base['method']} has order {first.model.order}")
+    return _measured(base, first, _floored(first.model, floor), label, folder, {"speed_floor": float(floor)})
 
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
@@ -101,3 +141,15 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         tasks.append((folder, (b, ref, directional, label)))
     return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation, lambda "
                                                     f"{directional:g}, toward {reference})")
+
+
+def floored_records(records: Sequence[dict], *, base: str, label: str, floor: float,
+                    n_jobs: int | None = None) -> list[dict]:
+    """Records of the first-order ``base`` jobs with a speed floor ρ = ``floor``, one per finished
+    (row, rep) (measured once, then read from the cache); ``n_jobs`` as in :func:`deployed_records`."""
+    tasks: list[tuple[Path, tuple]] = []
+    for b in records:
+        if b.get("status") == "done" and b["method"] == base:
+            folder = Path(b["train_run"]).parent / f"deployed-{floor_key(b, floor)}"
+            tasks.append((folder, (b, floor, label)))
+    return measure_all(tasks, _measure_floor, n_jobs, what=f"deploy ({base} with speed floor {floor:g})")

@@ -22,7 +22,7 @@ __all__ = ["evaluation_bars", "ablation_heatmaps", "lasa_streamlines", "lasa_ove
 
 COLORS = {"euclideanizing_flow": "tab:gray", "first_order": "tab:blue", "second_order": "tab:orange",
           "second_order_euclidean": "tab:green", "euclideanizing_flow_rana": "tab:brown",
-          "second_order_dd": "tab:purple"}
+          "second_order_dd": "tab:purple", "first_order_sf": "tab:cyan"}
 
 
 def _plt():

@@ -34,6 +34,12 @@ settling after 90 s). Incremental learning (``init_from`` the first-order run) k
 but not the wall away (Sshape 97/100 stalled). ``stability_diverged`` and
 ``stability_max_settle_time`` in the job records separate blow-ups from stalls and say how slow
 the slowest start is.
+
+First order on LASA: slow, never stuck. Its grid failures are starts where K(x − x*) is parallel
+to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
+``speed_floor`` column deploys the same model reparametrised in time, never slower than
+ρ|K(x − x*)| (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`, ρ = 0.1): same paths, same
+Lyapunov function, the trained speeds on the demonstrations (measured: README).
 """
 
 from __future__ import annotations
@@ -114,13 +120,19 @@ def stability_note(exp: ExperimentConfig) -> str:
     method = st.method or "explicit Euler (1st order) / semi-implicit Euler (2nd order)"
     note = (f"Grid check: {st.grid}×{st.grid} starts, {st.horizon:g} s from rest, dt {st.dt:g} s, {method}, "
             "no modifier (the trained system as is)")
-    d = exp.deploy
-    if d.enabled:
-        from geods_cli.tables.builders import METHOD_LABEL
+    from geods_cli.tables.builders import METHOD_LABEL
 
-        note += (f", except {METHOD_LABEL.get(d.label, d.label)}: the {METHOD_LABEL.get(d.base, d.base)} model of "
-                 f"the same split plus directional dissipation toward its {METHOD_LABEL.get(d.reference, d.reference)} "
-                 f"model, λ_dir = {d.directional:g} (no retraining)")
+    name = lambda m: METHOD_LABEL.get(m, m)  # noqa: E731
+    deployed = []
+    sf, d = exp.speed_floor, exp.deploy
+    if sf.enabled:
+        deployed.append(f"{name(sf.label)}: the {name(sf.base)} model never slower than {sf.floor:g} × |K(x − x*)| "
+                        "(same paths, time reparametrised)")
+    if d.enabled:
+        deployed.append(f"{name(d.label)}: the {name(d.base)} model of the same split plus directional dissipation "
+                        f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}")
+    if deployed:
+        note += ", except (no retraining) " + "; ".join(deployed)
     return note + "."
 
 

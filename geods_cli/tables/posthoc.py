@@ -1,8 +1,9 @@
 """Measurements made after the sweep from finished jobs, cached one folder each.
 
-Two parts of the LASA table are measured without training, from the models the sweep left
-behind: the deployed second-order column (:mod:`geods_cli.tables.deploy`) and the longer re-run
-of failed grid starts (:mod:`geods_cli.tables.followup`). Both follow one rule: a measurement
+Parts of the LASA table are measured without training, from the models the sweep left behind:
+the deployed columns (:mod:`geods_cli.tables.deploy`: second order + directional dissipation,
+first order + speed floor) and the longer re-run of failed grid starts
+(:mod:`geods_cli.tables.followup`). Both follow one rule: a measurement
 lives in its own folder (``<folder>/metrics.json`` present = finished), is read back instead of
 being measured again, and runs in its own process when there are several (joblib, one
 per core), each writing only its own folder.

@@ -155,28 +155,37 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
 
 def _methods(exp) -> list[str]:
-    """The table's method columns: the trained methods selected, then the deployed one (if any)."""
+    """The table's method columns: the trained methods selected, then the deployed ones (if any)."""
     out = [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
-    d = exp.deploy
-    if d.enabled and d.base in out and d.reference in out:
+    trained = list(out)
+    sf, d = exp.speed_floor, exp.deploy
+    if sf.enabled and sf.base in trained:
+        out.append(sf.label)
+    if d.enabled and d.base in trained and d.reference in trained:
         out.append(d.label)
     return out
 
 
 def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
-    """Records of the deployment column (see :mod:`geods_cli.tables.deploy`); none when disabled."""
-    d = exp.deploy
-    if not d.enabled:
-        return []
-    from geods_cli.tables.deploy import deployed_records
+    """Records of the deployment columns (see :mod:`geods_cli.tables.deploy`); none when disabled."""
+    from geods_cli.tables import deploy as DP
 
-    try:
-        return deployed_records(records, base=d.base, reference=d.reference, label=d.label, directional=d.directional,
-                                n_jobs=n_jobs)
-    except Exception as err:  # noqa: BLE001 - a failed measurement must not lose the trained columns
-        runs.log.warning("deployment column %s failed: %s", d.label, err)
-        print(f"[geods reproduce] the {d.label} column failed ({err}); the table shows it missing", file=sys.stderr)
-        return []
+    out: list[dict] = []
+    sf, d = exp.speed_floor, exp.deploy
+    columns = []
+    if sf.enabled:
+        columns.append((sf.label, lambda: DP.floored_records(records, base=sf.base, label=sf.label, floor=sf.floor,
+                                                             n_jobs=n_jobs)))
+    if d.enabled:
+        columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
+                                                             directional=d.directional, n_jobs=n_jobs)))
+    for label, measure in columns:
+        try:
+            out += measure()
+        except Exception as err:  # noqa: BLE001 - a failed measurement must not lose the trained columns
+            runs.log.warning("deployment column %s failed: %s", label, err)
+            print(f"[geods reproduce] the {label} column failed ({err}); the table shows it missing", file=sys.stderr)
+    return out
 
 
 def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:

@@ -78,6 +78,18 @@ class DeployConfig:
 
 
 @dataclass
+class SpeedFloorConfig:
+    """A table column measured without training: each (row, rep)'s ``base`` first-order model
+    reparametrised in time, ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|): same paths and
+    Lyapunov function, never slower than ρ × the flat-space speed (:mod:`geods_cli.tables.deploy`)."""
+
+    enabled: bool = False
+    label: str = "first_order_sf"
+    base: str = "first_order"
+    floor: float = 0.1  # rho
+
+
+@dataclass
 class FollowupConfig:
     """After the sweep, re-run each listed method's failed grid starts to ``horizon`` s (None: off)
     to tell slow convergence from a stuck start (:mod:`geods_cli.tables.followup`)."""
@@ -108,6 +120,7 @@ class ExperimentConfig:
     stability: StabilityConfig = field(default_factory=StabilityConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
     deploy: DeployConfig = field(default_factory=DeployConfig)
+    speed_floor: SpeedFloorConfig = field(default_factory=SpeedFloorConfig)
     followup: FollowupConfig = field(default_factory=FollowupConfig)
 
 
@@ -186,6 +199,14 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
         if not d.directional > 0:
             raise ConfigError(f"{where}.deploy.directional must be positive, got {d.directional}")
+    if exp.speed_floor.enabled:
+        sf = exp.speed_floor
+        if sf.base not in exp.methods:
+            raise ConfigError(f"{where}.speed_floor.base {sf.base!r} is not in {where}.methods; choose from {list(exp.methods)}")
+        if sf.label in exp.methods or (exp.deploy.enabled and sf.label == exp.deploy.label):
+            raise ConfigError(f"{where}.speed_floor.label {sf.label!r} is already a column; pick another label")
+        if not sf.floor > 0:
+            raise ConfigError(f"{where}.speed_floor.floor must be positive (a fraction of the flat-space speed), got {sf.floor}")
     f = exp.followup
     if f.horizon is not None:
         if not exp.stability.enabled:
@@ -193,7 +214,8 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if not f.horizon > exp.stability.horizon:
             raise ConfigError(f"{where}.followup.horizon ({f.horizon:g} s) must exceed {where}.stability.horizon "
                               f"({exp.stability.horizon:g} s); or set it to null to turn the follow-up off")
-        known = list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
+        known = (list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
+                 + ([exp.speed_floor.label] if exp.speed_floor.enabled else []))
         unknown = sorted(set(f.methods) - set(known))
         if unknown:
             raise ConfigError(f"{where}.followup.methods names unknown methods {unknown}; choose from {known}")

@@ -1,5 +1,6 @@
-"""The deployment column: a trained second-order job plus directional dissipation toward the
-first-order job of the same split, measured once (no training) and cached next to the base job."""
+"""The deployment columns, measured once (no training) and cached next to the base job: a trained
+second-order job plus directional dissipation toward the first-order job of the same split, and a
+first-order job with a speed floor."""
 
 from __future__ import annotations
 
@@ -11,11 +12,11 @@ import pytest
 import torch
 
 from geods_cli import runs
-from geods_cli.dynamics.modifiers import DirectionalDissipation
+from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.tables.deploy import deployed_records
-from geods_cli.tables.schema import DeployConfig, ExperimentConfig, check_experiment
+from geods_cli.tables.deploy import deployed_model, deployed_records, floored_records
+from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
 
@@ -73,3 +74,40 @@ def test_deploy_config_names_trained_methods():
                              deploy=DeployConfig(enabled=True, label="first_order"))
     with pytest.raises(ConfigError, match="label"):
         check_experiment(clash, "lasa")
+
+
+def test_speed_floor_record_measures_the_floored_first_order_and_is_cached(pair):
+    first, second = pair
+    # rho = 2: the tiny model is nearly flat (|f| ~ |K(x - x*)|), so only a floor above 1 changes it
+    out = floored_records(pair, base="first_order", label="sf", floor=2.0, n_jobs=1)
+    assert len(out) == 1
+    rec = out[0]
+    assert rec["method"] == "sf" and rec["deployed_from"] == "first_order" and rec["speed_floor"] == 2.0
+    assert rec["stability_starts"] == 9 and Path(rec["stability_npz"]).is_file()
+    f = runs.load_run(first["train_run"])
+    model = deployed_model(rec)
+    assert isinstance(model, SpeedFloor) and model.floor == 2.0
+    ref = evaluate(SpeedFloor(f.model.to(torch.float64), 2.0), f.test, dt=0.05, horizon=4.0)["summary"]
+    assert rec["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert rec["rmse_paper_code"] > first["rmse_paper_code"]  # twice the speed or more: a worse velocity fit
+    # cached beside the first-order job; another floor is another folder
+    folder = Path(first["train_run"]).parent
+    stamp = {p: p.stat().st_mtime_ns for p in folder.glob("deployed-*/metrics.json")}
+    assert len(stamp) == 1
+    assert floored_records(pair, base="first_order", label="sf", floor=2.0)[0]["dtwd_paper_code"] == rec["dtwd_paper_code"]
+    assert {p: p.stat().st_mtime_ns for p in folder.glob("deployed-*/metrics.json")} == stamp
+    floored_records(pair, base="first_order", label="sf", floor=0.1, n_jobs=1)
+    assert len(list(folder.glob("deployed-*/metrics.json"))) == 2
+    # a second-order base is refused (by the model check, not silently measured)
+    with pytest.raises(ValueError, match="first-order base"):
+        floored_records([{**second, "method": "first_order"}], base="first_order", label="sf", floor=0.3, n_jobs=1)
+
+
+def test_speed_floor_config_is_checked():
+    ok = ExperimentConfig(rows={"a": []}, methods={"first_order": []}, speed_floor=SpeedFloorConfig(enabled=True))
+    check_experiment(ok, "lasa")
+    for bad, match in [(SpeedFloorConfig(enabled=True, base="second_order"), "speed_floor.base"),
+                       (SpeedFloorConfig(enabled=True, label="first_order"), "label"),
+                       (SpeedFloorConfig(enabled=True, floor=0.0), "positive")]:
+        with pytest.raises(ConfigError, match=match):
+            check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": []}, speed_floor=bad), "lasa")

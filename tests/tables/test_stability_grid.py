@@ -115,8 +115,11 @@ def test_settle_time_of_a_flat_gradient_flow():
 
 def test_lasa_caption_names_the_grid_settings():
     from geods_cli.tables.lasa import stability_note
-    from geods_cli.tables.schema import ExperimentConfig, StabilityConfig
+    from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, StabilityConfig
 
     note = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True, horizon=1500.0, method="rk4")))
     assert "1500 s" in note and "rk4" in note and "no modifier" in note
     assert stability_note(ExperimentConfig()) == ""
+    both = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True), deploy=DeployConfig(enabled=True),
+                                           speed_floor=SpeedFloorConfig(enabled=True, floor=0.25)))
+    assert "except (no retraining)" in both and "0.25 × |K(x − x*)|" in both and "λ_dir = 20" in both
