@@ -147,6 +147,14 @@ class BatchedNumpySystem:
         """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.modifiers.SpeedFloor`)."""
         return self._K
 
+    def solve_metric(self, x, w):
+        """G(x)⁻¹w on (B, d) float64 tensors (for directional dissipation inside the metric)."""
+        import torch
+
+        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
+        w = w.detach().cpu().numpy()
+        return torch.from_numpy(w - g * ((g * w).sum(-1) / (1.0 + (g * g).sum(-1)))[:, None])
+
     def __call__(self, x, v=None):
         import torch
 
@@ -173,7 +181,7 @@ def batched(model):
         base, ref = plain(model.base), plain(model.reference)
         if base is None or ref is None:
             return None
-        return DirectionalDissipation(base, ref, model.strength, model.eps)
+        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric)
     if type(model) is SpeedFloor:
         base = plain(model.base)
         return None if base is None else SpeedFloor(base, model.floor, model.eps)

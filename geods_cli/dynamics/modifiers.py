@@ -15,7 +15,7 @@ Two kinds, both returning a :class:`~geods_cli.dynamics.systems.DynamicalSystem`
 
 * **additive** modifiers wrap a second-order system f(x, ẋ) and add a dissipative force:
 
-  - :class:`DirectionalDissipation`   ẍ = f − λ_dir (ẋ/|ẋ| − f₁(x)/|f₁(x)|)
+  - :class:`DirectionalDissipation`   ẍ = f − λ_dir (ẋ/|ẋ| − f₁(x)/|f₁(x)|) (or G⁻¹ of it)
   - :class:`ExponentialDissipation`   ẍ = f − λ_exp exp(−τ|x − x*|²) ẋ
 
 * a **time reparametrisation** of a first-order system (same paths, other speed):
@@ -301,37 +301,53 @@ def _unit(u: Tensor, eps: float) -> Tensor:
 
 
 class DirectionalDissipation(Modifier):
-    """ẍ = f(x, ẋ) − λ_dir (ẋ/|ẋ| − f₁(x)/|f₁(x)|): steer the velocity toward a first-order field.
+    """ẍ = f(x, ẋ) − λ_dir u or ẍ = f(x, ẋ) − λ_dir G⁻¹u, u = ẋ/|ẋ| − f₁(x)/|f₁(x)|: steer the
+    velocity toward a first-order field.
 
     Parameters
     ----------
     base : DynamicalSystem
-        Second-order system f.
+        Second-order system f (with ``solve_metric`` when ``in_metric``: a manifold system).
     reference : DynamicalSystem
         First-order reference f₁ (e.g. a trained first-order model of the same task).
     strength : float
         λ_dir (authors: 20 in simulation, 15 on the robot).
     eps : float
         Norms below eps are clamped (a zero velocity gives a unit push along f₁).
+    in_metric : bool
+        False: the paper's printed form, the term added to ẍ as is. True: the authors' code's form,
+        the term added to the force inside G⁻¹(·) like K(x − x*) and Dẋ.
 
     Notes
     -----
-    This is the paper's printed form (the term added outside G⁻¹). The authors' code adds
-    λ_dir(ẋ/|ẋ| − f₁/|f₁|) to the force inside G⁻¹(·) instead; the two agree where G ≈ I.
-    The term is bounded by 2λ_dir and vanishes when ẋ is aligned with f₁(x).
+    The two forms agree where G ≈ I; they differ in what they do to the energy
+    V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*) of the base system (V̇ = −ẋᵀDẋ for Theorem-1 damping). Inside
+    the metric the term adds the power ẋᵀG(−λG⁻¹u) = −λ(|ẋ| − ẋᵀf₁/|f₁|) ≤ 0 (Cauchy–Schwarz): it
+    dissipates, V̇ ≤ 0 still holds and at rest it pushes along f₁, which vanishes only at x*.
+    Added as is, its power −λẋᵀGu has no sign where G ≠ I, and it can pump energy in (on LASA the
+    printed form's grid failures are mostly divergences, Zshape seed 0: 15/100; in the metric
+    0/100, README). The term is bounded by 2λ_dir (printed form) and vanishes when ẋ is aligned
+    with f₁(x).
     """
 
-    def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9):
+    def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
+                 in_metric: bool = False):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
-        self.reference, self.strength, self.eps = reference, float(strength), float(eps)
+        if in_metric and not callable(getattr(base, "solve_metric", None)):
+            raise ValueError("directional dissipation inside the metric needs a manifold base system (G⁻¹); "
+                             f"{type(base).__name__} has none, use in_metric=False")
+        self.reference, self.strength, self.eps, self.in_metric = reference, float(strength), float(eps), bool(in_metric)
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
-        return -self.strength * (_unit(v, self.eps) - _unit(self.reference(x), self.eps))
+        u = _unit(v, self.eps) - _unit(self.reference(x), self.eps)
+        if self.in_metric:
+            u = self.base.solve_metric(x, u)
+        return -self.strength * u
 
     def rebuild(self, base):
-        return DirectionalDissipation(base, self.reference, self.strength, self.eps)
+        return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric)
 
 
 class ExponentialDissipation(Modifier):

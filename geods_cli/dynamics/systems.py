@@ -59,6 +59,10 @@ class ManifoldDS(DynamicalSystem):
         """G(x), shape (B, d, d)."""
         return gm.metric(self.embedding.jet(x).grad)
 
+    def solve_metric(self, x: Tensor, w: Tensor) -> Tensor:
+        """G(x)⁻¹w (Sherman–Morrison), shape (B, d)."""
+        return gm.solve_metric(self.embedding.jet(x).grad, w)
+
     def metric_det(self, x: Tensor) -> Tensor:
         """det G(x), shape (B,)."""
         return gm.metric_det(self.embedding.jet(x).grad)

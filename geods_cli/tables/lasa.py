@@ -130,7 +130,8 @@ def stability_note(exp: ExperimentConfig) -> str:
                         "(same paths, time reparametrised)")
     if d.enabled:
         deployed.append(f"{name(d.label)}: the {name(d.base)} model of the same split plus directional dissipation "
-                        f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}")
+                        f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}"
+                        + (" inside G⁻¹" if d.in_metric else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)
     return note + "."

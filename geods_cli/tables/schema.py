@@ -75,6 +75,7 @@ class DeployConfig:
     base: str = "second_order"
     reference: str = "first_order"
     directional: float = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
+    in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
 
 
 @dataclass

@@ -52,6 +52,12 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert [r["row"] for r in other] == ["a", "b"] and all(r["directional"] == 5.0 for r in other)
     assert other[0]["dtwd_paper_code"] == pytest.approx(other[1]["dtwd_paper_code"], rel=1e-12)
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 3
+    # the term inside G^-1 is another deployment (own folder), rebuilt as such
+    inside = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              in_metric=True, n_jobs=1)[0]
+    assert inside["directional_in_metric"] is True and deployed_model(inside).in_metric
+    assert not deployed_model(rec).in_metric
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
     json.dumps(rec)  # a plain JSON record like every job's
 
 
