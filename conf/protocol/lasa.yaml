@@ -43,7 +43,7 @@ speed_floor:               # a column without training: the 1st-order model repa
   enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/tables/deploy.py)
   label: first_order_sf
   base: first_order
-  floor: 0.1               # rho; where the trained flow is faster (on the demonstrations) it is unchanged
+  floor: 0.02              # rho; where the trained flow is faster it is unchanged (0.1: RMSE up to 6x on NShape)
 followup:                  # after the sweep: each listed method's failed grid starts again, to a longer horizon,
   horizon: 3000.0          # to tell slow from stuck (geods_cli/tables/followup.py); null: off
   methods: [first_order, second_order_dd, first_order_sf]   # empty: all; the plain 2nd order is left out (~1300/3000 failed

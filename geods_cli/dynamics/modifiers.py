@@ -408,7 +408,7 @@ class SpeedFloor(DynamicalSystem):
 
     order = 1
 
-    def __init__(self, base, floor: float = 0.1, eps: float = 1e-300):
+    def __init__(self, base, floor: float = 0.02, eps: float = 1e-300):
         if base.order != 1:
             raise ValueError(f"SpeedFloor reparametrises a first-order system; got order {base.order}")
         if not floor > 0:

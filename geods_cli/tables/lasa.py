@@ -38,7 +38,7 @@ the slowest start is.
 First order on LASA: slow, never stuck. Its grid failures are starts where K(x − x*) is parallel
 to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
 ``speed_floor`` column deploys the same model reparametrised in time, never slower than
-ρ|K(x − x*)| (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`, ρ = 0.1): same paths, same
+ρ|K(x − x*)| (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`, ρ = 0.02): same paths, same
 Lyapunov function, the trained speeds on the demonstrations (measured: README).
 """
 

@@ -87,7 +87,7 @@ class SpeedFloorConfig:
     enabled: bool = False
     label: str = "first_order_sf"
     base: str = "first_order"
-    floor: float = 0.1  # rho
+    floor: float = 0.02  # rho (0.1 speeds up most of some shapes' demonstrations: RMSE x6 on LASA NShape)
 
 
 @dataclass
