@@ -100,6 +100,7 @@ class EvalSettings:
     horizon: float = 20.0
     figures: bool = True
     grid: int = 25
+    speed_floor: Optional[float] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
 
 
 @dataclass

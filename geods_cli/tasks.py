@@ -248,6 +248,21 @@ def write_tables(folder: Path, stem: str, rows: list[dict], keys: list[str]) -> 
         w.writerows(rows)
 
 
+def _evaluated_model(loaded, settings):
+    """The trained model, or (``eval.speed_floor``) its time reparametrisation with a speed floor."""
+    rho = settings.speed_floor
+    if rho is None:
+        return loaded.model
+    from geods_cli.dynamics.modifiers import SpeedFloor
+
+    if loaded.model.order != 1 or not callable(getattr(loaded.model, "stiffness", None)):
+        raise ConfigError(f"eval.speed_floor applies to first-order manifold runs; {loaded.path} is a "
+                          f"{loaded.config.model.kind} run: drop eval.speed_floor")
+    if not rho > 0:
+        raise ConfigError(f"eval.speed_floor must be positive (a fraction of |K(x - x*)|, e.g. 0.02), got {rho}")
+    return SpeedFloor(loaded.model, float(rho))
+
+
 def run_evaluate(cfg: EvaluateConfig) -> Path:
     from geods_cli.evaluation import evaluate
     from geods_cli.plots import model_figures
@@ -255,7 +270,8 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     loaded = runs.load_run(cfg.run)
     tag = Path(cfg.run).name + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
-    res = evaluate(loaded.model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon)
+    model = _evaluated_model(loaded, cfg.eval)
+    res = evaluate(model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon)
     s, c = res["summary"], cfg.eval.convention
     metrics = {
         "convention": c, "rmse": s[f"rmse_{c}"], "cs": s[f"cs_{c}"], "dtwd": s[f"dtwd_{c}"],
@@ -270,6 +286,6 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     write_tables(run_dir, "metrics", rows + [{"trajectory": "mean", **{k: s[k] for k in keys[1:]}}], keys)
     np.savez_compressed(run_dir / "rollouts.npz", x=res["rollouts"], dt=cfg.eval.dt)
     if cfg.eval.figures:
-        model_figures(loaded.model, loaded.train, loaded.test, res["rollouts"], run_dir / runs.FIGURES, n=cfg.eval.grid)
+        model_figures(model, loaded.train, loaded.test, res["rollouts"], run_dir / runs.FIGURES, n=cfg.eval.grid)
     runs.log.info("%s", json.dumps({k: metrics[k] for k in ("rmse", "cs", "dtwd", "convention")}))
     return run_dir

@@ -4,3 +4,4 @@ dt: 0.01                   # rollout step for DTWD
 horizon: 20.0              # rollout length in seconds
 figures: true
 grid: 25                   # streamline/heat-map grid resolution per axis
+speed_floor: null          # first-order runs: e.g. 0.02 evaluates the same paths never slower than 0.02 |K(x - x*)|

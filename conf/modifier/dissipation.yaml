@@ -3,5 +3,6 @@
 #   geods obstacles field=<second-order run> modifier=dissipation dissipation.reference=<first-order run>
 dissipation:
   directional: 20.0
+  in_metric: false          # true: the term inside G^-1 (the authors' code; keeps V-dot <= 0)
   exponential: 150.0
   exponential_tau: 50.0

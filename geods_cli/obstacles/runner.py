@@ -157,7 +157,7 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
             raise ConfigError("dissipation terms apply to second-order motions only")
         return system
     if d.directional > 0:
-        system = DirectionalDissipation(system, reference, d.directional)
+        system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric)
     if d.exponential > 0:
         system = ExponentialDissipation(system, d.exponential, d.exponential_tau)
     return system

@@ -135,12 +135,14 @@ class DissipationSettings:
     """Extra dissipation for second-order motions (0 disables a term).
 
     ``directional`` is λ_dir and needs ``reference``: the run directory of a trained first-order
-    model of the same task (authors: λ 20, robot 15); ``exponential`` is λ_exp with
+    model of the same task (authors: λ 20, robot 15); ``in_metric`` puts it inside G⁻¹ (the
+    authors' code; dissipative) instead of as printed; ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """
 
     directional: float = 0.0
     reference: str | None = None
+    in_metric: bool = False
     exponential: float = 0.0
     exponential_tau: float = 50.0
 
