@@ -36,6 +36,7 @@ deploy:
   base: second_order
   reference: first_order
   directional: 20.0
+  in_metric: false
 speed_floor:
   enabled: true
   label: first_order_sf

@@ -249,6 +249,10 @@ class HybridDS(DynamicalSystem):
         """G(x) with every gate open, shape (B, d, d)."""
         return gm.metric(self.embedding.jet(x).grad)
 
+    def solve_metric(self, x: Tensor, w: Tensor) -> Tensor:
+        """G(x)⁻¹w with every gate open, shape (B, d)."""
+        return gm.solve_metric(self.embedding.jet(x).grad, w)
+
     def rebuilt(self, embedding: Embedding) -> "HybridDS":
         """The same switch and gains on another embedding (which must still contain the deformation)."""
         return HybridDS(embedding, self.deformation, self.stiffness, self.damping, self.attractor, self.switch_tau,
