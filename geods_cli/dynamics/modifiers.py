@@ -328,10 +328,11 @@ class DirectionalDissipation(Modifier):
     V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*) of the base system (V̇ = −ẋᵀDẋ for Theorem-1 damping). Inside
     the metric the term adds the power ẋᵀG(−λG⁻¹u) = −λ(|ẋ| − ẋᵀf₁/|f₁|) ≤ 0 (Cauchy–Schwarz): it
     dissipates, V̇ ≤ 0 still holds and at rest it pushes along f₁, which vanishes only at x*.
-    Added as is, its power −λẋᵀGu has no sign where G ≠ I, and it can pump energy in (on LASA the
-    printed form's grid failures are mostly divergences, Zshape seed 0: 15/100; in the metric
-    0/100, README). The term is bounded by 2λ_dir (printed form) and vanishes when ẋ is aligned
-    with f₁(x).
+    Added as is, its power −λẋᵀGu has no sign where G ≠ I, and it can pump energy in. Neither
+    form wins outright on LASA (seed 0, 30 shapes, README): printed 32/3000 failed grid starts,
+    29 of them divergences (Zshape 15); in the metric 53/3000, mostly stalls, since the push along
+    a steep ∇ψ is divided by 1 + |∇ψ|² (LShape 16, Snake 15; Zshape 0). The term is bounded by
+    2λ_dir (printed form) and vanishes when ẋ is aligned with f₁(x).
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
