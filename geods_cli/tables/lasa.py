@@ -39,7 +39,8 @@ First order on LASA: slow, never stuck. Its grid failures are starts where K(x �
 to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
 ``speed_floor`` column deploys the same model reparametrised in time, never slower than
 ρ|K(x − x*)| (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`, ρ = 0.02): same paths, same
-Lyapunov function, the trained speeds on the demonstrations (measured: README).
+Lyapunov function, test RMSE within 4 % of the trained model's, 0/3000 failed grid starts on
+seed 0 (README).
 """
 
 from __future__ import annotations
