@@ -249,18 +249,17 @@ def write_tables(folder: Path, stem: str, rows: list[dict], keys: list[str]) -> 
 
 
 def _evaluated_model(loaded, settings):
-    """The trained model, or (``eval.speed_floor``) its time reparametrisation with a speed floor."""
-    rho = settings.speed_floor
-    if rho is None:
+    """The trained model, or (``eval.speed_floor``) its time reparametrisation with a speed floor
+    (SpeedFloor checks the run and ρ; its refusal becomes a one-line config error)."""
+    if settings.speed_floor is None:
         return loaded.model
     from geods_cli.dynamics.modifiers import SpeedFloor
 
-    if loaded.model.order != 1 or not callable(getattr(loaded.model, "stiffness", None)):
-        raise ConfigError(f"eval.speed_floor applies to first-order manifold runs; {loaded.path} is a "
-                          f"{loaded.config.model.kind} run: drop eval.speed_floor")
-    if not rho > 0:
-        raise ConfigError(f"eval.speed_floor must be positive (a fraction of |K(x - x*)|, e.g. 0.02), got {rho}")
-    return SpeedFloor(loaded.model, float(rho))
+    try:
+        return SpeedFloor(loaded.model, float(settings.speed_floor))
+    except ValueError as err:
+        raise ConfigError(f"eval.speed_floor: {err} ({loaded.config.model.kind} run {loaded.path}); "
+                          "drop eval.speed_floor or pass a positive one for a first-order run") from None
 
 
 def run_evaluate(cfg: EvaluateConfig) -> Path:
