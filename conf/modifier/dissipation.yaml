@@ -4,5 +4,6 @@
 dissipation:
   directional: 20.0
   in_metric: false          # true: the term inside G^-1 (the authors' code; keeps V-dot <= 0)
+  norm: euclidean           # metric: unit vectors in the metric G, added as printed (keeps V-dot <= 0 too)
   exponential: 150.0
   exponential_tau: 50.0

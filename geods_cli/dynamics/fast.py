@@ -155,6 +155,14 @@ class BatchedNumpySystem:
         w = w.detach().cpu().numpy()
         return torch.from_numpy(w - g * ((g * w).sum(-1) / (1.0 + (g * g).sum(-1)))[:, None])
 
+    def metric_norm(self, x, v):
+        """|v|_G(x) = sqrt(|v|² + (∇ψ·v)²) on float64 tensors; v (..., B, d) → (..., B, 1)."""
+        import torch
+
+        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
+        v = v.detach().cpu().numpy()
+        return torch.from_numpy(np.sqrt((v * v).sum(-1) + (g * v).sum(-1) ** 2)[..., None])
+
     def __call__(self, x, v=None):
         import torch
 
@@ -181,7 +189,7 @@ def batched(model):
         base, ref = plain(model.base), plain(model.reference)
         if base is None or ref is None:
             return None
-        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric)
+        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm)
     if type(model) is SpeedFloor:
         base = plain(model.base)
         return None if base is None else SpeedFloor(base, model.floor, model.eps)

@@ -253,6 +253,10 @@ class HybridDS(DynamicalSystem):
         """G(x)⁻¹w with every gate open, shape (B, d)."""
         return gm.solve_metric(self.embedding.jet(x).grad, w)
 
+    def metric_norm(self, x: Tensor, v: Tensor) -> Tensor:
+        """|v|_G(x) with every gate open; v (..., B, d) → (..., B, 1)."""
+        return gm.metric_norm(self.embedding.jet(x).grad, v)
+
     def rebuilt(self, embedding: Embedding) -> "HybridDS":
         """The same switch and gains on another embedding (which must still contain the deformation)."""
         return HybridDS(embedding, self.deformation, self.stiffness, self.damping, self.attractor, self.switch_tau,
@@ -305,13 +309,14 @@ def _unit(u: Tensor, eps: float) -> Tensor:
 
 
 class DirectionalDissipation(Modifier):
-    """ẍ = f(x, ẋ) − λ_dir u or ẍ = f(x, ẋ) − λ_dir G⁻¹u, u = ẋ/|ẋ| − f₁(x)/|f₁(x)|: steer the
-    velocity toward a first-order field.
+    """ẍ = f(x, ẋ) − λ_dir u (or − λ_dir G⁻¹u), u = ẋ/|ẋ| − f₁(x)/|f₁(x)|: steer the velocity
+    toward a first-order field.
 
     Parameters
     ----------
     base : DynamicalSystem
-        Second-order system f (with ``solve_metric`` when ``in_metric``: a manifold system).
+        Second-order system f (a manifold system, with ``solve_metric`` / ``metric_norm``, when
+        ``in_metric`` or ``norm="metric"``).
     reference : DynamicalSystem
         First-order reference f₁ (e.g. a trained first-order model of the same task).
     strength : float
@@ -321,38 +326,60 @@ class DirectionalDissipation(Modifier):
     in_metric : bool
         False: the paper's printed form, the term added to ẍ as is. True: the authors' code's form,
         the term added to the force inside G⁻¹(·) like K(x − x*) and Dẋ.
+    norm : {"euclidean", "metric"}
+        The length that makes ẋ and f₁ unit vectors: the paper's Euclidean |·|, or the base's metric
+        |v|_G = sqrt(vᵀGv) = sqrt(|v|² + (∇ψ·v)²) (with ``in_metric=False`` only).
 
     Notes
     -----
-    The two forms agree where G ≈ I; they differ in what they do to the energy
-    V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*) of the base system (V̇ = −ẋᵀDẋ for Theorem-1 damping). Inside
-    the metric the term adds the power ẋᵀG(−λG⁻¹u) = −λ(|ẋ| − ẋᵀf₁/|f₁|) ≤ 0 (Cauchy–Schwarz): it
-    dissipates, V̇ ≤ 0 still holds and at rest it pushes along f₁, which vanishes only at x*.
-    Added as is, its power −λẋᵀGu has no sign where G ≠ I, and it can pump energy in. Neither
-    form wins outright on LASA (seed 0, 30 shapes, README): printed 32/3000 failed grid starts,
-    29 of them divergences (Zshape 15); in the metric 53/3000, mostly stalls, since the push along
-    a steep ∇ψ is divided by 1 + |∇ψ|² (LShape 16, Snake 15; Zshape 0). The term is bounded by
-    2λ_dir (printed form) and vanishes when ẋ is aligned with f₁(x).
+    The forms differ in what they do to the energy V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*) of the base
+    system (V̇ = −ẋᵀDẋ for Theorem-1 damping): an added acceleration a adds the power ẋᵀGa.
+
+    * printed (Euclidean unit vectors, added as is): −λẋᵀGu has no sign where G ≠ I, it can pump
+      energy in. LASA seed 0, 30 shapes (README): 32/3000 failed grid starts, 29 of them
+      divergences (Zshape 15).
+    * ``in_metric``: ẋᵀG(−λG⁻¹u) = −λ(|ẋ| − ẋᵀf₁/|f₁|) ≤ 0 (Cauchy–Schwarz), dissipative, but the
+      push along a steep ∇ψ is divided by 1 + |∇ψ|²: 53/3000, mostly stalls (LShape 16, Snake 15).
+    * ``norm="metric"``: u = ẋ/|ẋ|_G − f₁/|f₁|_G added as is, power −λ(|ẋ|_G − ⟨ẋ, f₁⟩_G/|f₁|_G) ≤ 0
+      (Cauchy–Schwarz in G): dissipative like ``in_metric``, while the push along ∇ψ is divided
+      only by sqrt(1 + |∇ψ|²) (a G-unit vector's Euclidean length). It equals the printed form
+      where G = I.
+
+    In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
+    2λ_dir, the metric one by 2λ_dir in G-length.
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
-                 in_metric: bool = False):
+                 in_metric: bool = False, norm: str = "euclidean"):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
-        if in_metric and not callable(getattr(base, "solve_metric", None)):
-            raise ValueError("directional dissipation inside the metric needs a manifold base system (G⁻¹); "
-                             f"{type(base).__name__} has none, use in_metric=False")
-        self.reference, self.strength, self.eps, self.in_metric = reference, float(strength), float(eps), bool(in_metric)
+        if norm not in ("euclidean", "metric"):
+            raise ValueError(f"directional dissipation norm must be 'euclidean' or 'metric', got {norm!r}")
+        if in_metric and norm == "metric":
+            raise ValueError("directional dissipation: in_metric=True with norm='metric' has no sign in the energy; "
+                             "use one of them")
+        need = "solve_metric" if in_metric else "metric_norm" if norm == "metric" else None
+        if need and not callable(getattr(base, need, None)):
+            raise ValueError(f"directional dissipation {'inside the metric' if in_metric else 'in the metric norm'} "
+                             f"needs a manifold base system; {type(base).__name__} has none, use in_metric=False, "
+                             "norm='euclidean'")
+        self.reference, self.strength, self.eps = reference, float(strength), float(eps)
+        self.in_metric, self.norm = bool(in_metric), norm
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
-        u = _unit(v, self.eps) - _unit(self.reference(x), self.eps)
+        f1 = self.reference(x)
+        if self.norm == "metric":
+            nv, nf = self.base.metric_norm(x, torch.stack([v, f1])).clamp_min(self.eps)  # one ∇ψ for both
+            u = v / nv - f1 / nf
+        else:
+            u = _unit(v, self.eps) - _unit(f1, self.eps)
         if self.in_metric:
             u = self.base.solve_metric(x, u)
         return -self.strength * u
 
     def rebuild(self, base):
-        return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric)
+        return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm)
 
 
 class ExponentialDissipation(Modifier):

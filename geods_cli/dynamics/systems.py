@@ -63,6 +63,10 @@ class ManifoldDS(DynamicalSystem):
         """G(x)⁻¹w (Sherman–Morrison), shape (B, d)."""
         return gm.solve_metric(self.embedding.jet(x).grad, w)
 
+    def metric_norm(self, x: Tensor, v: Tensor) -> Tensor:
+        """|v|_G(x) = sqrt(vᵀG(x)v); v (..., B, d) → (..., B, 1) (several vectors share one ∇ψ)."""
+        return gm.metric_norm(self.embedding.jet(x).grad, v)
+
     def metric_det(self, x: Tensor) -> Tensor:
         """det G(x), shape (B,)."""
         return gm.metric_det(self.embedding.jet(x).grad)

@@ -39,6 +39,12 @@ def metric_det(grad: Tensor) -> Tensor:
     return torch.linalg.det(_capacitance(grad))
 
 
+def metric_norm(grad: Tensor, v: Tensor) -> Tensor:
+    """|v|_G = sqrt(vᵀGv) = sqrt(|v|² + |Av|²); grad (B, n, d), v (..., B, d) → (..., B, 1)."""
+    av = (grad @ v.unsqueeze(-1)).squeeze(-1)  # (B, n)
+    return ((v * v).sum(-1, keepdim=True) + (av * av).sum(-1, keepdim=True)).sqrt()
+
+
 def solve_metric(grad: Tensor, w: Tensor) -> Tensor:
     """G⁻¹w by Sherman–Morrison/Woodbury; grad (B, n, d), w (B, d) → (B, d)."""
     if grad.shape[-2] == 1:

@@ -157,7 +157,10 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
             raise ConfigError("dissipation terms apply to second-order motions only")
         return system
     if d.directional > 0:
-        system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric)
+        try:
+            system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm)
+        except ValueError as err:
+            raise ConfigError(f"dissipation: {err}") from None
     if d.exponential > 0:
         system = ExponentialDissipation(system, d.exponential, d.exponential_tau)
     return system

@@ -136,13 +136,15 @@ class DissipationSettings:
 
     ``directional`` is λ_dir and needs ``reference``: the run directory of a trained first-order
     model of the same task (authors: λ 20, robot 15); ``in_metric`` puts it inside G⁻¹ (the
-    authors' code; dissipative) instead of as printed; ``exponential`` is λ_exp with
+    authors' code; dissipative) instead of as printed, ``norm="metric"`` makes its unit vectors
+    unit in G (dissipative too); ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """
 
     directional: float = 0.0
     reference: str | None = None
     in_metric: bool = False
+    norm: str = "euclidean"
     exponential: float = 0.0
     exponential_tau: float = 50.0
 
@@ -287,6 +289,7 @@ class ObstacleSettings:
             raise ConfigError("motion=geodesic does not move from rest: set starts.speed > 0")
         if self.dissipation.directional > 0 and not self.dissipation.reference:
             raise ConfigError("dissipation.directional > 0 needs dissipation.reference: a first-order run directory")
+        _choice("dissipation.norm", self.dissipation.norm, ("euclidean", "metric"))
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 

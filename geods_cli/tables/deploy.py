@@ -6,7 +6,8 @@ Two deployments (both optional, configured per experiment):
   Dissipation") adds −λ_dir(ẋ/|ẋ| − f₁(x)/|f₁(x)|) to a learned second-order DS, f₁ a first-order
   model of the same task, so that the motion keeps to the demonstrated directions whatever the
   current velocity (authors: λ_dir = 20 in simulation, 15 on the robot); ``in_metric`` puts the
-  term inside G⁻¹ like the authors' code, where it is dissipative (V̇ ≤ 0 kept). On LASA this is what
+  term inside G⁻¹ like the authors' code, ``norm: metric`` measures the unit vectors in G: both
+  are dissipative (V̇ ≤ 0 kept). On LASA this is what
   makes the second order usable: the recordings stop at the target while still moving, the plain
   fit answers with a steep ψ around x* and a collapsed stiffness, and most grid starts stall short
   of x* (``geods_cli/tables/lasa.py``); the directional term drives them along f₁ (measured on
@@ -47,11 +48,14 @@ __all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key"
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
 
-def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False) -> str:
+def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
+               norm: str = "euclidean") -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference``."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
-    if in_metric:  # (absent for the printed form: the keys measured before the option existed stay valid)
+    if in_metric:  # (absent for the printed form: the keys measured before the options existed stay valid)
         settings["in_metric"] = True
+    if norm != "euclidean":
+        settings["norm"] = norm
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -70,13 +74,13 @@ def _floored(first, floor: float):
     return SpeedFloor(first.to(torch.float64), floor)
 
 
-def _directional(second, first, directional: float, in_metric: bool = False):
+def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean"):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
-                                  in_metric=in_metric)
+                                  in_metric=in_metric, norm=norm)
 
 
 def deployed_model(record: dict):
@@ -87,7 +91,8 @@ def deployed_model(record: dict):
     if record.get("speed_floor") is not None:
         return _floored(base.model, float(record["speed_floor"]))
     first = runs.load_run(record["reference_run"])
-    return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")))
+    return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
+                        record.get("directional_norm", "euclidean"))
 
 
 def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict) -> dict:
@@ -111,14 +116,16 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict)
     return record
 
 
-def _measure(base: dict, reference: dict, directional: float, in_metric: bool, label: str, folder: Path) -> dict:
+def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
+             folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
-    return _measured(base, second, _directional(second.model, first.model, directional, in_metric), label, folder,
+    return _measured(base, second, _directional(second.model, first.model, directional, in_metric, norm), label, folder,
                      {"reference_method": reference["method"], "reference_run": reference["train_run"],
-                      "directional": float(directional), "directional_in_metric": bool(in_metric)})
+                      "directional": float(directional), "directional_in_metric": bool(in_metric),
+                      "directional_norm": norm})
 
 
 def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
@@ -129,11 +136,12 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
-                     in_metric: bool = False, n_jobs: int | None = None) -> list[dict]:
+                     in_metric: bool = False, norm: str = "euclidean", n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
-    ``in_metric``: the term inside G⁻¹ (the authors' code; dissipative) or as printed (see
+    ``in_metric``: the term inside G⁻¹ (the authors' code; dissipative) or as printed; ``norm``:
+    Euclidean (printed) or metric unit vectors (dissipative; see
     :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process).
     """
@@ -143,9 +151,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         if method != base or (row, rep, reference) not in done:
             continue
         ref = done[(row, rep, reference)]
-        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional, in_metric)}"
-        tasks.append((folder, (b, ref, directional, bool(in_metric), label)))
-    where = "inside G^-1" if in_metric else "as printed"
+        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional, in_metric, norm)}"
+        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label)))
+    where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
                                                     f"{directional:g}, toward {reference})")
 

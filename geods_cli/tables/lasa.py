@@ -132,7 +132,8 @@ def stability_note(exp: ExperimentConfig) -> str:
     if d.enabled:
         deployed.append(f"{name(d.label)}: the {name(d.base)} model of the same split plus directional dissipation "
                         f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}"
-                        + (" inside G⁻¹" if d.in_metric else ""))
+                        + (" inside G⁻¹" if d.in_metric else "")
+                        + (" (unit vectors in the metric G)" if d.norm == "metric" else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)
     return note + "."

@@ -178,7 +178,7 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
                                                              n_jobs=n_jobs)))
     if d.enabled:
         columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
-                                                             directional=d.directional, in_metric=d.in_metric,
+                                                             directional=d.directional, in_metric=d.in_metric, norm=d.norm,
                                                              n_jobs=n_jobs)))
     for label, measure in columns:
         try:

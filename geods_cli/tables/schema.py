@@ -76,6 +76,7 @@ class DeployConfig:
     reference: str = "first_order"
     directional: float = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
+    norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
 
 
 @dataclass
@@ -200,6 +201,11 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
         if not d.directional > 0:
             raise ConfigError(f"{where}.deploy.directional must be positive, got {d.directional}")
+        if d.norm not in ("euclidean", "metric"):
+            raise ConfigError(f"{where}.deploy.norm must be euclidean or metric, got {d.norm!r}")
+        if d.in_metric and d.norm == "metric":
+            raise ConfigError(f"{where}.deploy: in_metric=true with norm=metric has no sign in the energy; "
+                              "set one of them")
     if exp.speed_floor.enabled:
         sf = exp.speed_floor
         if sf.base not in exp.methods:

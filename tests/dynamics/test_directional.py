@@ -1,5 +1,6 @@
-"""Directional dissipation, as printed (added to ẍ) and inside the metric (added to the force under
-G⁻¹): the oracle of each term, and what each does to the energy V = ½ẋᵀGẋ + φ."""
+"""Directional dissipation, as printed (added to ẍ), inside the metric (added to the force under
+G⁻¹) and with metric unit vectors (ẋ/|ẋ|_G − f₁/|f₁|_G added to ẍ): the oracle of each term, and
+what each does to the energy V = ½ẋᵀGẋ + φ."""
 
 import numpy as np
 import pytest
@@ -10,6 +11,7 @@ from geods_cli.dynamics.fast import batched
 from geods_cli.dynamics.integrate import rollout
 from geods_cli.dynamics.modifiers import DirectionalDissipation, ExponentialDissipation
 from geods_cli.geometry import PsiMLP
+from geods_cli.geometry import closed_form as gm
 
 
 def _pair(seed=0, steep=8.0):
@@ -42,6 +44,39 @@ def test_terms_equal_their_oracles():
     torch.testing.assert_close(inside, -20.0 * (g_inv @ u.unsqueeze(-1)).squeeze(-1), rtol=1e-10, atol=1e-10)
 
 
+def _g_norm(second, x, v):
+    """sqrt(vᵀGv) with the full metric matrix (the oracle of the closed form)."""
+    return (v * (second.metric(x) @ v.unsqueeze(-1)).squeeze(-1)).sum(-1, keepdim=True).sqrt()
+
+
+def test_metric_norm_equals_the_quadratic_form():
+    second, _ = _pair(steep=30.0)
+    x, v = torch.randn(64, 2, dtype=torch.float64), torch.randn(3, 64, 2, dtype=torch.float64)
+    with torch.no_grad():
+        stacked = second.metric_norm(x, v)
+        assert stacked.shape == (3, 64, 1)
+        for k in range(3):
+            torch.testing.assert_close(stacked[k], _g_norm(second, x, v[k]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(batched(second).metric_norm(x, v).numpy(), stacked.numpy(), rtol=1e-11)
+    grad = torch.randn(10, 3, 4, dtype=torch.float64)  # three graph components: |v|² + |Av|²
+    w = torch.randn(10, 4, dtype=torch.float64)
+    quad = (w * (gm.metric(grad) @ w.unsqueeze(-1)).squeeze(-1)).sum(-1, keepdim=True).sqrt()
+    torch.testing.assert_close(gm.metric_norm(grad, w), quad, rtol=1e-12, atol=1e-12)
+
+
+def test_metric_unit_term_equals_its_oracle_and_the_printed_one_in_flat_space():
+    second, first = _pair(steep=30.0)
+    x, v = torch.randn(64, 2, dtype=torch.float64), torch.randn(64, 2, dtype=torch.float64)
+    with torch.no_grad():
+        f = first(x)
+        u = v / _g_norm(second, x, v) - f / _g_norm(second, x, f)
+        torch.testing.assert_close(DirectionalDissipation(second, first, 20.0, norm="metric").term(x, v), -20.0 * u,
+                                   rtol=1e-10, atol=1e-10)
+        flat, _ = _pair(steep=0.0)  # ψ ≡ const: G = I, the two forms coincide
+        torch.testing.assert_close(DirectionalDissipation(flat, first, 20.0, norm="metric").term(x, v),
+                                   DirectionalDissipation(flat, first, 20.0).term(x, v), rtol=1e-12, atol=1e-12)
+
+
 def test_inside_the_metric_the_term_dissipates_as_printed_it_can_pump():
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
@@ -52,6 +87,13 @@ def test_inside_the_metric_the_term_dissipates_as_printed_it_can_pump():
     torch.testing.assert_close(p_in, bound, rtol=1e-9, atol=1e-9)
     assert (p_in <= 1e-12).all()
     assert (p_out > 1.0).sum() > 100  # where G ≠ I the printed term injects energy
+    with torch.no_grad():  # metric unit vectors: -λ(|v|_G - <v, f₁>_G/|f₁|_G) <= 0 (Cauchy–Schwarz in G)
+        p_norm = _power(DirectionalDissipation(second, first, 20.0, norm="metric"), x, v)
+        f = first(x)
+        gf = (second.metric(x) @ f.unsqueeze(-1)).squeeze(-1)
+        bound = -20.0 * (_g_norm(second, x, v)[:, 0] - (v * gf).sum(-1) / _g_norm(second, x, f)[:, 0])
+    torch.testing.assert_close(p_norm, bound, rtol=1e-9, atol=1e-9)
+    assert (p_norm <= 1e-12).all() and (p_norm < -1.0).sum() > 1000
 
 
 def _energy_along(model, second, x0, v0, dt):
@@ -70,10 +112,12 @@ def test_energy_never_increases_along_rollouts_inside_the_metric():
     torch.manual_seed(0)
     x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
     dt, lam = 0.002, 20.0
-    for in_metric in (True, False):
-        energy, speed = _energy_along(DirectionalDissipation(second, first, lam, in_metric=in_metric), second, x0, v0, dt)
+    for form in ("in_metric", "metric_norm", "printed"):
+        model = DirectionalDissipation(second, first, lam, in_metric=form == "in_metric",
+                                       norm="metric" if form == "metric_norm" else "euclidean")
+        energy, speed = _energy_along(model, second, x0, v0, dt)
         rises = (energy[1:] > energy[:-1] + 1e-12) & (torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt)
-        if in_metric:
+        if form != "printed":
             assert not rises.any()
             assert (energy <= energy[0] * (1 + 1e-9)).all()
             assert (energy[-1] < 0.05 * energy[0]).sum() >= 12  # and it dissipates
@@ -81,17 +125,24 @@ def test_energy_never_increases_along_rollouts_inside_the_metric():
             assert rises.sum() > 1000 and (energy.max(0).values > 1.5 * energy[0]).any()
 
 
-def test_numpy_path_equals_torch_inside_the_metric():
+@pytest.mark.parametrize("in_metric,norm", [(True, "euclidean"), (False, "metric")])
+def test_numpy_path_equals_torch(in_metric, norm):
     second, first = _pair(seed=2)
-    model = DirectionalDissipation(second, first, 15.0, in_metric=True)
+    model = DirectionalDissipation(second, first, 15.0, in_metric=in_metric, norm=norm)
     fast = batched(model)
-    assert fast.in_metric and fast is not model
+    assert (fast.in_metric, fast.norm) == (in_metric, norm) and fast is not model
     x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
 
 
-def test_inside_the_metric_needs_a_manifold_base():
+def test_metric_forms_need_a_manifold_base_and_do_not_combine():
     second, first = _pair()
     with pytest.raises(ValueError, match="manifold base"):
         DirectionalDissipation(ExponentialDissipation(second), first, in_metric=True)
+    with pytest.raises(ValueError, match="manifold base"):
+        DirectionalDissipation(ExponentialDissipation(second), first, norm="metric")
+    with pytest.raises(ValueError, match="no sign"):
+        DirectionalDissipation(second, first, in_metric=True, norm="metric")
+    with pytest.raises(ValueError, match="'euclidean' or 'metric'"):
+        DirectionalDissipation(second, first, norm="riemannian")

@@ -34,6 +34,7 @@ def test_defaults_round_trip():
         ({"kernel": {"epsilon": 1.5}}, ["kernel.epsilon"]),
         ({"motion": "geodesic"}, ["starts.speed"]),
         ({"flat": {"attractor": [0.0, 0.0, 0.0]}}, ["flat.attractor", "flat.dim"]),
+        ({"dissipation": {"norm": "riemannian"}}, ["dissipation.norm", "metric"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):

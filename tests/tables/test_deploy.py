@@ -15,7 +15,7 @@ from geods_cli import runs
 from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.tables.deploy import deployed_model, deployed_records, floored_records
+from geods_cli.tables.deploy import deploy_key, deployed_model, deployed_records, floored_records
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
@@ -58,6 +58,14 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert inside["directional_in_metric"] is True and deployed_model(inside).in_metric
     assert not deployed_model(rec).in_metric
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
+    # so are metric unit vectors; the printed form's key (and cache) is the one it always had
+    normed = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              norm="metric", n_jobs=1)[0]
+    assert normed["directional_norm"] == "metric" and deployed_model(normed).norm == "metric"
+    assert deployed_model(rec).norm == "euclidean"
+    assert len({deploy_key(second, first, 20.0), deploy_key(second, first, 20.0, norm="metric"),
+                deploy_key(second, first, 20.0, in_metric=True)}) == 3
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 5
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -80,6 +88,11 @@ def test_deploy_config_names_trained_methods():
                              deploy=DeployConfig(enabled=True, label="first_order"))
     with pytest.raises(ConfigError, match="label"):
         check_experiment(clash, "lasa")
+    for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
+                       (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign")]:
+        with pytest.raises(ConfigError, match=match):
+            check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
+                                              deploy=bad), "lasa")
 
 
 def test_speed_floor_record_measures_the_floored_first_order_and_is_cached(pair):
