@@ -50,3 +50,6 @@ followup:                  # after the sweep: each listed method's failed grid s
   horizon: 3000.0          # to tell slow from stuck (geods_cli/tables/followup.py); null: off
   methods: [first_order, second_order_dd, first_order_sf]   # empty: all; the plain 2nd order is left out (~1300/3000 failed
                            # starts at dt 0.002: hours); the headline count stays the one at stability.horizon
+refine:                    # after the sweep: each listed method's failed grid starts again over stability.horizon with a
+  dt: 0.0005               # finer step, to tell the system's failures from the integrator's (semi-implicit Euler at 0.002
+  methods: [second_order_dd]   # blows up on steep psi: Zshape, seed 0, 2nd + dir. diss.: 15 failed at 0.002, 0 at 0.0005)

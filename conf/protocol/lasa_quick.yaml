@@ -45,3 +45,6 @@ speed_floor:
 followup:
   horizon: 60.0
   methods: []
+refine:
+  dt: 0.005
+  methods: [second_order_dd]

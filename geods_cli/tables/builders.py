@@ -407,25 +407,29 @@ def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATIO
 LASA_METRICS = ("dtwd", "rmse", "cs")  # column order of the LASA table
 LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "diverged", "recovered", "excluded",
                 "missing", "stability_failed", "stability_starts", "stability_followup_failed", "stability_followup_horizon",
-                "dtwd_rank"]
+                "stability_refined_failed", "stability_refined_dt", "dtwd_rank"]
 
 
-def _followup(rs: Sequence[Mapping]) -> tuple[int, float] | None:
-    """(starts still failing at the follow-up horizon, that horizon) over ``rs``, or None unless
-    every record has the follow-up (:mod:`geods_cli.tables.followup`)."""
-    if not rs or any(r.get("stability_followup_failed") is None for r in rs):
+def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float] | None:
+    """(starts still failing in the follow-up, its horizon (``followup``) or step (``refined``))
+    over ``rs``, or None unless every record has it (:mod:`geods_cli.tables.followup`)."""
+    what = "horizon" if kind == "followup" else "dt"
+    if not rs or any(r.get(f"stability_{kind}_failed") is None for r in rs):
         return None
-    return sum(int(r["stability_followup_failed"]) for r in rs), float(rs[0]["stability_followup_horizon"])
+    return sum(int(r[f"stability_{kind}_failed"]) for r in rs), float(rs[0][f"stability_{kind}_{what}"])
 
 
 def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int, float] | None = None,
-                   latex: bool = False) -> str:
-    """``failed/starts`` [``(k div.)``] [``→ n at T s``]: the grid check's cell."""
+                   refined: tuple[int, float] | None = None, latex: bool = False) -> str:
+    """``failed/starts`` [``(k div.)``] [``→ n at T s``] [``→ m at dt h``]: the grid check's cell."""
     if not starts:
         return "--" if latex else "—"
     text = f"{failed}/{starts}" + (f" ({diverged} div.)" if diverged else "")
+    arrow = r" $\to$ " if latex else " → "
     if later is not None and failed:
-        text += (r" $\to$ " if latex else " → ") + f"{later[0]} at {later[1]:g} s"
+        text += arrow + f"{later[0]} at {later[1]:g} s"
+    if refined is not None and failed:
+        text += ("; " if later is not None else arrow) + f"{refined[0]} at dt {refined[1]:g} s"
     return text
 
 
@@ -471,8 +475,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             failed = sum(int(r["stability_failed"]) for r in rs)
             starts = sum(int(r["stability_starts"]) for r in rs)
             diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
-            later = _followup(rs)
-            stab[m] = (failed, starts, diverged, later)
+            later, refined = _followup(rs), _followup(rs, "refined")
+            stab[m] = (failed, starts, diverged, later, refined)
             unstable_total[m][0] += failed
             unstable_total[m][1] += starts
         for metric in P.METRICS:
@@ -485,6 +489,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                                  "stability_starts": stab[m][1] if stab[m][1] else None,
                                  "stability_followup_failed": stab[m][3][0] if stab[m][3] else None,
                                  "stability_followup_horizon": stab[m][3][1] if stab[m][3] else None,
+                                 "stability_refined_failed": stab[m][4][0] if stab[m][4] else None,
+                                 "stability_refined_dt": stab[m][4][1] if stab[m][4] else None,
                                  "dtwd_rank": shape_rank.get(m) if metric == "dtwd" else None})
         md_cells = [shape]
         for metric in LASA_METRICS:
@@ -497,29 +503,37 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
         tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
                         + [_unstable_cell(*stab[m], latex=True) for m in methods])
     mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] else None) for m in methods}
-    later_total = {m: _followup([r for shape in shapes for r in checked[(shape, m)]]) for m in methods}
+    every = {m: [r for shape in shapes for r in checked[(shape, m)]] for m in methods}
+    later_total = {m: _followup(every[m]) for m in methods}
+    refined_total = {m: _followup(every[m], "refined") for m in methods}
     summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
-                 [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m]) for m in methods]
+                 [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m])
+                                              for m in methods]
     md_body.append(summary_md)
     tex_body.append(["summary"] + [f"wins {wins[m]:g}, rank {fmt(mean_rank[m])}" for m in methods] + [""] * (2 * len(methods))
-                    + [_unstable_cell(*unstable_total[m], 0, later_total[m], latex=True) for m in methods])
+                    + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], latex=True)
+                       for m in methods])
     for m in methods:
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_wins", "convention": convention, "mean": wins[m]})
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_mean_rank", "convention": convention, "mean": mean_rank[m]})
         csv_rows.append({"shape": "summary", "method": m, "metric": "unstable_starts", "convention": convention,
                          "stability_failed": unstable_total[m][0], "stability_starts": unstable_total[m][1],
                          "stability_followup_failed": later_total[m][0] if later_total[m] else None,
-                         "stability_followup_horizon": later_total[m][1] if later_total[m] else None})
+                         "stability_followup_horizon": later_total[m][1] if later_total[m] else None,
+                         "stability_refined_failed": refined_total[m][0] if refined_total[m] else None,
+                         "stability_refined_dt": refined_total[m][1] if refined_total[m] else None})
     md = ("# LASA handwriting benchmark\n\n"
           f"Mean ± std over seeds; DTWD and RMSE in mm and mm/s (`{convention}` convention), CS dimensionless; "
           "bold: best DTWD of the row. unstable: grid starts (bounding box enlarged by 30 %) ending farther than 1 % "
           "of the data's extent from the attractor, summed over seeds (k div.: k of them blew up or ended farther than "
-          "one extent; the rest stalled; → k at T s: the failed starts run again to T s, k still failing)."
+          "one extent; the rest stalled; → k at T s: the failed starts run again to T s, k still failing; "
+          "→ k at dt h s: the failed starts run again with the finer step h, k still failing)."
           + (f" {stability_note}" if stability_note else "") + "\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
     tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
     t = Table(name, "LASA benchmark", LASA_COLUMNS, csv_rows, md, tex)
     t.notes = [f"{METHOD_LABEL.get(m, m)}: {wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, "
                f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts"
-               + (f" ({later_total[m][0]} at {later_total[m][1]:g} s)" if later_total[m] else "") for m in methods]
+               + (f" ({later_total[m][0]} at {later_total[m][1]:g} s)" if later_total[m] else "")
+               + (f" ({refined_total[m][0]} at dt {refined_total[m][1]:g} s)" if refined_total[m] else "") for m in methods]
     return t
 

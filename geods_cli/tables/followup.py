@@ -1,4 +1,5 @@
-"""Failed grid starts, run again to a longer horizon: slow, or stuck?
+"""Failed grid starts, run again to a longer horizon (slow, or stuck?) or with a finer step (the
+system's failure, or the integrator's?).
 
 The grid check (:mod:`geods_cli.tables.stability`) counts the starts still farther than 1 % of
 the data's extent from x* after its horizon. For the first-order model that count cannot mean a
@@ -29,6 +30,15 @@ the protocol's horizon; the follow-up says what that count is made of.
 Measured on LASA, seed 0 (README): first order 379 → 131 failed starts at 3000 s (five of the
 eight shapes arrive; Khamesh, JShape_2 and DoubleBendedLine still creep at ≈ 2e-4 cm/s); deployed
 second order 32 → 26 (29 of the 32 had ended farther than one extent from x* or blown up).
+
+**Refined step.** ``followup_records(..., dt=...)`` re-runs the failed starts to the grid's own
+horizon (or ``horizon``) with a finer step instead, and adds ``stability_refined_failed``,
+``stability_refined_diverged``, ``stability_refined_dt`` and ``stability_refined_max_settle_time``
+(cached in ``refined-<key>/``). Semi-implicit Euler at the grid's dt 0.002 is not stable where ψ is
+steep and the motion fast: the deployed second order's "divergences" on LASA are the integrator's
+(Zshape, seed 0: 15 failed starts, 14 blown up, at dt 0.002; 13 with RK4 at 0.002; 0 at dt 0.0005,
+the slowest settling after 209 s). Only the failed starts are re-run: a start that converged at
+the coarse step is taken as converged.
 Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
@@ -47,10 +57,12 @@ from geods_cli import runs
 from geods_cli.tables.jobs import record_spec, stability_file
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["followup_records", "followup_key", "FIELDS"]
+__all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS"]
 
 FIELDS = ("stability_followup_horizon", "stability_followup_failed", "stability_followup_diverged",
           "stability_followup_max_settle_time")
+REFINED_FIELDS = ("stability_refined_dt", "stability_refined_horizon", "stability_refined_failed",
+                  "stability_refined_diverged", "stability_refined_max_settle_time")
 
 
 def _settings(record: dict) -> dict:
@@ -60,13 +72,15 @@ def _settings(record: dict) -> dict:
     return spec["stability"]
 
 
-def followup_key(record: dict, horizon: float) -> str:
-    """8 hex digits naming the follow-up of one record's grid check to ``horizon``."""
+def followup_key(record: dict, horizon: float, dt: float | None = None) -> str:
+    """8 hex digits naming the follow-up of one record's grid check to ``horizon`` (with step ``dt``)."""
     what = {"key": record.get("key"), "npz": stability_file(record).parent.name, "horizon": float(horizon)}
+    if dt is not None:  # (absent for the longer horizon at the grid's step: its keys stay valid)
+        what["dt"] = float(dt)
     return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
 
 
-def _measure(record: dict, horizon: float, folder: Path) -> dict:
+def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> dict:
     import torch
 
     from geods_cli.tables.deploy import deployed_model
@@ -78,34 +92,53 @@ def _measure(record: dict, horizon: float, folder: Path) -> dict:
     loaded = runs.load_run(record["train_run"])
     model = deployed_model(record) if record.get("deployed_from") else loaded.model.to(torch.float64)
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
-    res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=st["dt"],
-                          record_every=max(1, int(round(1.0 / st["dt"]))), method=st.get("method"), starts=starts)
-    out = {"stability_followup_horizon": float(horizon), "stability_followup_failed": res.n_failed,
-           "stability_followup_diverged": res.n_diverged,
-           "stability_followup_max_settle_time": float(np.max(res.settle_time)),
-           "stability_followup_starts": len(starts)}
+    step = st["dt"] if dt is None else float(dt)
+    res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=step,
+                          record_every=max(1, int(round(1.0 / step))), method=st.get("method"), starts=starts)
+    p = _prefix(dt)
+    out = {f"{p}horizon": float(horizon), f"{p}failed": res.n_failed, f"{p}diverged": res.n_diverged,
+           f"{p}max_settle_time": float(np.max(res.settle_time)), f"{p}starts": len(starts)}
+    if dt is not None:
+        out[f"{p}dt"] = step
     folder.mkdir(parents=True, exist_ok=True)
     runs.write_metrics(folder, out)
     return out
 
 
-def followup_records(records: Sequence[dict], *, horizon: float, methods: Sequence[str] = (),
-                     n_jobs: int | None = None) -> list[dict]:
-    """``records`` with the follow-up fields (:data:`FIELDS`) added to every finished record of
-    ``methods`` (empty: all) that ran a grid check; the others are returned unchanged."""
+def _prefix(dt: float | None) -> str:
+    return "stability_followup_" if dt is None else "stability_refined_"
+
+
+def followup_records(records: Sequence[dict], *, horizon: float | None = None, dt: float | None = None,
+                     methods: Sequence[str] = (), n_jobs: int | None = None) -> list[dict]:
+    """``records`` with the follow-up fields added to every finished record of ``methods``
+    (empty: all) that ran a grid check; the others are returned unchanged.
+
+    ``dt`` None: the failed starts to the longer ``horizon`` at the grid's step (:data:`FIELDS`).
+    ``dt`` given: the failed starts with that step, to ``horizon`` or (None) the grid's own horizon
+    (:data:`REFINED_FIELDS`).
+    """
+    if horizon is None and dt is None:
+        raise ValueError("a follow-up needs a longer horizon, a finer step dt, or both")
+    p = _prefix(dt)
+    keep = REFINED_FIELDS if dt is not None else FIELDS
     out = [dict(r) for r in records]
     tasks: list[tuple[Path, tuple]] = []
     where: list[int] = []
     for i, r in enumerate(out):
         if r.get("status") != "done" or r.get("stability_starts") is None or (methods and r["method"] not in methods):
             continue
+        until = float(horizon) if horizon is not None else float(_settings(r)["horizon"])
         if int(r.get("stability_failed") or 0) == 0:
-            r.update({"stability_followup_horizon": float(horizon), "stability_followup_failed": 0,
-                      "stability_followup_diverged": 0,
-                      "stability_followup_max_settle_time": r.get("stability_max_settle_time")})
+            r.update({f"{p}horizon": until, f"{p}failed": 0, f"{p}diverged": 0,
+                      f"{p}max_settle_time": r.get("stability_max_settle_time")})
+            if dt is not None:
+                r[f"{p}dt"] = float(dt)
             continue
-        tasks.append((stability_file(r).parent / f"followup-{followup_key(r, horizon)}", (r, float(horizon))))
+        name = "followup" if dt is None else "refined"
+        tasks.append((stability_file(r).parent / f"{name}-{followup_key(r, until, dt)}", (r, until, dt)))
         where.append(i)
-    for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=f"stability follow-up to {horizon:g} s")):
-        out[i].update({k: v for k, v in extra.items() if k in FIELDS})
+    what = f"stability follow-up to {horizon:g} s" if dt is None else f"stability re-run at dt {dt:g} s"
+    for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what)):
+        out[i].update({k: v for k, v in extra.items() if k in keep})
     return out

@@ -190,19 +190,24 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
 
 
 def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
-    """``records`` with the grid follow-up's fields (see :mod:`geods_cli.tables.followup`)."""
-    f = exp.followup
-    if f.horizon is None:
-        return records
+    """``records`` with the grid follow-ups' fields: the failed starts to a longer horizon
+    (``followup``) and with a finer step (``refine``; see :mod:`geods_cli.tables.followup`)."""
     from geods_cli.tables.followup import followup_records
 
-    try:
-        return followup_records(records, horizon=f.horizon, methods=f.methods, n_jobs=n_jobs)
-    except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
-        runs.log.warning("stability follow-up failed: %s", err)
-        print(f"[geods reproduce] the stability follow-up to {f.horizon:g} s failed ({err}); the table omits it",
-              file=sys.stderr)
-        return records
+    f, rf = exp.followup, exp.refine
+    passes = []
+    if f.horizon is not None:
+        passes.append((f"to {f.horizon:g} s", dict(horizon=f.horizon, methods=f.methods)))
+    if rf.dt is not None:
+        passes.append((f"at dt {rf.dt:g} s", dict(dt=rf.dt, methods=rf.methods)))
+    for what, kwargs in passes:
+        try:
+            records = followup_records(records, n_jobs=n_jobs, **kwargs)
+        except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
+            runs.log.warning("stability follow-up %s failed: %s", what, err)
+            print(f"[geods reproduce] the stability follow-up {what} failed ({err}); the table omits it",
+                  file=sys.stderr)
+    return records
 
 
 def _row_datasets(jobs) -> dict[str, str]:
@@ -240,6 +245,8 @@ def _lasa_checks(rows: list[dict], methods: list[str]) -> dict:
             out[f"lasa_{r['method']}_grid_starts"] = r["stability_starts"]
             if r.get("stability_followup_failed") is not None:
                 out[f"lasa_{r['method']}_unstable_starts_at_{r['stability_followup_horizon']:g}s"] = r["stability_followup_failed"]
+            if r.get("stability_refined_failed") is not None:
+                out[f"lasa_{r['method']}_unstable_starts_at_dt_{r['stability_refined_dt']:g}"] = r["stability_refined_failed"]
     return out
 
 

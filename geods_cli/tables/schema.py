@@ -101,6 +101,16 @@ class FollowupConfig:
 
 
 @dataclass
+class RefineConfig:
+    """After the sweep, re-run each listed method's failed grid starts with the finer step ``dt``
+    (None: off) over the grid's horizon, to tell the system's failures from the integrator's
+    (:mod:`geods_cli.tables.followup`)."""
+
+    dt: Optional[float] = None
+    methods: list[str] = field(default_factory=list)  # empty: every method with a grid check
+
+
+@dataclass
 class ExperimentConfig:
     """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
 
@@ -124,6 +134,7 @@ class ExperimentConfig:
     deploy: DeployConfig = field(default_factory=DeployConfig)
     speed_floor: SpeedFloorConfig = field(default_factory=SpeedFloorConfig)
     followup: FollowupConfig = field(default_factory=FollowupConfig)
+    refine: RefineConfig = field(default_factory=RefineConfig)
 
 
 @dataclass
@@ -214,18 +225,22 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.speed_floor.label {sf.label!r} is already a column; pick another label")
         if not sf.floor > 0:
             raise ConfigError(f"{where}.speed_floor.floor must be positive (a fraction of the flat-space speed), got {sf.floor}")
-    f = exp.followup
-    if f.horizon is not None:
-        if not exp.stability.enabled:
-            raise ConfigError(f"{where}.followup needs {where}.stability.enabled=true (it re-runs the grid's failed starts)")
-        if not f.horizon > exp.stability.horizon:
-            raise ConfigError(f"{where}.followup.horizon ({f.horizon:g} s) must exceed {where}.stability.horizon "
-                              f"({exp.stability.horizon:g} s); or set it to null to turn the follow-up off")
-        known = (list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
-                 + ([exp.speed_floor.label] if exp.speed_floor.enabled else []))
-        unknown = sorted(set(f.methods) - set(known))
-        if unknown:
-            raise ConfigError(f"{where}.followup.methods names unknown methods {unknown}; choose from {known}")
+    known = (list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
+             + ([exp.speed_floor.label] if exp.speed_floor.enabled else []))
+    f, rf = exp.followup, exp.refine
+    for name, on in (("followup", f.horizon is not None), ("refine", rf.dt is not None)):
+        if on and not exp.stability.enabled:
+            raise ConfigError(f"{where}.{name} needs {where}.stability.enabled=true (it re-runs the grid's failed starts)")
+    if f.horizon is not None and not f.horizon > exp.stability.horizon:
+        raise ConfigError(f"{where}.followup.horizon ({f.horizon:g} s) must exceed {where}.stability.horizon "
+                          f"({exp.stability.horizon:g} s); or set it to null to turn the follow-up off")
+    if rf.dt is not None and not 0 < rf.dt < exp.stability.dt:
+        raise ConfigError(f"{where}.refine.dt ({rf.dt:g} s) must be positive and below {where}.stability.dt "
+                          f"({exp.stability.dt:g} s); or set it to null to turn the re-run off")
+    for name, cfg, on in (("followup", f, f.horizon is not None), ("refine", rf, rf.dt is not None)):
+        unknown = sorted(set(cfg.methods) - set(known))
+        if on and unknown:
+            raise ConfigError(f"{where}.{name}.methods names unknown methods {unknown}; choose from {known}")
     for label in list(exp.rows) + list(exp.methods):
         if not label or "/" in label or label.startswith("."):
             raise ConfigError(f"{where}: row/method label {label!r} must be a plain name (no '/')")

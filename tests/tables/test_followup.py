@@ -1,5 +1,6 @@
-"""The grid follow-up: a job's failed grid starts run again, after the sweep, to a longer horizon
-(slow convergence or a stuck start?), cached next to the grid check and shown in the LASA table."""
+"""The grid follow-ups: a job's failed grid starts run again, after the sweep, to a longer horizon
+(slow convergence or a stuck start?) or with a finer step (the system or the integrator?), cached
+next to the grid check and shown in the LASA table."""
 
 from __future__ import annotations
 
@@ -13,7 +14,8 @@ from geods_cli.errors import ConfigError
 from geods_cli.tables import builders as B
 from geods_cli.tables.deploy import deployed_records
 from geods_cli.tables.followup import followup_records
-from geods_cli.tables.schema import DeployConfig, ExperimentConfig, FollowupConfig, StabilityConfig, check_experiment
+from geods_cli.tables.schema import (DeployConfig, ExperimentConfig, FollowupConfig, RefineConfig, StabilityConfig,
+                                     check_experiment)
 from geods_cli.tables.stability import stability_check
 
 # a horizon far too short for most starts: the follow-up has something to do
@@ -60,6 +62,27 @@ def test_failed_starts_rerun_to_the_longer_horizon(pair):
     assert len(list(Path(first["train_run"]).parent.glob("followup-*/metrics.json"))) == 2
 
 
+def test_failed_starts_rerun_with_a_finer_step(pair):
+    first = pair[0]
+    rec = followup_records([first], dt=0.01)[0]
+    assert rec["stability_refined_dt"] == 0.01 and rec["stability_refined_horizon"] == STAB["horizon"]
+    assert "stability_followup_failed" not in rec  # the other follow-up's fields are its own
+    # the same count as the whole grid at the finer step and the grid's horizon, on the failed starts
+    loaded, pts = _grid_points(first)
+    fine = stability_check(loaded.model, pts, loaded.attractor, grid=3, tol=0.01, horizon=STAB["horizon"], dt=0.01)
+    before = np.load(Path(first["train_run"]).parent / "stability.npz")["failed"]
+    assert rec["stability_refined_failed"] == int((fine.failed & before).sum())
+    assert rec["stability_refined_failed"] > 0  # a finer step does not make 1 s long enough
+    # cached in its own folder; a longer horizon with the finer step is another measurement
+    folder = Path(first["train_run"]).parent
+    assert len(list(folder.glob("refined-*/metrics.json"))) == 1
+    longer = followup_records([first], dt=0.01, horizon=60.0)[0]
+    assert longer["stability_refined_failed"] < rec["stability_refined_failed"]
+    assert len(list(folder.glob("refined-*/metrics.json"))) == 2
+    with pytest.raises(ValueError, match="horizon"):
+        followup_records([first])
+
+
 def test_method_filter_and_records_without_failures(pair):
     first, second = pair
     clean = {**first, "stability_failed": 0, "stability_max_settle_time": 0.7, "key": "clean"}
@@ -93,6 +116,11 @@ def test_followup_config_is_checked():
     off = ExperimentConfig(rows={"a": []}, methods={"first_order": []}, followup=FollowupConfig(horizon=3000.0))
     with pytest.raises(ConfigError, match="stability.enabled"):
         check_experiment(off, "lasa")
+    check_experiment(exp(refine=RefineConfig(dt=0.001, methods=["second_order"])), "lasa")
+    for bad, match in [(RefineConfig(dt=0.05), "below"), (RefineConfig(dt=0.0), "positive"),
+                       (RefineConfig(dt=0.001, methods=["second_order_dd"]), "refine.methods")]:
+        with pytest.raises(ConfigError, match=match):
+            check_experiment(exp(refine=bad), "lasa")
 
 
 def test_lasa_table_shows_the_followup():
@@ -109,6 +137,14 @@ def test_lasa_table_shows_the_followup():
     # a record without the follow-up: the cell and the summary say nothing about it
     t2 = B.lasa_table(recs[:1] + [{**recs[1], "stability_followup_failed": None}], ["Angle"], methods=["first_order"])
     assert not [ln for ln in t2.markdown.splitlines() if ln.startswith("| ") and "→" in ln]
+    # the finer-step re-run, alone or after the longer horizon
+    fine = [{**r, "stability_refined_failed": g // 2, "stability_refined_dt": 0.0005} for r, g in zip(recs, (0, 2, 0))]
+    t3 = B.lasa_table(fine, ["Angle", "Sshape"], methods=["first_order"])
+    assert "23/200 → 2 at 3000 s; 1 at dt 0.0005 s" in t3.markdown
+    alone = [{k: v for k, v in r.items() if "followup" not in k} for r in fine]
+    assert "23/200 → 1 at dt 0.0005 s" in B.lasa_table(alone, ["Angle"], methods=["first_order"]).markdown
+    row = [r for r in t3.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
+    assert row["stability_refined_failed"] == 1 and row["stability_refined_dt"] == 0.0005
 
 
 def test_measure_all_reads_back_and_counts_workers(tmp_path, monkeypatch):
