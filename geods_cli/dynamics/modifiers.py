@@ -343,7 +343,9 @@ class DirectionalDissipation(Modifier):
     * ``norm="metric"``: u = ẋ/|ẋ|_G − f₁/|f₁|_G added as is, power −λ(|ẋ|_G − ⟨ẋ, f₁⟩_G/|f₁|_G) ≤ 0
       (Cauchy–Schwarz in G): dissipative like ``in_metric``, while the push along ∇ψ is divided
       only by sqrt(1 + |∇ψ|²) (a G-unit vector's Euclidean length). It equals the printed form
-      where G = I.
+      where G = I. LASA seed 0 (README): Zshape 15 → 0 failed starts, but LShape 0 → 28, Angle
+      0 → 9, all stalls where the trained K has a near-zero eigenvalue (no dissipative term can
+      supply the energy to move along a flat potential).
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
