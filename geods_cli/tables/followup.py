@@ -37,8 +37,9 @@ horizon (or ``horizon``) with a finer step instead, and adds ``stability_refined
 (cached in ``refined-<key>/``). Semi-implicit Euler at the grid's dt 0.002 is not stable where ψ is
 steep and the motion fast: the deployed second order's "divergences" on LASA are the integrator's
 (Zshape, seed 0: 15 failed starts, 14 blown up, at dt 0.002; 13 with RK4 at 0.002; 0 at dt 0.0005,
-the slowest settling after 209 s). Only the failed starts are re-run: a start that converged at
-the coarse step is taken as converged.
+the slowest settling after 209 s; all 30 shapes: 32 → 8 at dt 0.0005, of which NShape's and
+WShape's blow-ups persist at dt 0.0001: the printed term's energy injection). Only the failed
+starts are re-run: a start that converged at the coarse step is taken as converged.
 Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
