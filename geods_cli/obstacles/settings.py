@@ -290,6 +290,9 @@ class ObstacleSettings:
         if self.dissipation.directional > 0 and not self.dissipation.reference:
             raise ConfigError("dissipation.directional > 0 needs dissipation.reference: a first-order run directory")
         _choice("dissipation.norm", self.dissipation.norm, ("euclidean", "metric"))
+        if self.dissipation.in_metric and self.dissipation.norm == "metric":
+            raise ConfigError("dissipation.in_metric=true with dissipation.norm=metric has no sign in the energy; "
+                              "set one of them")
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 

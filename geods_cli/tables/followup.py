@@ -96,7 +96,7 @@ def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> di
     step = st["dt"] if dt is None else float(dt)
     res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=step,
                           record_every=max(1, int(round(1.0 / step))), method=st.get("method"), starts=starts)
-    p = _prefix(dt)
+    p = f"stability_{_kind(dt)}_"
     out = {f"{p}horizon": float(horizon), f"{p}failed": res.n_failed, f"{p}diverged": res.n_diverged,
            f"{p}max_settle_time": float(np.max(res.settle_time)), f"{p}starts": len(starts)}
     if dt is not None:
@@ -106,8 +106,10 @@ def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> di
     return out
 
 
-def _prefix(dt: float | None) -> str:
-    return "stability_followup_" if dt is None else "stability_refined_"
+def _kind(dt: float | None) -> str:
+    """``followup`` (longer horizon, the grid's step) or ``refined`` (finer step): the name of the
+    record fields (``stability_<kind>_*``) and of the cache folder (``<kind>-<key>``)."""
+    return "followup" if dt is None else "refined"
 
 
 def followup_records(records: Sequence[dict], *, horizon: float | None = None, dt: float | None = None,
@@ -121,7 +123,8 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
     """
     if horizon is None and dt is None:
         raise ValueError("a follow-up needs a longer horizon, a finer step dt, or both")
-    p = _prefix(dt)
+    kind = _kind(dt)
+    p = f"stability_{kind}_"
     keep = REFINED_FIELDS if dt is not None else FIELDS
     out = [dict(r) for r in records]
     tasks: list[tuple[Path, tuple]] = []
@@ -136,8 +139,7 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
             if dt is not None:
                 r[f"{p}dt"] = float(dt)
             continue
-        name = "followup" if dt is None else "refined"
-        tasks.append((stability_file(r).parent / f"{name}-{followup_key(r, until, dt)}", (r, until, dt)))
+        tasks.append((stability_file(r).parent / f"{kind}-{followup_key(r, until, dt)}", (r, until, dt)))
         where.append(i)
     what = f"stability follow-up to {horizon:g} s" if dt is None else f"stability re-run at dt {dt:g} s"
     for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what)):

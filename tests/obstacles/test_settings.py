@@ -35,6 +35,7 @@ def test_defaults_round_trip():
         ({"motion": "geodesic"}, ["starts.speed"]),
         ({"flat": {"attractor": [0.0, 0.0, 0.0]}}, ["flat.attractor", "flat.dim"]),
         ({"dissipation": {"norm": "riemannian"}}, ["dissipation.norm", "metric"]),
+        ({"dissipation": {"norm": "metric", "in_metric": True}}, ["dissipation.in_metric", "no sign"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):
