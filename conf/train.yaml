@@ -18,6 +18,8 @@ data:
   split_seed: null         # null: use `seed`
   dataset_seed: null       # seed of arm2_random (null: use `seed`)
   dt: null                 # sampling period for headerless CSV import
+  settle_tail: 0.0         # share of each training demonstration's path, at its end, retimed to come to rest there
+                           # (geods_cli.data.preprocess.settle_tail; LASA recordings stop while moving); 0: off
 init_from: null            # a first-order train run: start second order from its psi and K (incremental learning)
 resume: null               # an interrupted train run to continue (same result as an uninterrupted run)
 run_dir: null              # null: runs/train/<timestamp>_<dataset>_<model>_s<seed>

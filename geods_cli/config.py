@@ -70,6 +70,7 @@ class DataConfig:
     split_seed: Optional[int] = None
     dataset_seed: Optional[int] = None
     dt: Optional[float] = None
+    settle_tail: float = 0.0
 
 
 @dataclass

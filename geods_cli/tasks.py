@@ -58,10 +58,10 @@ def _prepare_data(cfg: TrainConfig):
     return train, test
 
 
-def _train_data(model, train) -> TrainData:
-    from geods_cli.data import stack
+def _train_data(model, train, settle: float = 0.0) -> TrainData:
+    from geods_cli.data import settle_dataset, stack
 
-    x, v, a = stack(train)
+    x, v, a = stack(settle_dataset(train, settle))
     if model.order == 2 and a is None:
         raise DataError(
             f"dataset '{train.name}' has no accelerations, which second-order training needs; "
@@ -145,7 +145,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         _init_from(model, cfg.init_from, cfg)
     if state is None:
         torch.manual_seed(cfg.seed)
-    data = _train_data(model, train)
+    data = _train_data(model, train, cfg.data.settle_tail)
     settings = cfg.train
     if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
         settings = _rana_settings(model, settings, data)

@@ -79,3 +79,24 @@ def test_stops_on_tolerance():
     settings = TrainSettings(max_epochs=5000, tol=1e-3, dtype="float64")
     hist = fit(_model("first_order"), _data(order=1), settings)
     assert hist.stop_reason == "converged" and len(hist.loss) < 5000
+
+
+def test_train_data_applies_settle_tail_to_the_training_set_only():
+    """``data.settle_tail`` retimes what the loss sees; the saved train/test demonstrations stay raw."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from geods_cli.data import Dataset, Trajectory
+    from geods_cli.tasks import _train_data
+
+    t = np.linspace(0.0, 1.0, 50)
+    x = np.stack([1.0 - t, np.zeros_like(t)], axis=1)          # a line ending at the origin at speed 1
+    tr = Trajectory(t=t, x=x, v=np.tile([-1.0, 0.0], (50, 1)), a=np.zeros((50, 2)), name="line")
+    ds = Dataset(name="line", dim=2, trajectories=[tr], attractor=np.zeros(2))
+    raw = _train_data(SimpleNamespace(order=2), ds)
+    tailed = _train_data(SimpleNamespace(order=2), ds, 0.2)
+    assert torch.equal(raw.x, tailed.x) and torch.equal(raw.v[:39], tailed.v[:39])
+    assert tailed.v[-2].norm() < 0.2 * raw.v[-2].norm()
+    assert (tailed.a[41:-1, 0] > 0).all()                        # braking: acceleration against the motion
+    assert np.array_equal(ds.trajectories[0].v, tr.v)

@@ -37,7 +37,9 @@ from geods_cli.data.franka import (
 )
 from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
-from geods_cli.data.preprocess import center_on_end, preprocess, split, stack, subsample_arclength
+from geods_cli.data.preprocess import (
+    center_on_end, preprocess, settle_dataset, settle_tail, split, stack, subsample_arclength,
+)
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -61,6 +63,8 @@ __all__ = [
     "center_on_end",
     "preprocess",
     "split",
+    "settle_tail",
+    "settle_dataset",
     "stack",
     "dataset_names",
     "dataset_folder",

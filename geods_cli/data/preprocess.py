@@ -5,6 +5,8 @@
   its last velocity and acceleration to zero;
 - :func:`preprocess`: both, for every demonstration (the attractor becomes the origin);
 - :func:`split`: seeded random permutation of the demonstrations, ``n_train`` / rest;
+- :func:`settle_tail`: retime the end of a demonstration so that it comes to rest at its last point
+  (training data only, ``data.settle_tail``);
 - :func:`stack`: concatenated training arrays.
 
 Shapes: ``T`` samples of a demonstration, ``d`` the dimension, ``N`` the total number of samples
@@ -20,7 +22,8 @@ import numpy as np
 from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
-__all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "stack", "N_POINTS"]
+__all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
+           "N_POINTS"]
 
 N_POINTS = 1000
 """Target number of samples per demonstration after arc-length subsampling (paper)."""
@@ -177,6 +180,98 @@ def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
         )
 
     return part(train_idx, "train"), part(test_idx, "test")
+
+
+def settle_tail(traj: Trajectory, fraction: float) -> Trajectory:
+    """Retime the last ``fraction`` of a demonstration's path so that it comes to rest at its end.
+
+    Recordings that stop at the target while still moving (LASA: a median |ẋ| of 4.9 mm/s on the
+    last kept sample, often still accelerating towards it, some with a sub-millimetre hook past it)
+    ask a second-order DS, whose equilibrium is (x*, 0), for the impossible. This keeps every
+    position and retimes the tail: with ``s`` the arc length, ``L`` the path length and ``b`` the
+    first sample with ``s_b ≥ (1 − fraction) L``, the speed along the path becomes
+
+        ṡ(s) = |ẋ_b| (L − s) / (L − s_b),
+
+    continuous at ``b`` and decaying like a critically damped approach (rate ``|ẋ_b| / (L − s_b)``,
+    never overshooting). Velocities and accelerations are the exact kinematics of the retimed
+    path, ẋ = ṡ x′(s) and ẍ = s̈ x′(s) + ṡ² x″(s) with s̈ = ṡ dṡ/ds (x′, x″ by finite differences in
+    s); times follow from dt = ds/ṡ. Samples before ``b`` are unchanged.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Shape (T, d), ending at its target (as after :func:`center_on_end`).
+    fraction : float
+        Share of the path length retimed, ``0 ≤ fraction < 1``; 0 returns ``traj`` unchanged.
+
+    Returns
+    -------
+    Trajectory
+        Same positions; ``t``, ``v`` (and ``a`` where ``traj`` has accelerations) of the tail
+        replaced; the last sample has ẋ = ẍ = 0.
+
+    Raises
+    ------
+    DataError
+        If ``fraction`` is outside [0, 1).
+    """
+    fraction = float(fraction)
+    if not 0.0 <= fraction < 1.0:
+        raise DataError(f"data.settle_tail must be in [0, 1) (a share of the path length), got {fraction}; "
+                        "use e.g. 0.05, or 0 for off")
+    if fraction == 0.0:
+        return traj
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(traj.x, axis=0), axis=1))])
+    length = float(s[-1])
+    b = int(np.searchsorted(s, (1.0 - fraction) * length))
+    b = min(b, traj.x.shape[0] - 2)
+    speed_b = float(np.linalg.norm(traj.v[b]))
+    rest = length - s[b]
+    if not (speed_b > 0 and rest > 0):
+        return traj
+    moving = np.concatenate([[True], np.diff(s) > 0])  # repeated positions have no tangent
+    ss, xs = s[moving], traj.x[moving]
+    d1 = np.gradient(xs, ss, axis=0)
+    d1 /= np.maximum(np.linalg.norm(d1, axis=1, keepdims=True), 1e-300)
+    d2 = np.gradient(d1, ss, axis=0)
+    tangent = np.empty_like(traj.x)
+    curve = np.empty_like(traj.x)
+    tangent[moving], curve[moving] = d1, d2
+    idx = np.nonzero(moving)[0]
+    fill = idx[np.maximum(np.searchsorted(idx, np.arange(len(s)), side="right") - 1, 0)]
+    tangent, curve = tangent[fill], curve[fill]
+
+    rate = speed_b / rest                                   # 1/s
+    tail = slice(b, None)
+    sdot = rate * (length - s[tail])                        # ṡ, 0 at the end
+    sddot = -rate * sdot                                    # s̈ = ṡ dṡ/ds
+    v = traj.v.copy()
+    v[tail] = sdot[:, None] * tangent[tail]
+    a = None
+    if traj.a is not None:
+        a = traj.a.copy()
+        a[tail] = sddot[:, None] * tangent[tail] + (sdot ** 2)[:, None] * curve[tail]
+    t = traj.t.copy()
+    with np.errstate(divide="ignore"):
+        t[b:-1] = traj.t[b] + np.log(rest / (length - s[b:-1])) / rate
+    t[-1] = t[-2] + 1.0 / rate                              # the rest sample: one time constant later
+    for i in range(b + 1, len(t)):                          # a repeated position keeps time moving
+        if not t[i] > t[i - 1]:
+            t[i] = np.nextafter(t[i - 1], np.inf)
+    return Trajectory(t=t, x=traj.x, v=v, a=a, name=traj.name)
+
+
+def settle_dataset(ds: Dataset, fraction: float) -> Dataset:
+    """:func:`settle_tail` on every demonstration; ``meta["settle_tail"]`` records the fraction."""
+    if float(fraction) == 0.0:
+        return ds
+    meta = dict(ds.meta)
+    meta["settle_tail"] = float(fraction)
+    return Dataset(
+        name=ds.name, dim=ds.dim, trajectories=[settle_tail(tr, fraction) for tr in ds.trajectories],
+        attractor=ds.attractor.copy(), units=ds.units, source=ds.source, meta=meta,
+    )
 
 
 def stack(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

@@ -88,6 +88,8 @@ def job_key(spec: dict) -> str:
         train.pop(k, None)
     for k in _VOLATILE_SETTINGS:
         train.get("train", {}).pop(k, None)
+    if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
+        train.get("data", {}).pop("settle_tail", None)
     stability = spec["stability"]
     if stability and stability.get("method") is None:  # the default integrator: keys of older jobs unchanged
         stability = {k: v for k, v in stability.items() if k != "method"}

@@ -10,6 +10,8 @@ from geods_cli.data import (
     Trajectory,
     center_on_end,
     preprocess,
+    settle_dataset,
+    settle_tail,
     split,
     stack,
     subsample_arclength,
@@ -105,3 +107,63 @@ def test_stack_shapes():
     assert X.shape == V.shape == A.shape == (n, 2)
     np.testing.assert_array_equal(X[: len(ds.trajectories[0])], ds.trajectories[0].x)
     assert stack(spiral_set(n=2, acc=False))[2] is None
+
+
+def _circle_arc(n: int = 400, radius: float = 2.0, speed: float = 3.0) -> Trajectory:
+    """A quarter circle ending at the origin, at constant speed, with exact v and a."""
+    t = np.linspace(0.0, radius * np.pi / 2 / speed, n)
+    th = np.pi / 2 - speed * t / radius                      # from the top down to angle 0
+    centre = np.array([-radius, 0.0])
+    x = centre + radius * np.stack([np.cos(th), np.sin(th)], axis=1)
+    tangent = np.stack([np.sin(th), -np.cos(th)], axis=1)
+    normal = -np.stack([np.cos(th), np.sin(th)], axis=1)     # towards the centre
+    return Trajectory(t=t, x=x, v=speed * tangent, a=speed ** 2 / radius * normal, name="arc")
+
+
+def test_settle_tail_kinematics_on_a_circle():
+    radius, speed, frac = 2.0, 3.0, 0.2
+    tr = _circle_arc(radius=radius, speed=speed)
+    st = settle_tail(tr, frac)
+    np.testing.assert_array_equal(st.x, tr.x)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(tr.x, axis=0), axis=1))])
+    length = s[-1]
+    b = int(np.searchsorted(s, (1 - frac) * length))
+    # untouched before the tail
+    np.testing.assert_array_equal(st.t[:b], tr.t[:b])
+    np.testing.assert_array_equal(st.v[:b], tr.v[:b])
+    np.testing.assert_array_equal(st.a[:b], tr.a[:b])
+    # the speed is continuous at b, decays linearly in the remaining arc length, 0 at the end
+    sp = np.linalg.norm(st.v, axis=1)
+    rate = speed / (length - s[b])
+    np.testing.assert_allclose(sp[b:], rate * (length - s[b:]), rtol=1e-6, atol=1e-12)
+    assert sp[b] == pytest.approx(speed, rel=1e-6) and sp[-1] == 0.0 and np.all(np.diff(sp[b:]) < 0)
+    np.testing.assert_array_equal(st.a[-1], 0.0)
+    # exact kinematics of the retimed circle: tangential -rate * sdot, normal sdot^2 / R
+    sdot = rate * (length - s[b:-1])
+    tangent = tr.v[b:-1] / speed
+    normal = tr.a[b:-1] / (speed ** 2 / radius)
+    a_tan = np.einsum("ij,ij->i", st.a[b:-1], tangent)
+    a_nor = np.einsum("ij,ij->i", st.a[b:-1], normal)
+    np.testing.assert_allclose(a_tan, -rate * sdot, rtol=1e-3, atol=1e-9)
+    np.testing.assert_allclose(a_nor[2:-2], sdot[2:-2] ** 2 / radius, rtol=1e-3)   # 2nd differences: ends less exact
+    # times: dt = ds / sdot, strictly increasing, and v is dx/dt of the new timing
+    assert np.all(np.diff(st.t) > 0)
+    mid = slice(b + 2, len(tr) - 3)
+    np.testing.assert_allclose(np.gradient(st.x, st.t, axis=0)[mid], st.v[mid], rtol=2e-2, atol=1e-3)
+
+
+def test_settle_tail_off_and_bad_fraction():
+    tr = _circle_arc()
+    assert settle_tail(tr, 0.0) is tr
+    for bad in (-0.1, 1.0, 1.5, float("nan")):
+        with pytest.raises(DataError, match="settle_tail"):
+            settle_tail(tr, bad)
+
+
+def test_settle_dataset_records_the_fraction_and_leaves_the_input():
+    ds = Dataset(name="arcs", dim=2, trajectories=[_circle_arc(), _circle_arc(radius=1.0)], attractor=np.zeros(2))
+    out = settle_dataset(ds, 0.1)
+    assert out.meta["settle_tail"] == 0.1 and settle_dataset(ds, 0.0) is ds
+    for a, b in zip(ds.trajectories, out.trajectories):
+        assert np.linalg.norm(b.v[-2]) < np.linalg.norm(a.v[-2]) / 10
+        np.testing.assert_array_equal(a.x, b.x)

@@ -39,6 +39,16 @@ def test_key_ignores_volatile_settings_and_tracks_results(tiny_cfg):
     assert _spec(tiny_cfg, info={"shape": "x"})["key"] == a["key"]  # info is bookkeeping only
 
 
+def test_key_of_settle_tail_off_equals_the_key_without_the_field(tiny_cfg):
+    """data.settle_tail (added later) off keeps every older job's key; on, it is a new job."""
+    a = _spec(tiny_cfg)
+    legacy = json.loads(json.dumps(a))
+    del legacy["train"]["data"]["settle_tail"]
+    assert job_key(legacy) == a["key"]
+    on = _spec(replace(tiny_cfg, data=replace(tiny_cfg.data, settle_tail=0.05)))
+    assert on["key"] != a["key"]
+
+
 def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
     spec = _spec(tiny_cfg)
     folder = job_dir(tmp_path, spec)
