@@ -9,7 +9,9 @@ lasa:
 methods:
   euclideanizing_flow: [model=euclideanizing_flow]
   first_order: [model=first_order]
-  second_order: [model=second_order]
+  second_order: [model=second_order, data.settle_tail=0.05]   # the recordings stop while moving: the last 5 % of each
+                           # training path retimed to come to rest (geods_cli.data.preprocess.settle_tail; seed 0,
+                           # 10 shapes: DTWD lower on 9, no evaluation blow-up; README)
 reps: 3
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable

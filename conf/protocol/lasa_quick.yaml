@@ -7,7 +7,7 @@ lasa:
 methods:
   euclideanizing_flow: [model=euclideanizing_flow, model.n_layers=4, model.n_features=32]
   first_order: [model=first_order, "model.psi.hidden=[16,16]"]
-  second_order: [model=second_order, "model.psi.hidden=[16,16]"]
+  second_order: [model=second_order, "model.psi.hidden=[16,16]", data.settle_tail=0.05]
 reps: 1
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
