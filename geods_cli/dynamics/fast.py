@@ -189,7 +189,8 @@ def batched(model):
         base, ref = plain(model.base), plain(model.reference)
         if base is None or ref is None:
             return None
-        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm)
+        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm,
+                                      model.energy_cap, model.cap_band)
     if type(model) is SpeedFloor:
         base = plain(model.base)
         return None if base is None else SpeedFloor(base, model.floor, model.eps)

@@ -352,7 +352,8 @@ class DirectionalDissipation(Modifier):
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
-                 in_metric: bool = False, norm: str = "euclidean"):
+                 in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
+                 cap_band: float = 0.1):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -366,8 +367,35 @@ class DirectionalDissipation(Modifier):
             raise ValueError(f"directional dissipation {'inside the metric' if in_metric else 'in the metric norm'} "
                              f"needs a manifold base system; {type(base).__name__} has none, use in_metric=False, "
                              "norm='euclidean'")
+        if energy_cap is not None:
+            if not float(energy_cap) > 0:
+                raise ValueError(f"directional dissipation energy_cap must be positive, got {energy_cap}; or None for off")
+            if not 0 < float(cap_band) <= 1:
+                raise ValueError(f"directional dissipation cap_band must be in (0, 1], got {cap_band}")
+            if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "stiffness", None))):
+                raise ValueError(f"an energy cap needs a manifold base system (metric and stiffness); "
+                                 f"{type(base).__name__} has none, use energy_cap=None")
         self.reference, self.strength, self.eps = reference, float(strength), float(eps)
         self.in_metric, self.norm = bool(in_metric), norm
+        self.energy_cap = None if energy_cap is None else float(energy_cap)
+        self.cap_band = float(cap_band)
+
+    def energy(self, x: Tensor, v: Tensor) -> Tensor:
+        """V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the base system, shape (B, 1)."""
+        return 0.5 * self.base.metric_norm(x, v) ** 2 + self._potential(x)
+
+    def _potential(self, x: Tensor) -> Tensor:
+        xt = x - self.base.attractor
+        return 0.5 * ((xt @ self.base.stiffness().t()) * xt).sum(-1, keepdim=True)
+
+    def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
+        """``w`` less its energy-raising part along ẋ where V is near or above the cap."""
+        nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
+        power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
+        energy = 0.5 * nv ** 2 + self._potential(x)
+        low = self.energy_cap * (1.0 - self.cap_band)
+        ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
+        return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
@@ -378,10 +406,12 @@ class DirectionalDissipation(Modifier):
             u = _unit(v, self.eps) - _unit(f1, self.eps)
         if self.in_metric:
             u = self.base.solve_metric(x, u)
-        return -self.strength * u
+        w = -self.strength * u
+        return w if self.energy_cap is None else self._capped(x, v, w)
 
     def rebuild(self, base):
-        return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm)
+        return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
+                                      self.energy_cap, self.cap_band)
 
 
 class ExponentialDissipation(Modifier):

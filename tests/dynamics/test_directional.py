@@ -146,3 +146,56 @@ def test_metric_forms_need_a_manifold_base_and_do_not_combine():
         DirectionalDissipation(second, first, in_metric=True, norm="metric")
     with pytest.raises(ValueError, match="'euclidean' or 'metric'"):
         DirectionalDissipation(second, first, norm="riemannian")
+
+
+def test_energy_cap_removes_the_pumping_above_the_cap_only():
+    """Above the cap the printed term's power ⟨ẋ, w⟩_G is clipped to ≤ 0; below cap·(1 − band) the
+    term is the printed one; ``energy`` is ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*)."""
+    second, first = _pair(steep=30.0)
+    x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
+    printed = DirectionalDissipation(second, first, 20.0)
+    cap = 2.0
+    capped = DirectionalDissipation(second, first, 20.0, energy_cap=cap, cap_band=0.1)
+    with torch.no_grad():
+        energy = capped.energy(x, v)[:, 0]
+        torch.testing.assert_close(energy, 0.5 * _g_norm(second, x, v)[:, 0] ** 2 + second.potential(x))
+        p_cap, p_out = _power(capped, x, v), _power(printed, x, v)
+        same = capped.term(x, v), printed.term(x, v)
+    above, below = energy >= cap, energy <= cap * 0.9
+    assert above.sum() > 500 and below.sum() > 500 and (p_out[above] > 1.0).sum() > 50
+    assert (p_cap[above] <= 1e-9).all()
+    torch.testing.assert_close(same[0][below], same[1][below], rtol=0, atol=0)
+    assert (p_cap <= torch.maximum(p_out, torch.zeros_like(p_out)) + 1e-9).all()  # never adds power
+
+
+def test_energy_cap_bounds_the_energy_along_rollouts():
+    """The printed form lifts V to 2.4× its start on this steep ψ; with the cap at 1.2× that start's
+    energy, every start below the cap stays below it (up to the integrator's error)."""
+    second, first = _pair(seed=2, steep=30.0)
+    torch.manual_seed(0)
+    x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
+    free, _ = _energy_along(DirectionalDissipation(second, first, 20.0), second, x0, v0, 0.002)
+    j = int((free.max(0).values / free[0]).argmax())
+    cap = 1.2 * float(free[0, j])
+    below = free[0] < cap
+    assert free[:, j].max() > 2.0 * free[0, j] and below.sum() >= 3
+    energy, _ = _energy_along(DirectionalDissipation(second, first, 20.0, energy_cap=cap), second, x0, v0, 0.002)
+    assert energy[:, below].max() <= cap * 1.01
+    assert (energy[-1] < 0.05 * energy[0]).sum() >= 12
+
+
+def test_energy_cap_numpy_path_equals_torch_and_bad_caps_are_refused():
+    second, first = _pair(seed=2)
+    model = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, cap_band=0.2)
+    fast = batched(model)
+    assert (fast.energy_cap, fast.cap_band) == (0.5, 0.2)
+    x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
+    assert model.rebuild(second).energy_cap == 0.5
+    for kw, msg in (({"energy_cap": 0.0}, "positive"), ({"energy_cap": 1.0, "cap_band": 0.0}, "cap_band"),
+                    ({"energy_cap": -1.0}, "positive")):
+        with pytest.raises(ValueError, match=msg):
+            DirectionalDissipation(second, first, **kw)
+    with pytest.raises(ValueError, match="manifold base"):
+        DirectionalDissipation(ExponentialDissipation(second), first, energy_cap=1.0)
