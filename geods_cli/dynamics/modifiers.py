@@ -329,6 +329,13 @@ class DirectionalDissipation(Modifier):
     norm : {"euclidean", "metric"}
         The length that makes ẋ and f₁ unit vectors: the paper's Euclidean |·|, or the base's metric
         |v|_G = sqrt(vᵀGv) = sqrt(|v|² + (∇ψ·v)²) (with ``in_metric=False`` only).
+    energy_cap : float, optional
+        A level of the base energy V (see Notes) above which the term may not raise V: there its
+        component along ẋ that has positive power ⟨ẋ, w⟩_G is removed (a projection in G), so
+        V̇ ≤ 0 above the cap and the exact flow keeps V ≤ max(V(0), cap). It is ramped in from
+        ``cap × (1 − cap_band)`` (continuous field). Below the cap the term is unchanged. None: off.
+    cap_band : float
+        Width of that ramp as a share of the cap, in (0, 1].
 
     Notes
     -----
@@ -346,6 +353,14 @@ class DirectionalDissipation(Modifier):
       where G = I. LASA seed 0 (README): Zshape 15 → 0 failed starts, but LShape 0 → 28, Angle
       0 → 9, all stalls where the trained K has a near-zero eigenvalue (no dissipative term can
       supply the energy to move along a flat potential).
+
+    * ``energy_cap``: the printed form with its pumping switched off at high energy, so it keeps
+      the push along f₁ (which stalled starts need, at low energy) but cannot drive V up without
+      bound. It bounds V, not the position: with a near-zero eigenvalue of K the sublevel set of
+      V is long. LASA seed 0, NShape (second order trained with ``data.settle_tail``; README):
+      12 failed grid starts, blow-ups to 3e6 cm, without it; 6, none beyond 7.8 cm, with the cap
+      at the training data's largest V; 13 at twice that (semi-implicit Euler at dt 0.002 then
+      diverges on the steep ψ even though the exact flow cannot).
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
@@ -382,17 +397,23 @@ class DirectionalDissipation(Modifier):
 
     def energy(self, x: Tensor, v: Tensor) -> Tensor:
         """V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the base system, shape (B, 1)."""
-        return 0.5 * self.base.metric_norm(x, v) ** 2 + self._potential(x)
+        return self.energy_of(self.base, x, v)
 
-    def _potential(self, x: Tensor) -> Tensor:
-        xt = x - self.base.attractor
-        return 0.5 * ((xt @ self.base.stiffness().t()) * xt).sum(-1, keepdim=True)
+    @staticmethod
+    def energy_of(base: DynamicalSystem, x: Tensor, v: Tensor) -> Tensor:
+        """V of a manifold system ``base`` (with ``metric_norm`` and ``stiffness``), shape (B, 1)."""
+        return 0.5 * base.metric_norm(x, v) ** 2 + DirectionalDissipation._potential_of(base, x)
+
+    @staticmethod
+    def _potential_of(base: DynamicalSystem, x: Tensor) -> Tensor:
+        xt = x - base.attractor
+        return 0.5 * ((xt @ base.stiffness().t()) * xt).sum(-1, keepdim=True)
 
     def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
         """``w`` less its energy-raising part along ẋ where V is near or above the cap."""
         nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
         power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
-        energy = 0.5 * nv ** 2 + self._potential(x)
+        energy = 0.5 * nv ** 2 + self._potential_of(self.base, x)
         low = self.energy_cap * (1.0 - self.cap_band)
         ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
         return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v

@@ -43,19 +43,21 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
 
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
-               norm: str = "euclidean") -> str:
+               norm: str = "euclidean", energy_cap: float | None = None) -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference``."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
     if in_metric:  # (absent for the printed form: the keys measured before the options existed stay valid)
         settings["in_metric"] = True
     if norm != "euclidean":
         settings["norm"] = norm
+    if energy_cap is not None:
+        settings["energy_cap"] = float(energy_cap)
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -74,13 +76,29 @@ def _floored(first, floor: float):
     return SpeedFloor(first.to(torch.float64), floor)
 
 
-def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean"):
+def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
+                 energy_cap: float | None = None):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
-                                  in_metric=in_metric, norm=norm)
+                                  in_metric=in_metric, norm=norm, energy_cap=energy_cap)
+
+
+def data_energy(model, data) -> float:
+    """The largest energy V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the second-order ``model`` over the
+    samples (x, ẋ) of the demonstrations ``data`` (a Dataset): the scale of ``deploy.energy_cap``."""
+    import numpy as np
+    import torch
+
+    from geods_cli.dynamics.modifiers import DirectionalDissipation
+
+    x = torch.as_tensor(np.concatenate([tr.x for tr in data.trajectories]), dtype=torch.float64)
+    v = torch.as_tensor(np.concatenate([tr.v for tr in data.trajectories]), dtype=torch.float64)
+    m = model.to(torch.float64)
+    with torch.no_grad():
+        return float(DirectionalDissipation.energy_of(m, x, v).max())
 
 
 def deployed_model(record: dict):
@@ -92,7 +110,7 @@ def deployed_model(record: dict):
         return _floored(base.model, float(record["speed_floor"]))
     first = runs.load_run(record["reference_run"])
     return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
-                        record.get("directional_norm", "euclidean"))
+                        record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"))
 
 
 def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict) -> dict:
@@ -117,15 +135,19 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict)
 
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
-             folder: Path) -> dict:
+             energy_cap: float | None, folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
-    return _measured(base, second, _directional(second.model, first.model, directional, in_metric, norm), label, folder,
-                     {"reference_method": reference["method"], "reference_run": reference["train_run"],
-                      "directional": float(directional), "directional_in_metric": bool(in_metric),
-                      "directional_norm": norm})
+    fields = {"reference_method": reference["method"], "reference_run": reference["train_run"],
+              "directional": float(directional), "directional_in_metric": bool(in_metric), "directional_norm": norm}
+    cap = None
+    if energy_cap is not None:
+        cap = float(energy_cap) * data_energy(second.model, second.train)
+        fields.update(directional_energy_cap=float(energy_cap), directional_energy_cap_value=cap)
+    model = _directional(second.model, first.model, directional, in_metric, norm, cap)
+    return _measured(base, second, model, label, folder, fields)
 
 
 def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
@@ -136,13 +158,16 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
-                     in_metric: bool = False, norm: str = "euclidean", n_jobs: int | None = None) -> list[dict]:
+                     in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
+                     n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
     ``in_metric``: the term inside G⁻¹ (the authors' code; dissipative) or as printed; ``norm``:
     Euclidean (printed) or metric unit vectors (dissipative; see
-    :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`). ``n_jobs`` measurements run at
+    :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
+    multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
+    raise the energy (no blow-up). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
@@ -151,9 +176,11 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         if method != base or (row, rep, reference) not in done:
             continue
         ref = done[(row, rep, reference)]
-        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional, in_metric, norm)}"
-        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label)))
+        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap)}"
+        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
+    if energy_cap is not None:
+        where += f", energy cap {energy_cap:g}x the data's"
     return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
                                                     f"{directional:g}, toward {reference})")
 

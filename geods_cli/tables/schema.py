@@ -77,6 +77,7 @@ class DeployConfig:
     directional: float = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
+    energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
 
 
 @dataclass
@@ -217,6 +218,9 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.in_metric and d.norm == "metric":
             raise ConfigError(f"{where}.deploy: in_metric=true with norm=metric has no sign in the energy; "
                               "set one of them")
+        if d.energy_cap is not None and not d.energy_cap > 0:
+            raise ConfigError(f"{where}.deploy.energy_cap must be positive (a multiple of the training data's largest "
+                              f"energy), got {d.energy_cap}; or null for off")
     if exp.speed_floor.enabled:
         sf = exp.speed_floor
         if sf.base not in exp.methods:

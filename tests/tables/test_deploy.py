@@ -15,7 +15,7 @@ from geods_cli import runs
 from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.tables.deploy import deploy_key, deployed_model, deployed_records, floored_records
+from geods_cli.tables.deploy import data_energy, deploy_key, deployed_model, deployed_records, floored_records
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
@@ -66,6 +66,16 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert len({deploy_key(second, first, 20.0), deploy_key(second, first, 20.0, norm="metric"),
                 deploy_key(second, first, 20.0, in_metric=True)}) == 3
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 5
+    # an energy cap: a multiple of the training data's largest energy, recorded in both forms
+    capped = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              energy_cap=0.5, n_jobs=1)[0]
+    scale = data_energy(s.model, s.train)
+    assert capped["directional_energy_cap"] == 0.5 and capped["directional_energy_cap_value"] == pytest.approx(0.5 * scale)
+    assert deployed_model(capped).energy_cap == pytest.approx(0.5 * scale) and deployed_model(rec).energy_cap is None
+    assert "directional_energy_cap" not in rec
+    assert deploy_key(second, first, 20.0, energy_cap=0.5) not in {deploy_key(second, first, 20.0),
+                                                                  deploy_key(second, first, 20.0, energy_cap=1.0)}
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 6
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -89,7 +99,8 @@ def test_deploy_config_names_trained_methods():
     with pytest.raises(ConfigError, match="label"):
         check_experiment(clash, "lasa")
     for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
-                       (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign")]:
+                       (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
+                       (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")
