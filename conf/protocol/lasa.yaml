@@ -44,7 +44,8 @@ deploy:                    # a column without training: 2nd order + directional 
   in_metric: false         # true: inside G^-1 (the authors' code; keeps V-dot <= 0, but stalls: 53 vs 32 failed
                            # grid starts on seed 0, README); false: as printed
   energy_cap: null         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
-                           # blow-up); null: off (NShape, seed 0: 12 -> 6 failed starts at 1x, 13 at 2x; README)
+                           # blow-up); null: off (NShape, seed 0: 12 failed starts; 3/17/6/13 at 0.25/0.5/1/2x, the
+                           # integrator's blow-ups on steep psi; README)
 speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower
   enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/tables/deploy.py)
   label: first_order_sf

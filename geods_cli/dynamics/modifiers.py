@@ -358,9 +358,10 @@ class DirectionalDissipation(Modifier):
       the push along f₁ (which stalled starts need, at low energy) but cannot drive V up without
       bound. It bounds V, not the position: with a near-zero eigenvalue of K the sublevel set of
       V is long. LASA seed 0, NShape (second order trained with ``data.settle_tail``; README):
-      12 failed grid starts, blow-ups to 3e6 cm, without it; 6, none beyond 7.8 cm, with the cap
-      at the training data's largest V; 13 at twice that (semi-implicit Euler at dt 0.002 then
-      diverges on the steep ψ even though the exact flow cannot).
+      12 failed grid starts, blow-ups to 3e6 cm, without it; with the cap at 0.25 / 0.5 / 1 / 2 ×
+      the training data's largest V: 3 / 17 / 6 / 13, the 17 and 13 with blow-ups again — which
+      the exact flow cannot do under the cap: they are semi-implicit Euler's at dt 0.002 on the
+      steep ψ, and the count is not monotone in the cap. An option, not a fix.
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
