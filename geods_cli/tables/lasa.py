@@ -44,7 +44,7 @@ untouched). Seed 0, the 10 shapes with the most failures (scratch run
 on 9 of 10 and no evaluation rollout blows up any more (NShape 2.3e7 → 1154 mm, WShape 2.7e9 →
 725 mm); its stalls stay (842 → 765 of 1000 grid starts; LShape's smaller K eigenvalue 0.007 →
 0.67, Angle's stays 0.03). The first order keeps the raw recordings: with the tail its stalls
-grow (Khamesh, Snake, Zshape: 161 → 235 of 300).
+grow (161 → 235 of the 1000 starts; Spoon 0 → 39, Zshape 0 → 19).
 
 First order on LASA: slow, never stuck. Its grid failures are starts where K(x − x*) is parallel
 to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
