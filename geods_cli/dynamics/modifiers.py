@@ -331,8 +331,9 @@ class DirectionalDissipation(Modifier):
         |v|_G = sqrt(vᵀGv) = sqrt(|v|² + (∇ψ·v)²) (with ``in_metric=False`` only).
     energy_cap : float, optional
         A level of the base energy V (see Notes) above which the term may not raise V: there its
-        component along ẋ that has positive power ⟨ẋ, w⟩_G is removed (a projection in G), so
-        V̇ ≤ 0 above the cap and the exact flow keeps V ≤ max(V(0), cap). It is ramped in from
+        component along ẋ that has positive power ⟨ẋ, w⟩_G is removed (a projection in G), so for a
+        base with Theorem-1 damping (V̇ = −ẋᵀDẋ) V̇ ≤ 0 above the cap and the exact flow keeps
+        V ≤ max(V(0), cap). It is ramped in from
         ``cap × (1 − cap_band)`` (continuous field). Below the cap the term is unchanged. None: off.
     cap_band : float
         Width of that ramp as a share of the cap, in (0, 1].
