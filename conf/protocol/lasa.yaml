@@ -10,8 +10,8 @@ methods:
   euclideanizing_flow: [model=euclideanizing_flow]
   first_order: [model=first_order]
   second_order: [model=second_order, data.settle_tail=0.05]   # the recordings stop while moving: the last 5 % of each
-                           # training path retimed to come to rest (geods_cli.data.preprocess.settle_tail; seed 0,
-                           # 10 shapes: DTWD lower on 9, no evaluation blow-up; README)
+                           # training path retimed to come to rest (geods_cli.data.preprocess.settle_tail; seed 0:
+                           # 2nd + dir. diss. 32 -> 14 failed grid starts, 26 -> 6 at 3000 s; README)
 reps: 3
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable

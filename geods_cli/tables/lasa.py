@@ -39,12 +39,12 @@ the slowest start is.
 The protocol therefore trains the second order with ``data.settle_tail=0.05``: the last 5 % of
 each training demonstration's path is retimed to come to rest at x*
 (:func:`geods_cli.data.preprocess.settle_tail`; positions kept, test demonstrations and metrics
-untouched). Seed 0, the 10 shapes with the most failures (scratch run
-``runs/tables/2026-12-14_01-37-01_lasa_seed0_settle05/``): the plain second order's DTWD is lower
-on 9 of 10 and no evaluation rollout blows up any more (NShape 2.3e7 → 1154 mm, WShape 2.7e9 →
-725 mm); its stalls stay (842 → 765 of 1000 grid starts; LShape's smaller K eigenvalue 0.007 →
-0.67, Angle's stays 0.03). The first order keeps the raw recordings: with the tail its stalls
-grow (161 → 235 of the 1000 starts; Spoon 0 → 39, Zshape 0 → 19).
+untouched). Seed 0, all 30 shapes (README): the deployed second order fails on 14/3000 grid
+starts (32 without the tail), 6 at 3000 s (26), 6 at dt 0.0005 (8; NShape 5, WShape 1), its DTWD
+about unchanged (lower on 14 of 30); the plain second order's DTWD is lower on 20 of 30 and none
+of its evaluation rollouts blows up any more (NShape 2.3e7 → 1154 mm), while its stalls grow
+(1273 → 1702). The first order keeps the raw recordings: with the tail its stalls grow (10
+shapes: 161 → 235 of 1000 starts; Spoon 0 → 39, Zshape 0 → 19).
 
 First order on LASA: slow, never stuck. Its grid failures are starts where K(x − x*) is parallel
 to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
