@@ -147,6 +147,11 @@ class BatchedNumpySystem:
         """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.modifiers.SpeedFloor`)."""
         return self._K
 
+    def potential(self, x):
+        """φ = ½(x − x*)ᵀK(x − x*) on (B, d) float64 tensors, shape (B,)."""
+        e = x - self.attractor
+        return 0.5 * ((e @ self._K) * e).sum(-1)
+
     def solve_metric(self, x, w):
         """G(x)⁻¹w on (B, d) float64 tensors (for directional dissipation inside the metric)."""
         import torch

@@ -389,8 +389,8 @@ class DirectionalDissipation(Modifier):
                 raise ValueError(f"directional dissipation energy_cap must be positive, got {energy_cap}; or None for off")
             if not 0 < float(cap_band) <= 1:
                 raise ValueError(f"directional dissipation cap_band must be in (0, 1], got {cap_band}")
-            if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "stiffness", None))):
-                raise ValueError(f"an energy cap needs a manifold base system (metric and stiffness); "
+            if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "potential", None))):
+                raise ValueError(f"an energy cap needs a manifold base system (metric and potential); "
                                  f"{type(base).__name__} has none, use energy_cap=None")
         self.reference, self.strength, self.eps = reference, float(strength), float(eps)
         self.in_metric, self.norm = bool(in_metric), norm
@@ -403,19 +403,14 @@ class DirectionalDissipation(Modifier):
 
     @staticmethod
     def energy_of(base: DynamicalSystem, x: Tensor, v: Tensor) -> Tensor:
-        """V of a manifold system ``base`` (with ``metric_norm`` and ``stiffness``), shape (B, 1)."""
-        return 0.5 * base.metric_norm(x, v) ** 2 + DirectionalDissipation._potential_of(base, x)
-
-    @staticmethod
-    def _potential_of(base: DynamicalSystem, x: Tensor) -> Tensor:
-        xt = x - base.attractor
-        return 0.5 * ((xt @ base.stiffness().t()) * xt).sum(-1, keepdim=True)
+        """V of a manifold system ``base`` (with ``metric_norm`` and ``potential``), shape (B, 1)."""
+        return 0.5 * base.metric_norm(x, v) ** 2 + base.potential(x).unsqueeze(-1)
 
     def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
         """``w`` less its energy-raising part along ẋ where V is near or above the cap."""
         nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
         power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
-        energy = 0.5 * nv ** 2 + self._potential_of(self.base, x)
+        energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)
         low = self.energy_cap * (1.0 - self.cap_band)
         ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
         return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v
