@@ -48,6 +48,9 @@ def run_generate(cfg: GenerateConfig) -> Path:
 
 def _prepare_data(cfg: TrainConfig):
     from geods_cli.data import preprocess, resolve_dataset, split
+    from geods_cli.data.preprocess import check_settle_tail
+
+    check_settle_tail(cfg.data.settle_tail)  # before any run directory exists
 
     kw = {"dt": cfg.data.dt} if cfg.data.dt is not None else {}
     name = cfg.dataset

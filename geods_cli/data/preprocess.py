@@ -182,6 +182,15 @@ def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
     return part(train_idx, "train"), part(test_idx, "test")
 
 
+def check_settle_tail(fraction: float) -> float:
+    """``fraction`` as a float in [0, 1), else a DataError naming ``data.settle_tail``."""
+    fraction = float(fraction)
+    if not 0.0 <= fraction < 1.0:
+        raise DataError(f"data.settle_tail must be in [0, 1) (a share of the path length), got {fraction}; "
+                        "use e.g. 0.05, or 0 for off")
+    return fraction
+
+
 def settle_tail(traj: Trajectory, fraction: float) -> Trajectory:
     """Retime the last ``fraction`` of a demonstration's path so that it comes to rest at its end.
 
@@ -216,10 +225,7 @@ def settle_tail(traj: Trajectory, fraction: float) -> Trajectory:
     DataError
         If ``fraction`` is outside [0, 1).
     """
-    fraction = float(fraction)
-    if not 0.0 <= fraction < 1.0:
-        raise DataError(f"data.settle_tail must be in [0, 1) (a share of the path length), got {fraction}; "
-                        "use e.g. 0.05, or 0 for off")
+    fraction = check_settle_tail(fraction)
     if fraction == 0.0:
         return traj
     s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(traj.x, axis=0), axis=1))])

@@ -121,6 +121,12 @@ def test_unknown_key_and_wrong_type(workdir, tiny):
     _one_line_error(geods("evaluate"), contains="run")
 
 
+def test_bad_settle_tail_refused_before_any_run_directory(workdir, tiny):
+    target = workdir / "never"
+    _one_line_error(geods("train", "data.settle_tail=1.5", f"run_dir={target}", *tiny), contains="settle_tail")
+    assert not target.exists()
+
+
 def test_existing_run_dir_is_never_overwritten(workdir, tiny):
     target = workdir / "mine"
     target.mkdir()
