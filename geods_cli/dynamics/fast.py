@@ -152,6 +152,10 @@ class BatchedNumpySystem:
         e = x - self.attractor
         return 0.5 * ((e @ self._K) * e).sum(-1)
 
+    def energy(self, x, v):
+        """V = ½|v|²_G(x) + φ(x) on (B, d) float64 tensors, shape (B,)."""
+        return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
+
     def solve_metric(self, x, w):
         """G(x)⁻¹w on (B, d) float64 tensors (for directional dissipation inside the metric)."""
         import torch

@@ -397,20 +397,11 @@ class DirectionalDissipation(Modifier):
         self.energy_cap = None if energy_cap is None else float(energy_cap)
         self.cap_band = float(cap_band)
 
-    def energy(self, x: Tensor, v: Tensor) -> Tensor:
-        """V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the base system, shape (B, 1)."""
-        return self.energy_of(self.base, x, v)
-
-    @staticmethod
-    def energy_of(base: DynamicalSystem, x: Tensor, v: Tensor) -> Tensor:
-        """V of a manifold system ``base`` (with ``metric_norm`` and ``potential``), shape (B, 1)."""
-        return 0.5 * base.metric_norm(x, v) ** 2 + base.potential(x).unsqueeze(-1)
-
     def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
         """``w`` less its energy-raising part along ẋ where V is near or above the cap."""
         nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
         power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
-        energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)
+        energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)   # base.energy, from the norm at hand
         low = self.energy_cap * (1.0 - self.cap_band)
         ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
         return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v

@@ -76,6 +76,10 @@ class ManifoldDS(DynamicalSystem):
         e = x - self.attractor
         return 0.5 * ((e @ self.stiffness()) * e).sum(-1)
 
+    def energy(self, x: Tensor, v: Tensor) -> Tensor:
+        """V = ½|v|²_G(x) + φ(x), the second-order system's Lyapunov function, shape (B,)."""
+        return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
+
 
 class FirstOrderDS(ManifoldDS):
     """Gradient flow on the manifold: ẋ = −G⁻¹K(x − x*)."""

@@ -89,16 +89,13 @@ def _directional(second, first, directional: float, in_metric: bool = False, nor
 def data_energy(model, data) -> float:
     """The largest energy V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the second-order ``model`` over the
     samples (x, ẋ) of the demonstrations ``data`` (a Dataset): the scale of ``deploy.energy_cap``."""
-    import numpy as np
     import torch
 
-    from geods_cli.dynamics.modifiers import DirectionalDissipation
+    from geods_cli.data import stack
 
-    x = torch.as_tensor(np.concatenate([tr.x for tr in data.trajectories]), dtype=torch.float64)
-    v = torch.as_tensor(np.concatenate([tr.v for tr in data.trajectories]), dtype=torch.float64)
-    m = model.to(torch.float64)
+    x, v, _ = stack(data)
     with torch.no_grad():
-        return float(DirectionalDissipation.energy_of(m, x, v).max())
+        return float(model.to(torch.float64).energy(torch.as_tensor(x), torch.as_tensor(v)).max())
 
 
 def deployed_model(record: dict):

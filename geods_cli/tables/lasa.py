@@ -31,7 +31,8 @@ without retraining: the same Angle model with λ_dir = 20 sends 0/100 starts ast
 check integrates at dt = 0.002: at 0.01 semi-implicit Euler blows up where ψ is steep (Angle,
 Theorem-1 damping + directional dissipation: 5/100 starts at dt 0.01, 0/100 at 0.002, the slowest
 settling after 90 s); ``refine`` re-runs the deployed model's failed starts at dt 0.0005, where
-most of its blow-ups vanish (seed 0: 32 → 8, :mod:`geods_cli.tables.followup`). Incremental learning (``init_from`` the first-order run) keeps K large
+most of its blow-ups vanish (seed 0, before the settling tail below: 32 → 8,
+:mod:`geods_cli.tables.followup`). Incremental learning (``init_from`` the first-order run) keeps K large
 but not the wall away (Sshape 97/100 stalled). ``stability_diverged`` and
 ``stability_max_settle_time`` in the job records separate blow-ups from stalls and say how slow
 the slowest start is.

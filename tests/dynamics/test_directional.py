@@ -150,15 +150,16 @@ def test_metric_forms_need_a_manifold_base_and_do_not_combine():
 
 def test_energy_cap_removes_the_pumping_above_the_cap_only():
     """Above the cap the printed term's power ⟨ẋ, w⟩_G is clipped to ≤ 0; below cap·(1 − band) the
-    term is the printed one; ``energy`` is ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*)."""
+    term is the printed one; the systems' ``energy`` is ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*)."""
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
     printed = DirectionalDissipation(second, first, 20.0)
     cap = 2.0
     capped = DirectionalDissipation(second, first, 20.0, energy_cap=cap, cap_band=0.1)
     with torch.no_grad():
-        energy = capped.energy(x, v)[:, 0]
+        energy = second.energy(x, v)
         torch.testing.assert_close(energy, 0.5 * _g_norm(second, x, v)[:, 0] ** 2 + second.potential(x))
+        torch.testing.assert_close(batched(second).energy(x, v), energy, rtol=1e-11, atol=1e-12)
         p_cap, p_out = _power(capped, x, v), _power(printed, x, v)
         same = capped.term(x, v), printed.term(x, v)
     above, below = energy >= cap, energy <= cap * 0.9
