@@ -99,6 +99,7 @@ class EvalSettings:
     convention: str = "paper_code"
     dt: float = 0.01
     horizon: float = 20.0
+    substeps: int = 1  # integrator steps per rollout sample (dt / substeps each; the path is still sampled every dt)
     figures: bool = True
     grid: int = 25
     speed_floor: Optional[float] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)

@@ -25,16 +25,31 @@ def predicted_velocities(model, traj) -> tuple[np.ndarray, np.ndarray]:
     return traj.v[1:], traj.v[:-1] + dt * acc
 
 
-def streamlines(model, starts: np.ndarray, dt: float, horizon: float) -> np.ndarray:
-    """Rollouts from the test starts at rest: (S, B, d) positions (authors' integrators)."""
+def check_substeps(substeps) -> int:
+    """``substeps`` as a positive int, or a ValueError that names the fix."""
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise ValueError(f"eval substeps must be a whole number >= 1 (1: one step per sample), got {substeps!r}")
+    return int(substeps)
+
+
+def streamlines(model, starts: np.ndarray, dt: float, horizon: float, substeps: int = 1) -> np.ndarray:
+    """Rollouts from the test starts at rest: (S, B, d) positions (authors' integrators).
+
+    The path is sampled every ``dt``; with ``substeps`` k the integrator takes k steps of dt/k
+    between samples (the same number of samples, so DTWD stays comparable; a finer step where a
+    steep ψ makes the authors' step blow up)."""
+    substeps = check_substeps(substeps)
     method = "euler" if model.order == 1 else "semi_implicit"
     x0 = torch.as_tensor(np.asarray(starts), dtype=torch.float64)
-    out = rollout(model, x0, dt=dt, steps=int(round(horizon / dt)), method=method)
+    out = rollout(model, x0, dt=dt / substeps, steps=int(round(horizon / dt)) * substeps, method=method,
+                  record_every=substeps)
     return out.x.numpy()
 
 
-def evaluate(model, test, dt: float = 0.01, horizon: float = 20.0, conventions=M.CONVENTIONS) -> dict:
-    """Metrics of ``model`` on the ``test`` dataset, for each convention.
+def evaluate(model, test, dt: float = 0.01, horizon: float = 20.0, conventions=M.CONVENTIONS,
+             substeps: int = 1) -> dict:
+    """Metrics of ``model`` on the ``test`` dataset, for each convention (DTWD from rollouts sampled
+    every ``dt``, integrated in ``substeps`` steps per sample: :func:`streamlines`).
 
     Returns a dict with, per convention c, ``rmse``, ``cs``, ``dtwd`` means over the test
     trajectories (keys ``<metric>_<c>``, plus ``_std``), the per-trajectory values under
@@ -42,7 +57,7 @@ def evaluate(model, test, dt: float = 0.01, horizon: float = 20.0, conventions=M
     """
     model = model.to(torch.float64).eval()
     starts = np.stack([t.x[0] for t in test.trajectories])
-    paths = streamlines(model, starts, dt, horizon)
+    paths = streamlines(model, starts, dt, horizon, substeps)
     rows = []
     for i, traj in enumerate(test.trajectories):
         v_ref, v_ds = predicted_velocities(model, traj)

@@ -265,15 +265,29 @@ def _evaluated_model(loaded, settings):
                           "drop eval.speed_floor or pass a positive one for a first-order run") from None
 
 
+def _check_eval(settings) -> None:
+    """Refuse a bad rollout step, horizon or sub-step count before a run directory exists."""
+    from geods_cli.evaluation import check_substeps
+
+    for name in ("dt", "horizon"):
+        if not float(getattr(settings, name)) > 0:
+            raise ConfigError(f"eval.{name} must be positive, got {getattr(settings, name)}; e.g. eval.dt=0.01 eval.horizon=20")
+    try:
+        check_substeps(settings.substeps)
+    except ValueError as err:
+        raise ConfigError(f"eval.substeps: {err}") from None
+
+
 def run_evaluate(cfg: EvaluateConfig) -> Path:
     from geods_cli.evaluation import evaluate
     from geods_cli.plots import model_figures
 
+    _check_eval(cfg.eval)
     loaded = runs.load_run(cfg.run)
     tag = Path(cfg.run).name + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
     model = _evaluated_model(loaded, cfg.eval)
-    res = evaluate(model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon)
+    res = evaluate(model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon, substeps=cfg.eval.substeps)
     s, c = res["summary"], cfg.eval.convention
     metrics = {
         "convention": c, "rmse": s[f"rmse_{c}"], "cs": s[f"cs_{c}"], "dtwd": s[f"dtwd_{c}"],
@@ -286,7 +300,7 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     keys = list(rows[0])
     write_tables(run_dir, "per_trajectory", rows, keys)
     write_tables(run_dir, "metrics", rows + [{"trajectory": "mean", **{k: s[k] for k in keys[1:]}}], keys)
-    np.savez_compressed(run_dir / "rollouts.npz", x=res["rollouts"], dt=cfg.eval.dt)
+    np.savez_compressed(run_dir / "rollouts.npz", x=res["rollouts"], dt=cfg.eval.dt, substeps=cfg.eval.substeps)
     if cfg.eval.figures:
         model_figures(model, loaded.train, loaded.test, res["rollouts"], run_dir / runs.FIGURES, n=cfg.eval.grid)
     runs.log.info("%s", json.dumps({k: metrics[k] for k in ("rmse", "cs", "dtwd", "convention")}))

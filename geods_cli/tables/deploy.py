@@ -49,8 +49,9 @@ _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "te
 
 
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
-               norm: str = "euclidean", energy_cap: float | None = None) -> str:
-    """8 hex digits naming one deployment of ``base`` steered by ``reference``."""
+               norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1) -> str:
+    """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
+    ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
     if in_metric:  # (absent for the printed form: the keys measured before the options existed stay valid)
         settings["in_metric"] = True
@@ -58,6 +59,8 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
         settings["norm"] = norm
     if energy_cap is not None:
         settings["energy_cap"] = float(energy_cap)
+    if int(eval_substeps) != 1:
+        settings["eval_substeps"] = int(eval_substeps)
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -110,9 +113,23 @@ def deployed_model(record: dict):
                         record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"))
 
 
-def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict) -> dict:
+def _grid_of(folder: Path | None) -> dict | None:
+    """The grid-check fields of a finished deployment record in ``folder`` (with its rollouts
+    still there), else None."""
+    if folder is None:
+        return None
+    done = runs.read_metrics(folder) if (folder / runs.METRICS).is_file() else None
+    if not done or done.get("stability_starts") is None or not Path(done.get("stability_npz", "")).is_file():
+        return None
+    return {k: v for k, v in done.items() if k.startswith("stability_")}
+
+
+def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict, eval_substeps: int = 1,
+              grid_from: Path | None = None) -> dict:
     """Evaluate and grid-check ``model`` (deployed from the job ``base``, whose run is ``loaded``)
-    with the base job's settings; the record goes to ``folder/metrics.json``."""
+    with the base job's settings (the evaluation in ``eval_substeps`` integrator steps per sample);
+    the record goes to ``folder/metrics.json``. ``grid_from``: a finished measurement of the same
+    system whose grid check (which the evaluation's sub-steps do not change) is reused."""
     from geods_cli.evaluation import evaluate
     from geods_cli.tables.jobs import STABILITY, _stability, record_spec
 
@@ -120,19 +137,24 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict)
     folder.mkdir(parents=True, exist_ok=True)
     record = {k: v for k, v in base.items() if not k.startswith(_METRIC_PREFIXES)}
     record.update({"method": label, "deployed_from": base["method"], **fields})
+    if int(eval_substeps) != 1:
+        record["eval_substeps"] = int(eval_substeps)
     if spec.get("evaluate", True):
-        summary = evaluate(model, loaded.test, dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"])["summary"]
+        summary = evaluate(model, loaded.test, dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"],
+                           substeps=eval_substeps)["summary"]
         record.update({k: v for k, v in summary.items() if k.startswith(("rmse_", "cs_", "dtwd_")) or k == "final_distance"})
     if spec.get("stability"):
-        deployed = runs.LoadedRun(loaded.path, loaded.config, model, loaded.train, loaded.test, loaded.metrics)
-        record.update(_stability(deployed, spec["stability"], folder))
-        record["stability_npz"] = str(folder / STABILITY)
+        grid = _grid_of(grid_from)
+        if grid is None:
+            deployed = runs.LoadedRun(loaded.path, loaded.config, model, loaded.train, loaded.test, loaded.metrics)
+            grid = {**_stability(deployed, spec["stability"], folder), "stability_npz": str(folder / STABILITY)}
+        record.update(grid)
     runs.write_metrics(folder, record)
     return record
 
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
-             energy_cap: float | None, folder: Path) -> dict:
+             energy_cap: float | None, eval_substeps: int, grid_from: Path | None, folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
@@ -144,7 +166,7 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
         cap = float(energy_cap) * data_energy(second.model, second.train)
         fields.update(directional_energy_cap=float(energy_cap), directional_energy_cap_value=cap)
     model = _directional(second.model, first.model, directional, in_metric, norm, cap)
-    return _measured(base, second, model, label, folder, fields)
+    return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
 def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
@@ -156,7 +178,7 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                     n_jobs: int | None = None) -> list[dict]:
+                     eval_substeps: int = 1, n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -164,7 +186,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     Euclidean (printed) or metric unit vectors (dissipative; see
     :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
     multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
-    raise the energy (no blow-up). ``n_jobs`` measurements run at
+    raise the energy (no blow-up); ``eval_substeps``: the evaluation's integrator steps per rollout
+    sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
+    with another count is reused). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
@@ -173,11 +197,16 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         if method != base or (row, rep, reference) not in done:
             continue
         ref = done[(row, rep, reference)]
-        folder = Path(b["train_run"]).parent / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap)}"
-        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap)))
+        here = Path(b["train_run"]).parent
+        folder = here / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap, eval_substeps)}"
+        grid_from = here / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap)}"  # same system
+        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, int(eval_substeps),
+                               grid_from if grid_from != folder else None)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     if energy_cap is not None:
         where += f", energy cap {energy_cap:g}x the data's"
+    if int(eval_substeps) != 1:
+        where += f", evaluated in {int(eval_substeps)} steps per sample"
     return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
                                                     f"{directional:g}, toward {reference})")
 

@@ -78,6 +78,7 @@ class DeployConfig:
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
+    eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
 @dataclass
@@ -221,6 +222,9 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.energy_cap is not None and not d.energy_cap > 0:
             raise ConfigError(f"{where}.deploy.energy_cap must be positive (a multiple of the training data's largest "
                               f"energy), got {d.energy_cap}; or null for off")
+        if isinstance(d.eval_substeps, bool) or int(d.eval_substeps) < 1:
+            raise ConfigError(f"{where}.deploy.eval_substeps must be a whole number >= 1 (1: one step per sample), "
+                              f"got {d.eval_substeps}")
     if exp.speed_floor.enabled:
         sf = exp.speed_floor
         if sf.base not in exp.methods:

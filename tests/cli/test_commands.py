@@ -127,6 +127,16 @@ def test_bad_settle_tail_refused_before_any_run_directory(workdir, tiny):
     assert not target.exists()
 
 
+def test_evaluate_substeps_and_bad_rollout_settings(workdir, trained):
+    ev = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.substeps=4", "eval.figures=false"))
+    saved = np.load(ev / "rollouts.npz")
+    assert int(saved["substeps"]) == 4 and saved["x"].shape[0] == 201  # still one sample per eval.dt
+    for bad, key in [("eval.substeps=0", "substeps"), ("eval.dt=0", "eval.dt"), ("eval.horizon=-1", "eval.horizon")]:
+        target = workdir / "never"
+        _one_line_error(geods("evaluate", f"run={trained}", bad, f"run_dir={target}"), contains=key)
+        assert not target.exists()
+
+
 def test_existing_run_dir_is_never_overwritten(workdir, tiny):
     target = workdir / "mine"
     target.mkdir()

@@ -79,6 +79,32 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     json.dumps(rec)  # a plain JSON record like every job's
 
 
+def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
+    first, second = pair
+    plain = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)[0]
+    from geods_cli.tables import jobs
+
+    def no_grid(*a, **k):
+        raise AssertionError("the grid check of the same system must be reused")
+
+    monkeypatch.setattr(jobs, "_stability", no_grid)
+    fine = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                            eval_substeps=4, n_jobs=1)[0]
+    assert deploy_key(second, first, 20.0, eval_substeps=4) != deploy_key(second, first, 20.0)
+    assert deploy_key(second, first, 20.0, eval_substeps=1) == deploy_key(second, first, 20.0)
+    assert fine["eval_substeps"] == 4 and "eval_substeps" not in plain
+    # the evaluation is the sub-stepped one ...
+    s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
+    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0)
+    ref = evaluate(model, s.test, dt=0.05, horizon=4.0, substeps=4)["summary"]
+    assert fine["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert fine["dtwd_paper_code"] != pytest.approx(plain["dtwd_paper_code"], rel=1e-9)
+    # ... the grid check that of the same system, read from its measurement (rollouts included)
+    assert {k: v for k, v in fine.items() if k.startswith("stability_")} == \
+        {k: v for k, v in plain.items() if k.startswith("stability_")}
+    assert Path(fine["stability_npz"]).is_file()
+
+
 def test_pairs_need_both_finished_jobs(pair):
     first, second = pair
     assert deployed_records([second], base="second_order", reference="first_order", label="dd", directional=20.0) == []
@@ -100,7 +126,8 @@ def test_deploy_config_names_trained_methods():
         check_experiment(clash, "lasa")
     for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
                        (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
-                       (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap")]:
+                       (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
+                       (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")
