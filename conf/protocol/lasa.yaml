@@ -46,6 +46,8 @@ deploy:                    # a column without training: 2nd order + directional 
   energy_cap: null         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
                            # blow-up); null: off (NShape, seed 0: 12 failed starts; 3/17/6/13 at 0.25/0.5/1/2x, the
                            # integrator's blow-ups on steep psi; README)
+  eval_substeps: 1         # the column's test rollouts in k steps per eval_dt sample (5: dt 0.002 like the grid; seed 0:
+                           # Spoon's and Multi_Models_3's blow-ups gone, but DTWD up on 19 of the other 28 shapes; README)
 speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower
   enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/tables/deploy.py)
   label: first_order_sf
