@@ -145,7 +145,10 @@ def stability_note(exp: ExperimentConfig) -> str:
         deployed.append(f"{name(d.label)}: the {name(d.base)} model of the same split plus directional dissipation "
                         f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}"
                         + (" inside G⁻¹" if d.in_metric else "")
-                        + (" (unit vectors in the metric G)" if d.norm == "metric" else ""))
+                        + (" (unit vectors in the metric G)" if d.norm == "metric" else "")
+                        + (f", not raising the energy above {d.energy_cap:g} × the training data's largest"
+                           if d.energy_cap is not None else "")
+                        + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)
     return note + "."

@@ -123,3 +123,7 @@ def test_lasa_caption_names_the_grid_settings():
     both = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True), deploy=DeployConfig(enabled=True),
                                            speed_floor=SpeedFloorConfig(enabled=True, floor=0.25)))
     assert "except (no retraining)" in both and "0.25 × |K(x − x*)|" in both and "λ_dir = 20" in both
+    assert "energy" not in both and "steps per sample" not in both
+    opts = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True),
+                                           deploy=DeployConfig(enabled=True, energy_cap=0.25, eval_substeps=5)))
+    assert "energy above 0.25 ×" in opts and "in 5 steps per sample" in opts
