@@ -337,6 +337,10 @@ class DirectionalDissipation(Modifier):
         ``cap × (1 − cap_band)`` (continuous field). Below the cap the term is unchanged. None: off.
     cap_band : float
         Width of that ramp as a share of the cap, in (0, 1].
+    speed_scale : float, optional
+        ε: the velocity's unit vector smoothed to ẋ/sqrt(|ẋ|² + ε²) (in the chosen norm), so that a
+        state at rest feels the push λ_dir f₁/|f₁| without the friction −λ_dir ẋ/|ẋ| (see Notes,
+        *stiction*). None: ẋ/max(|ẋ|, eps), the printed term.
 
     Notes
     -----
@@ -366,11 +370,22 @@ class DirectionalDissipation(Modifier):
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
+
+    *Stiction.* −λ_dir ẋ/|ẋ| is Coulomb friction of magnitude λ_dir: a state at rest where the
+    rest of the force, F = f(x, 0) + λ_dir f₁/|f₁| (printed form), has |F| ≤ λ_dir never moves
+    (the Filippov solution of the discontinuous term stays at rest; with the clamp ``eps`` it creeps
+    at ≈ eps |F|/λ_dir). That happens wherever the base's pull at rest and f₁ disagree by more than
+    90° (|F| ≤ λ_dir ⟺ f₁·f(x, 0)/|f₁| ≤ −|f(x, 0)|²/(2λ_dir)), for any λ_dir. LASA seed 0: 593 of the
+    3000 grid starts lie in that set; explicit time stepping chatters out of it at a speed ∝ dt
+    (semi-implicit Euler: ≈ dt|F|), which is why the grid check at dt 0.002 sees few of them.
+    ``speed_scale`` ε removes the friction at rest (the term is λ_dir f₁/|f₁| there) and turns it
+    into a viscous −λ_dir ẋ/ε below speeds ≈ ε; where f(x, 0) opposes f₁ the state then moves
+    along f₁ at ≈ ε(1 − r)/sqrt(r(2 − r)), r = |f(x, 0)|/λ_dir < 1.
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
                  in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                 cap_band: float = 0.1):
+                 cap_band: float = 0.1, speed_scale: float | None = None):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -392,6 +407,10 @@ class DirectionalDissipation(Modifier):
             if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "potential", None))):
                 raise ValueError(f"an energy cap needs a manifold base system (metric and potential); "
                                  f"{type(base).__name__} has none, use energy_cap=None")
+        if speed_scale is not None and not float(speed_scale) > 0:
+            raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
+                             "the printed unit vector")
+        self.speed_scale = None if speed_scale is None else float(speed_scale)
         self.reference, self.strength, self.eps = reference, float(strength), float(eps)
         self.in_metric, self.norm = bool(in_metric), norm
         self.energy_cap = None if energy_cap is None else float(energy_cap)
@@ -406,13 +425,17 @@ class DirectionalDissipation(Modifier):
         ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
         return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v
 
+    def _speed(self, nv: Tensor) -> Tensor:
+        """The length that divides ẋ: max(|ẋ|, eps), or sqrt(|ẋ|² + ε²) with a speed scale."""
+        return nv.clamp_min(self.eps) if self.speed_scale is None else torch.sqrt(nv * nv + self.speed_scale ** 2)
+
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
         if self.norm == "metric":
-            nv, nf = self.base.metric_norm(x, torch.stack([v, f1])).clamp_min(self.eps)  # one ∇ψ for both
-            u = v / nv - f1 / nf
+            nv, nf = self.base.metric_norm(x, torch.stack([v, f1]))  # one ∇ψ for both
+            u = v / self._speed(nv) - f1 / nf.clamp_min(self.eps)
         else:
-            u = _unit(v, self.eps) - _unit(f1, self.eps)
+            u = v / self._speed(v.norm(dim=-1, keepdim=True)) - _unit(f1, self.eps)
         if self.in_metric:
             u = self.base.solve_metric(x, u)
         w = -self.strength * u
@@ -420,7 +443,7 @@ class DirectionalDissipation(Modifier):
 
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
-                                      self.energy_cap, self.cap_band)
+                                      self.energy_cap, self.cap_band, self.speed_scale)
 
 
 class ExponentialDissipation(Modifier):

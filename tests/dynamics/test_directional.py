@@ -200,3 +200,78 @@ def test_energy_cap_numpy_path_equals_torch_and_bad_caps_are_refused():
             DirectionalDissipation(second, first, **kw)
     with pytest.raises(ValueError, match="manifold base"):
         DirectionalDissipation(ExponentialDissipation(second), first, energy_cap=1.0)
+
+
+def _opposed_flat_pair():
+    """Flat second- and first-order systems (G = I) with stiffnesses of condition 100 rotated by ±30°:
+    their pulls at rest disagree by more than 90° on part of the plane."""
+    def flat():
+        psi = PsiMLP(2, (8,))
+        with torch.no_grad():
+            psi.layers[-1].weight.zero_()
+        return psi
+
+    def k(deg):
+        c, s = np.cos(np.radians(deg)), np.sin(np.radians(deg))
+        r = torch.tensor([[c, -s], [s, c]], dtype=torch.float32)
+        return SPDMatrix(2, "full", r @ torch.diag(torch.tensor([100.0, 1.0])) @ r.T)
+
+    second = SecondOrderDS(flat(), k(30), SPDMatrix(2, "full", torch.eye(2) * 4.0), torch.zeros(2)).double()
+    return second, FirstOrderDS(flat(), k(-30), torch.zeros(2)).double()
+
+
+def test_stiction_of_the_printed_term_and_the_speed_scale_that_removes_it():
+    """Where |f(x, 0) + λ f₁/|f₁|| ≤ λ a state at rest is held by the friction −λẋ/|ẋ| (it only creeps
+    out at a speed ∝ dt under semi-implicit Euler); with a speed scale ε the term at rest is the
+    bare push λ f₁/|f₁| and the start leaves at a speed that does not depend on the step."""
+    second, first = _opposed_flat_pair()
+    lam = 20.0
+    g = torch.stack(torch.meshgrid(torch.linspace(-2, 2, 41), torch.linspace(-2, 2, 41), indexing="xy"), -1)
+    g = g.reshape(-1, 2).double()
+    with torch.no_grad():
+        f1 = first(g)
+        rest = (second(g, torch.zeros_like(g)) + lam * f1 / f1.norm(dim=-1, keepdim=True)).norm(dim=-1)
+    x0 = g[rest <= 0.9 * lam]  # well inside the stiction set
+    assert len(x0) >= 4
+
+    def moved(model, dt, t=0.5):
+        out = rollout(model, x0, dt=dt, steps=int(round(t / dt)), method="semi_implicit", record_every=int(round(t / dt)))
+        return (out.x[-1] - x0).norm(dim=-1)
+
+    printed = DirectionalDissipation(second, first, lam)
+    coarse, fine = moved(printed, 0.01), moved(printed, 0.0025)
+    assert (coarse > 3.0 * fine).all()  # creep ∝ dt: the exact (Filippov) flow stays at rest
+    smooth = DirectionalDissipation(second, first, lam, speed_scale=0.5)
+    a, b = moved(smooth, 0.01), moved(smooth, 0.0025)
+    assert (b > 0.15).all() and (b > 5.0 * fine).all()
+    torch.testing.assert_close(a, b, rtol=0.05, atol=0.0)  # the system's motion, not the integrator's
+    with torch.no_grad():  # at rest: the push alone; fast motion: the printed term up to O(ε²/|ẋ|²)
+        zero = torch.zeros_like(x0)
+        torch.testing.assert_close(smooth.term(x0, zero), lam * first(x0) / first(x0).norm(dim=-1, keepdim=True))
+        v = torch.randn(len(x0), 2, dtype=torch.float64, generator=torch.Generator().manual_seed(0)) * 50.0
+        gap = (smooth.term(x0, v) - printed.term(x0, v)).norm(dim=-1)
+        assert (gap <= lam * 0.5 ** 2 / (2 * v.norm(dim=-1) ** 2) * 1.001).all()  # λ(1 − |v|/sqrt(|v|² + ε²))
+    final = rollout(smooth, x0, dt=0.005, steps=8000, method="semi_implicit", record_every=8000).x[-1]
+    assert final.norm(dim=-1).max() < 1e-3  # and it reaches x*
+
+
+@pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (True, "euclidean"), (False, "metric")])
+def test_speed_scale_in_every_form_numpy_equals_torch_and_bad_scales_are_refused(in_metric, norm):
+    second, first = _pair(seed=2, steep=8.0)
+    model = DirectionalDissipation(second, first, 15.0, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    fast = batched(model)
+    assert fast.speed_scale == 0.3 and model.rebuild(second).speed_scale == 0.3
+    x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        n = second.metric_norm(x, v) if norm == "metric" else v.norm(dim=-1, keepdim=True)
+        u = v / torch.sqrt(n ** 2 + 0.09)
+        f = first(x)
+        nf = second.metric_norm(x, f) if norm == "metric" else f.norm(dim=-1, keepdim=True)
+        u = u - f / nf
+        if in_metric:
+            u = (torch.linalg.inv(second.metric(x)) @ u.unsqueeze(-1)).squeeze(-1)
+        torch.testing.assert_close(model.term(x, v), -15.0 * u, rtol=1e-10, atol=1e-10)
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="speed_scale"):
+            DirectionalDissipation(second, first, speed_scale=bad)
