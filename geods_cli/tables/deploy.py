@@ -43,13 +43,14 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy", "data_speed"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
 
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
-               norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1) -> str:
+               norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1,
+               speed_scale: float | None = None) -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
     ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
@@ -61,6 +62,8 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
         settings["energy_cap"] = float(energy_cap)
     if int(eval_substeps) != 1:
         settings["eval_substeps"] = int(eval_substeps)
+    if speed_scale is not None:
+        settings["speed_scale"] = float(speed_scale)
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -80,13 +83,13 @@ def _floored(first, floor: float):
 
 
 def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
-                 energy_cap: float | None = None):
+                 energy_cap: float | None = None, speed_scale: float | None = None):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
-                                  in_metric=in_metric, norm=norm, energy_cap=energy_cap)
+                                  in_metric=in_metric, norm=norm, energy_cap=energy_cap, speed_scale=speed_scale)
 
 
 def data_energy(model, data) -> float:
@@ -101,6 +104,17 @@ def data_energy(model, data) -> float:
         return float(model.to(torch.float64).energy(torch.as_tensor(x), torch.as_tensor(v)).max())
 
 
+def data_speed(data) -> float:
+    """The median speed |ẋ| over the samples of the demonstrations ``data`` (a Dataset): the scale of
+    ``deploy.speed_scale``."""
+    import numpy as np
+
+    from geods_cli.data import stack
+
+    _, v, _ = stack(data)
+    return float(np.median(np.linalg.norm(np.asarray(v), axis=-1)))
+
+
 def deployed_model(record: dict):
     """The system a deployed record measured, rebuilt from its runs: the base first-order model
     with its speed floor, or the base second-order model plus directional dissipation toward its
@@ -110,7 +124,8 @@ def deployed_model(record: dict):
         return _floored(base.model, float(record["speed_floor"]))
     first = runs.load_run(record["reference_run"])
     return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
-                        record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"))
+                        record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"),
+                        record.get("directional_speed_scale_value"))
 
 
 def _grid_of(folder: Path | None) -> dict | None:
@@ -154,7 +169,8 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict,
 
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
-             energy_cap: float | None, eval_substeps: int, grid_from: Path | None, folder: Path) -> dict:
+             energy_cap: float | None, speed_scale: float | None, eval_substeps: int, grid_from: Path | None,
+             folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
@@ -165,7 +181,11 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
     if energy_cap is not None:
         cap = float(energy_cap) * data_energy(second.model, second.train)
         fields.update(directional_energy_cap=float(energy_cap), directional_energy_cap_value=cap)
-    model = _directional(second.model, first.model, directional, in_metric, norm, cap)
+    eps = None
+    if speed_scale is not None:
+        eps = float(speed_scale) * data_speed(second.train)
+        fields.update(directional_speed_scale=float(speed_scale), directional_speed_scale_value=eps)
+    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps)
     return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
@@ -178,7 +198,8 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                     eval_substeps: int = 1, n_jobs: int | None = None) -> list[dict]:
+                     speed_scale: float | None = None, eval_substeps: int = 1,
+                     n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -186,7 +207,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     Euclidean (printed) or metric unit vectors (dissipative; see
     :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
     multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
-    raise the energy (no blow-up); ``eval_substeps``: the evaluation's integrator steps per rollout
+    raise the energy (no blow-up); ``speed_scale``: None, or a multiple of the training data's median
+    speed (:func:`data_speed`), the ε of the smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at
+    rest); ``eval_substeps``: the evaluation's integrator steps per rollout
     sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
     with another count is reused). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process).
@@ -198,13 +221,16 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
             continue
         ref = done[(row, rep, reference)]
         here = Path(b["train_run"]).parent
-        folder = here / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap, eval_substeps)}"
-        grid_from = here / f"deployed-{deploy_key(b, ref, directional, in_metric, norm, energy_cap)}"  # same system
-        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, int(eval_substeps),
-                               grid_from if grid_from != folder else None)))
+        system = (b, ref, directional, in_metric, norm, energy_cap)
+        folder = here / f"deployed-{deploy_key(*system, eval_substeps=eval_substeps, speed_scale=speed_scale)}"
+        grid_from = here / f"deployed-{deploy_key(*system, speed_scale=speed_scale)}"  # the same system
+        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
+                               int(eval_substeps), grid_from if grid_from != folder else None)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     if energy_cap is not None:
         where += f", energy cap {energy_cap:g}x the data's"
+    if speed_scale is not None:
+        where += f", speed scale {speed_scale:g}x the data's median speed"
     if int(eval_substeps) != 1:
         where += f", evaluated in {int(eval_substeps)} steps per sample"
     return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "

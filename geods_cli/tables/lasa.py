@@ -148,6 +148,8 @@ def stability_note(exp: ExperimentConfig) -> str:
                         + (" (unit vectors in the metric G)" if d.norm == "metric" else "")
                         + (f", not raising the energy above {d.energy_cap:g} × the training data's largest"
                            if d.energy_cap is not None else "")
+                        + (f", ẋ/|ẋ| smoothed at {d.speed_scale:g} × the data's median speed"
+                           if d.speed_scale is not None else "")
                         + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)

@@ -78,6 +78,7 @@ class DeployConfig:
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
+    speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
     eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
@@ -222,6 +223,9 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.energy_cap is not None and not d.energy_cap > 0:
             raise ConfigError(f"{where}.deploy.energy_cap must be positive (a multiple of the training data's largest "
                               f"energy), got {d.energy_cap}; or null for off")
+        if d.speed_scale is not None and not d.speed_scale > 0:
+            raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
+                              f"speed), got {d.speed_scale}; or null for the printed unit vector")
         if isinstance(d.eval_substeps, bool) or int(d.eval_substeps) < 1:
             raise ConfigError(f"{where}.deploy.eval_substeps must be a whole number >= 1 (1: one step per sample), "
                               f"got {d.eval_substeps}")

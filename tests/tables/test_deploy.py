@@ -76,6 +76,19 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deploy_key(second, first, 20.0, energy_cap=0.5) not in {deploy_key(second, first, 20.0),
                                                                   deploy_key(second, first, 20.0, energy_cap=1.0)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 6
+    # a speed scale: a multiple of the training data's median speed, recorded in both forms
+    smooth = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              speed_scale=0.1, n_jobs=1)[0]
+    median = float(np.median(np.concatenate([np.linalg.norm(t.v, axis=-1) for t in s.train.trajectories])))
+    assert smooth["directional_speed_scale"] == 0.1
+    assert smooth["directional_speed_scale_value"] == pytest.approx(0.1 * median, rel=1e-12)
+    assert deployed_model(smooth).speed_scale == pytest.approx(0.1 * median) and deployed_model(rec).speed_scale is None
+    ref_s = evaluate(DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0,
+                                            speed_scale=0.1 * median), s.test, dt=0.05, horizon=4.0)["summary"]
+    assert smooth["dtwd_paper_code"] == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
+    assert deploy_key(second, first, 20.0, speed_scale=0.1) not in {deploy_key(second, first, 20.0),
+                                                                   deploy_key(second, first, 20.0, speed_scale=0.2)}
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -127,7 +140,8 @@ def test_deploy_config_names_trained_methods():
     for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
                        (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
                        (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
-                       (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps")]:
+                       (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
+                       (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")
