@@ -5,5 +5,6 @@ dissipation:
   directional: 20.0
   in_metric: false          # true: the term inside G^-1 (the authors' code; keeps V-dot <= 0)
   norm: euclidean           # metric: unit vectors in the metric G, added as printed (keeps V-dot <= 0 too)
+  speed_scale: null         # eps (data units/s): x'/sqrt(|x'|^2 + eps^2), no stiction at rest; null: x'/|x'| as printed
   exponential: 150.0
   exponential_tau: 50.0

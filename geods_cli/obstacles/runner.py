@@ -158,7 +158,8 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
         return system
     if d.directional > 0:
         try:
-            system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm)
+            system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm,
+                                            speed_scale=d.speed_scale)
         except ValueError as err:
             raise ConfigError(f"dissipation: {err}") from None
     if d.exponential > 0:

@@ -137,7 +137,9 @@ class DissipationSettings:
     ``directional`` is λ_dir and needs ``reference``: the run directory of a trained first-order
     model of the same task (authors: λ 20, robot 15); ``in_metric`` puts it inside G⁻¹ (the
     authors' code; dissipative) instead of as printed, ``norm="metric"`` makes its unit vectors
-    unit in G (dissipative too); ``exponential`` is λ_exp with
+    unit in G (dissipative too); ``speed_scale`` ε (data units per second) smooths the velocity's
+    unit vector to ẋ/sqrt(|ẋ|² + ε²), so that no state is held at rest by the term's friction
+    (:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """
 
@@ -145,6 +147,7 @@ class DissipationSettings:
     reference: str | None = None
     in_metric: bool = False
     norm: str = "euclidean"
+    speed_scale: float | None = None
     exponential: float = 0.0
     exponential_tau: float = 50.0
 
@@ -293,6 +296,9 @@ class ObstacleSettings:
         if self.dissipation.in_metric and self.dissipation.norm == "metric":
             raise ConfigError("dissipation.in_metric=true with dissipation.norm=metric has no sign in the energy; "
                               "set one of them")
+        if self.dissipation.speed_scale is not None and not self.dissipation.speed_scale > 0:
+            raise ConfigError(f"dissipation.speed_scale must be positive (a speed in the data's units per second), "
+                              f"got {self.dissipation.speed_scale}; or null for the printed unit vector")
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 

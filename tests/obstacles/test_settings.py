@@ -36,6 +36,8 @@ def test_defaults_round_trip():
         ({"flat": {"attractor": [0.0, 0.0, 0.0]}}, ["flat.attractor", "flat.dim"]),
         ({"dissipation": {"norm": "riemannian"}}, ["dissipation.norm", "metric"]),
         ({"dissipation": {"norm": "metric", "in_metric": True}}, ["dissipation.in_metric", "no sign"]),
+        ({"dissipation": {"speed_scale": 0.0}}, ["dissipation.speed_scale", "positive"]),
+        ({"dissipation": {"speed_scale": "slow"}}, ["dissipation.speed_scale", "float or null"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):
