@@ -37,6 +37,10 @@ deploy:
   reference: first_order
   directional: 20.0
   in_metric: false
+  norm: euclidean
+  energy_cap: null
+  speed_scale: null
+  eval_substeps: 1
 speed_floor:
   enabled: true
   label: first_order_sf

@@ -144,6 +144,16 @@ def test_reproduce_configs_compose(data_root):
     assert abl[0][0]["train"]["model"]["damping"]["structure"] == "spherical"
     with pytest.raises(ConfigError, match="unknown table"):
         check_reproduce(replace(full, tables=["nope"]))
+    # every setting of the LASA deployment columns can be overridden on the command line, in both profiles
+    from dataclasses import fields
+
+    from geods_cli.tables.schema import DeployConfig, SpeedFloorConfig
+
+    for extra in ([], ["profile=quick"]):
+        for group, schema in (("deploy", DeployConfig), ("speed_floor", SpeedFloorConfig)):
+            over = [f"lasa.{group}.{f.name}={getattr(getattr(lasa.lasa, group), f.name)}" for f in fields(schema)]
+            over = [o.replace("=None", "=null") for o in over]
+            typed(ReproduceConfig, compose("lasa", extra + over))
 
 
 def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workdir):
