@@ -39,7 +39,12 @@ steep and the motion fast: the deployed second order's "divergences" on LASA are
 (Zshape, seed 0: 15 failed starts, 14 blown up, at dt 0.002; 13 with RK4 at 0.002; 0 at dt 0.0005,
 the slowest settling after 209 s; all 30 shapes: 32 → 8 at dt 0.0005, of which NShape's and
 WShape's blow-ups persist at dt 0.0001: the printed term's energy injection). Only the failed
-starts are re-run: a start that converged at the coarse step is taken as converged.
+starts are re-run: a start that converged at the coarse step is taken as converged — optimistic
+for the directional term with ẋ/|ẋ| as printed, whose friction holds a start at rest wherever the
+second order's pull opposes f₁ (593 of the 3000 seed-0 grid starts; explicit steps creep out of that
+set at a speed ∝ dt, so a finer step fails more of them: NShape, seed 0, 23 such starts: 3 failed at
+dt 0.002, 7 at dt 0.0005); see ``speed_scale`` in
+:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`.
 Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
