@@ -441,6 +441,25 @@ class DirectionalDissipation(Modifier):
         w = -self.strength * u
         return w if self.energy_cap is None else self._capped(x, v, w)
 
+    def stuck_at_rest(self, x: Tensor) -> Tensor:
+        """Which states x (B, d), at rest, the term's friction −λ_dir ẋ/|ẋ| holds there forever (B,) bool:
+        the exact (Filippov) flow stays at rest iff the rest of the force F at ẋ = 0 is within the
+        friction's reach, |F| ≤ λ_dir in the length the term uses — printed: F = f(x, 0) + λf₁/|f₁|;
+        inside G⁻¹: F = G f(x, 0) + λf₁/|f₁|; metric unit vectors: |F|_G with F = f(x, 0) + λf₁/|f₁|_G.
+        None is held with a ``speed_scale`` (no friction at rest)."""
+        with torch.no_grad():
+            if self.speed_scale is not None:
+                return torch.zeros(x.shape[0], dtype=torch.bool)
+            rest = self.base(x, torch.zeros_like(x))
+            f1 = self.reference(x)
+            lam = self.strength
+            if self.norm == "metric":
+                force = rest + lam * f1 / self.base.metric_norm(x, f1).clamp_min(self.eps)
+                return self.base.metric_norm(x, force)[..., 0] <= lam
+            if self.in_metric:
+                rest = (self.base.metric(x) @ rest.unsqueeze(-1)).squeeze(-1)
+            return (rest + lam * _unit(f1, self.eps)).norm(dim=-1) <= lam
+
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
                                       self.energy_cap, self.cap_band, self.speed_scale)

@@ -407,7 +407,7 @@ def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATIO
 LASA_METRICS = ("dtwd", "rmse", "cs")  # column order of the LASA table
 LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "diverged", "recovered", "excluded",
                 "missing", "stability_failed", "stability_starts", "stability_followup_failed", "stability_followup_horizon",
-                "stability_refined_failed", "stability_refined_dt", "dtwd_rank"]
+                "stability_refined_failed", "stability_refined_dt", "stability_stuck_at_rest", "dtwd_rank"]
 
 
 def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float] | None:
@@ -419,12 +419,20 @@ def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float
     return sum(int(r[f"stability_{kind}_failed"]) for r in rs), float(rs[0][f"stability_{kind}_{what}"])
 
 
+def _stuck(rs: Sequence[Mapping]) -> int | None:
+    """Grid starts held at rest by the directional term's friction, summed over ``rs`` (None unless
+    every record has the count: :func:`geods_cli.tables.deploy.deployed_records`)."""
+    if not rs or any(r.get("stability_stuck_at_rest") is None for r in rs):
+        return None
+    return sum(int(r["stability_stuck_at_rest"]) for r in rs)
+
+
 def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int, float] | None = None,
-                   refined: tuple[int, float] | None = None, latex: bool = False) -> str:
-    """``failed/starts`` [``(k div.)``] [``→ n at T s``] [``→ m at dt h``]: the grid check's cell."""
+                   refined: tuple[int, float] | None = None, stuck: int | None = None, latex: bool = False) -> str:
+    """``failed/starts`` [``(k div.)``] [``[s held]``] [``→ n at T s``] [``→ m at dt h``]: the grid check's cell."""
     if not starts:
         return "--" if latex else "—"
-    text = f"{failed}/{starts}" + (f" ({diverged} div.)" if diverged else "")
+    text = f"{failed}/{starts}" + (f" ({diverged} div.)" if diverged else "") + (f" [{stuck} held]" if stuck else "")
     arrow = r" $\to$ " if latex else " → "
     if later is not None and failed:
         text += arrow + f"{later[0]} at {later[1]:g} s"
@@ -476,7 +484,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             starts = sum(int(r["stability_starts"]) for r in rs)
             diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
             later, refined = _followup(rs), _followup(rs, "refined")
-            stab[m] = (failed, starts, diverged, later, refined)
+            stab[m] = (failed, starts, diverged, later, refined, _stuck(rs))
             unstable_total[m][0] += failed
             unstable_total[m][1] += starts
         for metric in P.METRICS:
@@ -491,6 +499,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                                  "stability_followup_horizon": stab[m][3][1] if stab[m][3] else None,
                                  "stability_refined_failed": stab[m][4][0] if stab[m][4] else None,
                                  "stability_refined_dt": stab[m][4][1] if stab[m][4] else None,
+                                 "stability_stuck_at_rest": stab[m][5],
                                  "dtwd_rank": shape_rank.get(m) if metric == "dtwd" else None})
         md_cells = [shape]
         for metric in LASA_METRICS:
@@ -506,13 +515,14 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
     every = {m: [r for shape in shapes for r in checked[(shape, m)]] for m in methods}
     later_total = {m: _followup(every[m]) for m in methods}
     refined_total = {m: _followup(every[m], "refined") for m in methods}
+    stuck_total = {m: _stuck(every[m]) for m in methods}
     summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
-                 [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m])
-                                              for m in methods]
+                 [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m],
+                                                             stuck_total[m]) for m in methods]
     md_body.append(summary_md)
     tex_body.append(["summary"] + [f"wins {wins[m]:g}, rank {fmt(mean_rank[m])}" for m in methods] + [""] * (2 * len(methods))
-                    + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], latex=True)
-                       for m in methods])
+                    + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], stuck_total[m],
+                                      latex=True) for m in methods])
     for m in methods:
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_wins", "convention": convention, "mean": wins[m]})
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_mean_rank", "convention": convention, "mean": mean_rank[m]})
@@ -521,12 +531,15 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                          "stability_followup_failed": later_total[m][0] if later_total[m] else None,
                          "stability_followup_horizon": later_total[m][1] if later_total[m] else None,
                          "stability_refined_failed": refined_total[m][0] if refined_total[m] else None,
-                         "stability_refined_dt": refined_total[m][1] if refined_total[m] else None})
+                         "stability_refined_dt": refined_total[m][1] if refined_total[m] else None,
+                         "stability_stuck_at_rest": stuck_total[m]})
     md = ("# LASA handwriting benchmark\n\n"
           f"Mean ± std over seeds; DTWD and RMSE in mm and mm/s (`{convention}` convention), CS dimensionless; "
           "bold: best DTWD of the row. unstable: grid starts (bounding box enlarged by 30 %) ending farther than 1 % "
           "of the data's extent from the attractor, summed over seeds (k div.: k of them blew up or ended farther than "
-          "one extent; the rest stalled; → k at T s: the failed starts run again to T s, k still failing; "
+          "one extent; the rest stalled; [s held]: s of the grid starts are held at rest for ever by the directional "
+          "term's friction in the exact flow (|F| ≤ λ_dir at ẋ = 0), whether or not the time-stepped check lets them "
+          "creep out; → k at T s: the failed starts run again to T s, k still failing; "
           "→ k at dt h s: the failed starts run again with the finer step h, k still failing)."
           + (f" {stability_note}" if stability_note else "") + "\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
     tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
@@ -534,6 +547,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
     t.notes = [f"{METHOD_LABEL.get(m, m)}: {wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, "
                f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts"
                + (f" ({later_total[m][0]} at {later_total[m][1]:g} s)" if later_total[m] else "")
-               + (f" ({refined_total[m][0]} at dt {refined_total[m][1]:g} s)" if refined_total[m] else "") for m in methods]
+               + (f" ({refined_total[m][0]} at dt {refined_total[m][1]:g} s)" if refined_total[m] else "")
+               + (f" [{stuck_total[m]} held at rest]" if stuck_total[m] else "") for m in methods]
     return t
 

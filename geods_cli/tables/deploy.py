@@ -227,14 +227,29 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
                                int(eval_substeps), grid_from if grid_from != folder else None)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
-    if energy_cap is not None:
-        where += f", energy cap {energy_cap:g}x the data's"
     if speed_scale is not None:
         where += f", speed scale {speed_scale:g}x the data's median speed"
     if int(eval_substeps) != 1:
         where += f", evaluated in {int(eval_substeps)} steps per sample"
-    return measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
-                                                    f"{directional:g}, toward {reference})")
+    if energy_cap is not None:
+        where += f", energy cap {energy_cap:g}x the data's"
+    out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
+                                                   f"{directional:g}, toward {reference})")
+    return [_with_stiction(r) for r in out]
+
+
+def _with_stiction(record: dict) -> dict:
+    """``record`` with ``stability_stuck_at_rest``: how many of its grid starts the directional term's
+    friction holds at rest in the exact flow (:meth:`DirectionalDissipation.stuck_at_rest`; failures
+    a time-stepping check may miss, since explicit steps creep out of that set at a speed ∝ dt)."""
+    if record.get("stability_starts") is None or "stability_stuck_at_rest" in record:
+        return record
+    import numpy as np
+    import torch
+
+    starts = np.load(record["stability_npz"])["starts"]
+    held = deployed_model(record).stuck_at_rest(torch.as_tensor(starts, dtype=torch.float64))
+    return {**record, "stability_stuck_at_rest": int(held.sum())}
 
 
 def floored_records(records: Sequence[dict], *, base: str, label: str, floor: float,

@@ -249,6 +249,8 @@ def _lasa_checks(rows: list[dict], methods: list[str]) -> dict:
                 out[f"lasa_{r['method']}_unstable_starts_at_{r['stability_followup_horizon']:g}s"] = r["stability_followup_failed"]
             if r.get("stability_refined_failed") is not None:
                 out[f"lasa_{r['method']}_unstable_starts_at_dt_{r['stability_refined_dt']:g}"] = r["stability_refined_failed"]
+            if r.get("stability_stuck_at_rest") is not None:
+                out[f"lasa_{r['method']}_starts_held_at_rest"] = r["stability_stuck_at_rest"]
     return out
 
 

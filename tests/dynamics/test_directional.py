@@ -2,6 +2,8 @@
 G⁻¹) and with metric unit vectors (ẋ/|ẋ|_G − f₁/|f₁|_G added to ẍ): the oracle of each term, and
 what each does to the energy V = ½ẋᵀGẋ + φ."""
 
+import copy
+
 import numpy as np
 import pytest
 import torch
@@ -275,3 +277,36 @@ def test_speed_scale_in_every_form_numpy_equals_torch_and_bad_scales_are_refused
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="speed_scale"):
             DirectionalDissipation(second, first, speed_scale=bad)
+
+
+def test_stuck_at_rest_is_the_filippov_condition_of_each_form():
+    lam = 20.0
+    flat2, flat1 = _opposed_flat_pair()
+    g = torch.stack(torch.meshgrid(torch.linspace(-2, 2, 41), torch.linspace(-2, 2, 41), indexing="xy"), -1)
+    g = g.reshape(-1, 2).double()
+    with torch.no_grad():
+        f = flat1(g)
+        held = (flat2(g, torch.zeros_like(g)) + lam * f / f.norm(dim=-1, keepdim=True)).norm(dim=-1) <= lam
+    printed = DirectionalDissipation(flat2, flat1, lam)
+    assert held.sum() >= 4 and torch.equal(printed.stuck_at_rest(g), held)
+    assert torch.equal(DirectionalDissipation(flat2, flat1, lam, in_metric=True).stuck_at_rest(g), held)  # G = I
+    assert not DirectionalDissipation(flat2, flat1, lam, speed_scale=0.1).stuck_at_rest(g).any()
+    # the same stiffnesses on a steep ψ, against oracles: inside G⁻¹ the force at rest is G(−G⁻¹K x̃) = −K x̃,
+    # so the held set is the flat one whatever ψ; metric lengths by the full quadratic form
+    torch.manual_seed(3)
+    psi = PsiMLP(2, (16, 16))
+    with torch.no_grad():
+        psi.layers[-1].weight.mul_(20.0)
+    second = SecondOrderDS(psi, copy.deepcopy(flat2.stiffness), copy.deepcopy(flat2.damping), torch.zeros(2)).double()
+    first = flat1
+    x = g
+    with torch.no_grad():
+        f1 = first(x)
+        force = second(x, torch.zeros_like(x)) + lam * f1 / _g_norm(second, x, f1)
+        metric = _g_norm(second, x, force)[:, 0] <= lam
+        steep = (second(x, torch.zeros_like(x)) + lam * f1 / f1.norm(dim=-1, keepdim=True)).norm(dim=-1) <= lam
+    got_in = DirectionalDissipation(second, first, lam, in_metric=True).stuck_at_rest(x)
+    got_m = DirectionalDissipation(second, first, lam, norm="metric").stuck_at_rest(x)
+    assert metric.sum() >= 4 and not torch.equal(steep, held)  # the steep ψ moves the printed form's set
+    assert torch.equal(DirectionalDissipation(second, first, lam).stuck_at_rest(x), steep)
+    assert (got_in != held).sum() <= 2 and (got_m != metric).sum() <= 2  # (rounding at |F| = λ)

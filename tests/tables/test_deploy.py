@@ -34,6 +34,8 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert rec["method"] == "dd" and rec["row"] == "a" and rec["rep"] == 0 and rec["status"] == "done"
     assert rec["deployed_from"] == "second_order" and rec["reference_run"] == first["train_run"]
     assert rec["stability_starts"] == 9 and np.load(rec["stability_npz"])["paths"].shape[1] == 9
+    starts = torch.as_tensor(np.load(rec["stability_npz"])["starts"])
+    assert rec["stability_stuck_at_rest"] == int(deployed_model(rec).stuck_at_rest(starts).sum())
     # the numbers are those of DirectionalDissipation(second, first), not of the plain second order
     s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
     model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0)

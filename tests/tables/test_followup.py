@@ -147,6 +147,20 @@ def test_lasa_table_shows_the_followup():
     assert row["stability_refined_failed"] == 1 and row["stability_refined_dt"] == 0.0005
 
 
+def test_lasa_table_shows_the_starts_held_at_rest():
+    recs = [{"row": s, "method": "second_order_dd", "rep": 0, "status": "done", "dtwd_paper_code": 1.0,
+             "rmse_paper_code": 1.0, "cs_paper_code": 0.1, "stability_failed": f, "stability_starts": 100,
+             "stability_stuck_at_rest": h} for s, f, h in (("Angle", 0, 27), ("Sshape", 2, 0))]
+    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=["second_order_dd"])
+    assert "0/100 [27 held]" in t.markdown and "2/100 |" in t.markdown and "2/200 [27 held]" in t.markdown
+    row = [r for r in t.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
+    assert row["stability_stuck_at_rest"] == 27 and "[27 held at rest]" in t.notes[0]
+    # a record without the count (e.g. a trained method): nothing said
+    plain = B.lasa_table([{k: v for k, v in r.items() if k != "stability_stuck_at_rest"} for r in recs],
+                         ["Angle", "Sshape"], methods=["second_order_dd"])
+    assert not [ln for ln in plain.markdown.splitlines() if ln.startswith("| ") and "held]" in ln]
+
+
 def test_measure_all_reads_back_and_counts_workers(tmp_path, monkeypatch):
     from geods_cli.tables import posthoc
 
