@@ -47,6 +47,13 @@ of its evaluation rollouts blows up any more (NShape 2.3e7 → 1154 mm), while i
 (1273 → 1702). The first order keeps the raw recordings: with the tail its stalls grow (10
 shapes: 161 → 235 of 1000 starts; Spoon 0 → 39, Zshape 0 → 19).
 
+Those counts of the deployed column are the discretised system's: the directional term's
+−λ_dir ẋ/|ẋ| is Coulomb friction, which in the exact flow holds a start at rest wherever the second
+order's pull there opposes f₁ by more than 90° (seed 0: 593 of the 3000 grid starts; explicit
+steps creep out of that set at a speed ∝ dt). The table counts them (``[s held]``,
+:meth:`~geods_cli.dynamics.modifiers.DirectionalDissipation.stuck_at_rest`);
+``deploy.speed_scale`` smooths the unit vector so that no start is held (README).
+
 First order on LASA: slow, never stuck. Its grid failures are starts where K(x − x*) is parallel
 to a steep ∇ψ and the speed is |K(x − x*)|/(1 + |∇ψ|²) (:mod:`geods_cli.tables.followup`). The
 ``speed_floor`` column deploys the same model reparametrised in time, never slower than
