@@ -44,11 +44,12 @@ deploy:                    # a column without training: 2nd order + directional 
   in_metric: false         # true: inside G^-1 (the authors' code; keeps V-dot <= 0, but stalls: 53 vs 32 failed
                            # grid starts on seed 0, README); false: as printed
   norm: euclidean          # metric: unit vectors in the metric G, added as printed (dissipative too; README)
-  energy_cap: null         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
-                           # blow-up); null: off (NShape, seed 0: 12 failed starts; 3/17/6/13 at 0.25/0.5/1/2x, the
-                           # integrator's blow-ups on steep psi; README)
-  speed_scale: null        # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
-                           # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (README)
+  energy_cap: 0.25         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
+                           # blow-up; null: off). With speed_scale 0.1, seed 0: 2/3000 failed grid starts (NShape), against
+                           # 14 without both (README)
+  speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
+                           # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (593 of
+                           # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)
   eval_substeps: 1         # the column's test rollouts in k steps per eval_dt sample (5: dt 0.002 like the grid; seed 0:
                            # Spoon's and Multi_Models_3's blow-ups gone, but DTWD up on 19 of the other 28 shapes; README)
 speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower

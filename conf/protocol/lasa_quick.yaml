@@ -38,8 +38,8 @@ deploy:
   directional: 20.0
   in_metric: false
   norm: euclidean
-  energy_cap: null
-  speed_scale: null
+  energy_cap: 0.25
+  speed_scale: 0.1
   eval_substeps: 1
 speed_floor:
   enabled: true
