@@ -164,8 +164,18 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict,
             deployed = runs.LoadedRun(loaded.path, loaded.config, model, loaded.train, loaded.test, loaded.metrics)
             grid = {**_stability(deployed, spec["stability"], folder), "stability_npz": str(folder / STABILITY)}
         record.update(grid)
+        if hasattr(model, "stuck_at_rest"):
+            record["stability_stuck_at_rest"] = _held(model, record["stability_npz"])
     runs.write_metrics(folder, record)
     return record
+
+
+def _held(model, npz: str) -> int:
+    """How many of the grid starts saved in ``npz`` the directional term of ``model`` holds at rest."""
+    import numpy as np
+    import torch
+
+    return int(model.stuck_at_rest(torch.as_tensor(np.load(npz)["starts"], dtype=torch.float64)).sum())
 
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
@@ -241,15 +251,11 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
 def _with_stiction(record: dict) -> dict:
     """``record`` with ``stability_stuck_at_rest``: how many of its grid starts the directional term's
     friction holds at rest in the exact flow (:meth:`DirectionalDissipation.stuck_at_rest`; failures
-    a time-stepping check may miss, since explicit steps creep out of that set at a speed ∝ dt)."""
+    a time-stepping check may miss, since explicit steps creep out of that set at a speed ∝ dt).
+    Measured with the record since the count exists; computed here for records cached before."""
     if record.get("stability_starts") is None or "stability_stuck_at_rest" in record:
         return record
-    import numpy as np
-    import torch
-
-    starts = np.load(record["stability_npz"])["starts"]
-    held = deployed_model(record).stuck_at_rest(torch.as_tensor(starts, dtype=torch.float64))
-    return {**record, "stability_stuck_at_rest": int(held.sum())}
+    return {**record, "stability_stuck_at_rest": _held(deployed_model(record), record["stability_npz"])}
 
 
 def floored_records(records: Sequence[dict], *, base: str, label: str, floor: float,
