@@ -226,9 +226,12 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.speed_scale is not None and not d.speed_scale > 0:
             raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
                               f"speed), got {d.speed_scale}; or null for the printed unit vector")
-        if isinstance(d.eval_substeps, bool) or int(d.eval_substeps) < 1:
-            raise ConfigError(f"{where}.deploy.eval_substeps must be a whole number >= 1 (1: one step per sample), "
-                              f"got {d.eval_substeps}")
+        from geods_cli.evaluation import check_substeps  # (the evaluation's own rule; torch loads only here)
+
+        try:
+            check_substeps(d.eval_substeps)
+        except ValueError as err:
+            raise ConfigError(f"{where}.deploy.eval_substeps: {err}") from None
     if exp.speed_floor.enabled:
         sf = exp.speed_floor
         if sf.base not in exp.methods:
