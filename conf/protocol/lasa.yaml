@@ -50,8 +50,9 @@ deploy:                    # a column without training: 2nd order + directional 
   speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
                            # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (593 of
                            # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)
-  eval_substeps: 1         # the column's test rollouts in k steps per eval_dt sample (5: dt 0.002 like the grid; seed 0:
-                           # Spoon's and Multi_Models_3's blow-ups gone, but DTWD up on 19 of the other 28 shapes; README)
+  eval_substeps: 5         # the column's test rollouts in k steps per eval_dt sample (dt 0.002, the grid's step; samples
+                           # still every eval_dt). Seed 0 with the smoothed, capped term: Multi_Models_3's blow-up at dt
+                           # 0.01 gone (1.35e6 -> 158 mm), median DTWD ratio 0.99 over the 30 (README); 1: the authors' step
 speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower
   enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/tables/deploy.py)
   label: first_order_sf

@@ -40,7 +40,7 @@ deploy:
   norm: euclidean
   energy_cap: 0.25
   speed_scale: 0.1
-  eval_substeps: 1
+  eval_substeps: 5
 speed_floor:
   enabled: true
   label: first_order_sf
