@@ -40,6 +40,7 @@ deploy:
   norm: euclidean
   energy_cap: 0.25
   speed_scale: 0.1
+  gate_at_rest: null
   eval_substeps: 5
 speed_floor:
   enabled: true

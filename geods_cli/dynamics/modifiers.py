@@ -308,6 +308,9 @@ def _unit(u: Tensor, eps: float) -> Tensor:
     return u / u.norm(dim=-1, keepdim=True).clamp_min(eps)
 
 
+GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
+
+
 class DirectionalDissipation(Modifier):
     """ẍ = f(x, ẋ) − λ_dir u (or − λ_dir G⁻¹u), u = ẋ/|ẋ| − f₁(x)/|f₁(x)|: steer the velocity
     toward a first-order field.
@@ -341,6 +344,11 @@ class DirectionalDissipation(Modifier):
         ε: the velocity's unit vector smoothed to ẋ/sqrt(|ẋ|² + ε²) (in the chosen norm), so that a
         state at rest feels the push λ_dir f₁/|f₁| without the friction −λ_dir ẋ/|ẋ| (see Notes,
         *stiction*). None: ẋ/max(|ẋ|, eps), the printed term.
+    gate_at_rest : float, optional
+        Needs ``speed_scale``. The push λ_dir f₁/|f₁| less its uphill part along ∇φ = K(x − x*) of
+        the base's potential where a state at rest could balance it, weighted by
+        ε_g²/(|ẋ|² + ε_g²), ε_g = ``gate_at_rest`` × ε: whole at rest, ≈ 1 % of it at ten times ε_g
+        (see Notes, *spurious equilibria*). None: the push as printed.
 
     Notes
     -----
@@ -381,11 +389,28 @@ class DirectionalDissipation(Modifier):
     ``speed_scale`` ε removes the friction at rest (the term is λ_dir f₁/|f₁| there) and turns it
     into a viscous −λ_dir ẋ/ε below speeds ≈ ε; where f(x, 0) opposes f₁ the state then moves
     along f₁ at ≈ ε(1 − r)/sqrt(r(2 − r)), r = |f(x, 0)|/λ_dir < 1.
+
+    *Spurious equilibria.* Without friction a state at rest is an equilibrium iff the base's pull
+    f(x, 0) = −G⁻¹K(x − x*) equals −λ_dir f₁/|f₁|: the push exactly cancelling the pull, which
+    needs f₁ to point uphill in φ (f₁·K(x − x*) > 0) — possible, since the first-order model
+    descends its own potential, not the base's. Such points are stable equilibria off x*: LASA
+    Line, seed 1, 5 of the 100 grid starts settle at two of them, 5.8 and 6.0 cm from x*, at
+    every step and with RK4 (README). ``gate_at_rest`` removes the push's uphill part p_up (along
+    n = K(x − x*), x̃ = x − x*) at rest where the rest force F (the acceleration at rest; inside
+    G⁻¹, G times it) has |F| ≤ λ_dir — the former stiction set —, ramped out by |F| = 1.1 λ_dir.
+    No state at rest is then balanced but x*: where the gate is whole, ⟨F_gated, n⟩ =
+    −(Kx̃)ᵀG⁻¹(Kx̃) (inside G⁻¹: −|Kx̃|²) + λ_dir × a push with no uphill part < 0; elsewhere
+    F_gated = 0 would need F = λ_dir w p_up, |F| ≤ λ_dir w |push| ≤ λ_dir, where w = 1. Its weight
+    ε_g²/(|ẋ|² + ε_g²) leaves moving states as they were. Keep ε_g well below ε: with ε the
+    smoothed term lets a start in the former stiction set creep along f₁ against the pull at
+    speeds ≈ ε (which is how the deployed column follows the demonstrations there; the
+    equilibria are where that creep stops), and a gate at ε_g = ε stops the creep too (LASA
+    Angle, seed 0: DTWD 245 → 392 mm).
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
                  in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                 cap_band: float = 0.1, speed_scale: float | None = None):
+                 cap_band: float = 0.1, speed_scale: float | None = None, gate_at_rest: float | None = None):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -410,6 +435,16 @@ class DirectionalDissipation(Modifier):
         if speed_scale is not None and not float(speed_scale) > 0:
             raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
                              "the printed unit vector")
+        if gate_at_rest is not None and not float(gate_at_rest) > 0:
+            raise ValueError(f"directional dissipation gate_at_rest must be positive (a multiple of speed_scale), "
+                             f"got {gate_at_rest}; or None for off")
+        if gate_at_rest is not None and speed_scale is None:
+            raise ValueError("directional dissipation gate_at_rest needs a speed_scale (the gate's speed is "
+                             "gate_at_rest x speed_scale); set speed_scale or gate_at_rest=None")
+        if gate_at_rest is not None and not (callable(getattr(base, "stiffness", None)) and hasattr(base, "attractor")):
+            raise ValueError(f"directional dissipation gate_at_rest needs a base system with a stiffness K; "
+                             f"{type(base).__name__} has none, use gate_at_rest=None")
+        self.gate_at_rest = None if gate_at_rest is None else float(gate_at_rest)
         self.speed_scale = None if speed_scale is None else float(speed_scale)
         self.reference, self.strength, self.eps = reference, float(strength), float(eps)
         self.in_metric, self.norm = bool(in_metric), norm
@@ -429,13 +464,33 @@ class DirectionalDissipation(Modifier):
         """The length that divides ẋ: max(|ẋ|, eps), or sqrt(|ẋ|² + ε²) with a speed scale."""
         return nv.clamp_min(self.eps) if self.speed_scale is None else torch.sqrt(nv * nv + self.speed_scale ** 2)
 
+    def _rest_force(self, x: Tensor, push: Tensor) -> Tensor:
+        """The force at rest besides the friction, F: f(x, 0) + λ push (inside G⁻¹: G f(x, 0) + λ push)."""
+        rest = self.base(x, torch.zeros_like(x))
+        if self.in_metric:
+            rest = (self.base.metric(x) @ rest.unsqueeze(-1)).squeeze(-1)
+        return rest + self.strength * push
+
+    def _gated(self, x: Tensor, nv: Tensor, push: Tensor) -> Tensor:
+        """``push`` less its uphill part along n = K(x − x*) where a state at rest could balance it
+        (|F| ≤ λ_dir, ramped out by 1.1 λ_dir), weighted by ε_g²/(|ẋ|² + ε_g²)."""
+        n = (x - self.base.attractor.to(x)) @ self.base.stiffness().to(x)      # K symmetric: ∇φ
+        uphill = ((push * n).sum(-1, keepdim=True) / (n * n).sum(-1, keepdim=True).clamp_min(self.eps ** 2))
+        near = ((1.0 + GATE_BAND) - self._rest_force(x, push).norm(dim=-1, keepdim=True) / self.strength) / GATE_BAND
+        slow = (self.gate_at_rest * self.speed_scale) ** 2
+        weight = near.clamp(0.0, 1.0) * slow / (nv * nv + slow)
+        return push - weight * uphill.clamp_min(0.0) * n
+
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
         if self.norm == "metric":
             nv, nf = self.base.metric_norm(x, torch.stack([v, f1]))  # one ∇ψ for both
-            u = v / self._speed(nv) - f1 / nf.clamp_min(self.eps)
+            push = f1 / nf.clamp_min(self.eps)
         else:
-            u = v / self._speed(v.norm(dim=-1, keepdim=True)) - _unit(f1, self.eps)
+            nv, push = v.norm(dim=-1, keepdim=True), _unit(f1, self.eps)
+        if self.gate_at_rest is not None:
+            push = self._gated(x, nv, push)
+        u = v / self._speed(nv) - push
         if self.in_metric:
             u = self.base.solve_metric(x, u)
         w = -self.strength * u
@@ -462,7 +517,7 @@ class DirectionalDissipation(Modifier):
 
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
-                                      self.energy_cap, self.cap_band, self.speed_scale)
+                                      self.energy_cap, self.cap_band, self.speed_scale, self.gate_at_rest)
 
 
 class ExponentialDissipation(Modifier):

@@ -159,7 +159,7 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
     if d.directional > 0:
         try:
             system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm,
-                                            speed_scale=d.speed_scale)
+                                            speed_scale=d.speed_scale, gate_at_rest=d.gate_at_rest)
         except ValueError as err:
             raise ConfigError(f"dissipation: {err}") from None
     if d.exponential > 0:

@@ -139,7 +139,9 @@ class DissipationSettings:
     authors' code; dissipative) instead of as printed, ``norm="metric"`` makes its unit vectors
     unit in G (dissipative too); ``speed_scale`` ε (data units per second) smooths the velocity's
     unit vector to ẋ/sqrt(|ẋ|² + ε²), so that no state is held at rest by the term's friction
-    (:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``exponential`` is λ_exp with
+    (:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``gate_at_rest`` (a multiple of
+    ``speed_scale``, the gate's speed) removes the push's uphill part along K(x − x*) at rest, so
+    that x* is the only equilibrium; ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """
 
@@ -148,6 +150,7 @@ class DissipationSettings:
     in_metric: bool = False
     norm: str = "euclidean"
     speed_scale: float | None = None
+    gate_at_rest: float | None = None
     exponential: float = 0.0
     exponential_tau: float = 50.0
 
@@ -299,6 +302,10 @@ class ObstacleSettings:
         if self.dissipation.speed_scale is not None and not self.dissipation.speed_scale > 0:
             raise ConfigError(f"dissipation.speed_scale must be positive (a speed in the data's units per second), "
                               f"got {self.dissipation.speed_scale}; or null for the printed unit vector")
+        g = self.dissipation.gate_at_rest
+        if g is not None and not (g > 0 and self.dissipation.speed_scale is not None):
+            raise ConfigError(f"dissipation.gate_at_rest must be positive (a multiple of dissipation.speed_scale) and "
+                              f"needs a speed_scale, got {g} with speed_scale {self.dissipation.speed_scale}; or null for off")
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 

@@ -157,6 +157,8 @@ def stability_note(exp: ExperimentConfig) -> str:
                            if d.energy_cap is not None else "")
                         + (f", ẋ/|ẋ| smoothed at {d.speed_scale:g} × the data's median speed"
                            if d.speed_scale is not None else "")
+                        + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"
+                           if d.gate_at_rest is not None else "")
                         + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)

@@ -79,6 +79,7 @@ class DeployConfig:
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
     speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
+    gate_at_rest: Optional[float] = None  # x speed_scale: the push along f1 less its uphill part at rest (no equilibrium but x*)
     eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
@@ -226,6 +227,12 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.speed_scale is not None and not d.speed_scale > 0:
             raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
                               f"speed), got {d.speed_scale}; or null for the printed unit vector")
+        if d.gate_at_rest is not None and not d.gate_at_rest > 0:
+            raise ConfigError(f"{where}.deploy.gate_at_rest must be positive (a multiple of the speed scale), got "
+                              f"{d.gate_at_rest}; or null for off")
+        if d.gate_at_rest is not None and d.speed_scale is None:
+            raise ConfigError(f"{where}.deploy.gate_at_rest needs a speed_scale (the gate's speed is gate_at_rest x "
+                              "the speed scale); set deploy.speed_scale or gate_at_rest=null")
         from geods_cli.evaluation import check_substeps  # (the evaluation's own rule; torch loads only here)
 
         try:

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix
+from geods_cli.dynamics.systems import DynamicalSystem
 from geods_cli.dynamics.fast import batched
 from geods_cli.dynamics.integrate import rollout
 from geods_cli.dynamics.modifiers import DirectionalDissipation, ExponentialDissipation
@@ -310,3 +311,93 @@ def test_stuck_at_rest_is_the_filippov_condition_of_each_form():
     assert metric.sum() >= 4 and not torch.equal(steep, held)  # the steep ψ moves the printed form's set
     assert torch.equal(DirectionalDissipation(second, first, lam).stuck_at_rest(x), steep)
     assert (got_in != held).sum() <= 2 and (got_m != metric).sum() <= 2  # (rounding at |F| = λ)
+
+
+class _Linear1(DynamicalSystem):
+    """ẋ = −A(x − x*): a stable first-order reference (A's eigenvalues have positive real parts)
+    that descends neither φ = ½|x − x*|²_K nor any other quadratic of K."""
+
+    order = 1
+
+    def __init__(self, a: torch.Tensor):
+        super().__init__(2, torch.zeros(2, dtype=torch.float64))
+        self.register_buffer("a", a)
+
+    def forward(self, x, v=None):
+        return -(x - self.attractor) @ self.a.T
+
+
+def _balanced_pair(lam=20.0):
+    """A flat second order with K = diag(1, 100), a linear reference whose push λf₁/|f₁| exactly
+    balances the pull −K x at a state at rest x_e ≠ x* (f₁ ∥ +K x along an eigenvector of K⁻¹A with
+    a negative eigenvalue, at |K x_e| = λ), and x_e."""
+    psi = PsiMLP(2, (8,))
+    with torch.no_grad():
+        psi.layers[-1].weight.zero_()
+    k = torch.diag(torch.tensor([1.0, 100.0]))
+    second = SecondOrderDS(psi, SPDMatrix(2, "full", k), SPDMatrix(2, "full", torch.eye(2) * 4.0), torch.zeros(2)).double()
+    a = torch.tensor([[-1.0, -5.0], [5.0, 3.0]], dtype=torch.float64)
+    with torch.no_grad():
+        k = second.stiffness()  # (as parameterised)
+    mu, vec = torch.linalg.eig(torch.linalg.solve(k, a))
+    assert (mu.real < 0).all() and (mu.imag == 0).all()
+    e = vec[:, 0].real
+    e = e if (-(a @ e)) @ (k @ e) > 0 else -e
+    return second, _Linear1(a), e * lam / (k @ e).norm()
+
+
+@pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (False, "metric"), (True, "euclidean")])
+def test_gate_at_rest_leaves_x_star_the_only_equilibrium(in_metric, norm):
+    lam = 20.0
+    second, first, xe = _balanced_pair(lam)
+    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3,
+                                   gate_at_rest=0.1)
+    zero = torch.zeros(1, 2, dtype=torch.float64)
+    with torch.no_grad():
+        assert plain(xe[None], zero).norm() < 1e-9            # a spurious equilibrium of the plain term (G = I)
+        k = second.stiffness()
+        g = torch.stack(torch.meshgrid(torch.linspace(-3, 3, 61), torch.linspace(-0.5, 0.5, 61), indexing="xy"), -1)
+        x = torch.cat([g.reshape(-1, 2).double(), xe[None] * torch.linspace(0.5, 1.5, 41, dtype=torch.float64)[:, None]])
+        x = x[x.norm(dim=-1) > 1e-6]
+        rest = torch.zeros_like(x)
+        down_plain, down = ((plain(x, rest) * (x @ k)).sum(-1), (gated(x, rest) * (x @ k)).sum(-1))
+        assert (down_plain >= 0).any() and (down < 0).all()  # gated: every state at rest accelerates downhill in φ
+        # the gate only acts at rest where the push could be balanced, and fades with speed
+        f = first(x)
+        push = f / (second.metric_norm(x, f) if norm == "metric" else f.norm(dim=-1, keepdim=True))
+        held = plain._rest_force(x, push).norm(dim=-1) > 1.1 * lam   # out of the gate's reach
+        torch.testing.assert_close(gated(x[held], rest[held]), plain(x[held], rest[held]), rtol=0, atol=1e-12)
+        fast = torch.randn(len(x), 2, dtype=torch.float64)
+        fast = fast / fast.norm(dim=-1, keepdim=True) * 0.3   # |ẋ| = ε = 10 ε_g: weight 1/101
+        assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= lam / 101 * 1.0001).all()
+    # from next to x_e the plain term stays there (a stable equilibrium); gated, the state creeps out
+    # downhill at a speed that grows with the gate's (printed form: 0.1 ε takes ≈ 200 s to x*, 0.3 ε ≈ 100 s, ε 60 s)
+    start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
+    faster = gated.rebuild(second)
+    faster.gate_at_rest = 1.0
+    end_plain, end = (rollout(m, start, dt=0.005, steps=12000, method="semi_implicit", record_every=12000).x[-1]
+                      for m in (plain, faster))
+    if not in_metric and norm == "euclidean":
+        assert (end_plain - xe).norm() < 1e-3
+    assert end.norm() < 0.05 * xe.norm()
+
+
+def test_gate_at_rest_numpy_equals_torch_and_bad_gates_are_refused():
+    second, first = _opposed_flat_pair()   # (batched needs trained-model types: no linear reference)
+    torch.manual_seed(0)
+    with torch.no_grad():
+        second.embedding.layers[-1].weight.normal_()   # not flat
+    model = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.2)
+    fast = batched(model)
+    assert fast.gate_at_rest == 0.2 and model.rebuild(second).gate_at_rest == 0.2
+    x = 4.0 * torch.rand(400, 2, dtype=torch.float64) - 2.0
+    v = 0.02 * torch.randn(400, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        assert (model(x, v) - DirectionalDissipation(second, first, 20.0, speed_scale=0.3)(x, v)).abs().max() > 1.0
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="gate_at_rest"):
+            DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=bad)
+    with pytest.raises(ValueError, match="needs a speed_scale"):
+        DirectionalDissipation(second, first, gate_at_rest=0.1)

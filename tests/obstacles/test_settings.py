@@ -38,6 +38,8 @@ def test_defaults_round_trip():
         ({"dissipation": {"norm": "metric", "in_metric": True}}, ["dissipation.in_metric", "no sign"]),
         ({"dissipation": {"speed_scale": 0.0}}, ["dissipation.speed_scale", "positive"]),
         ({"dissipation": {"speed_scale": "slow"}}, ["dissipation.speed_scale", "float or null"]),
+        ({"dissipation": {"gate_at_rest": 0.1}}, ["dissipation.gate_at_rest", "needs a speed_scale"]),
+        ({"dissipation": {"gate_at_rest": -1.0, "speed_scale": 0.1}}, ["dissipation.gate_at_rest", "positive"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):

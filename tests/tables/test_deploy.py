@@ -91,6 +91,14 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deploy_key(second, first, 20.0, speed_scale=0.1) not in {deploy_key(second, first, 20.0),
                                                                    deploy_key(second, first, 20.0, speed_scale=0.2)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
+    # a gate at rest (on top of the speed scale): recorded, rebuilt, keyed
+    gated = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                             speed_scale=0.1, gate_at_rest=0.5, n_jobs=1)[0]
+    assert gated["directional_gate_at_rest"] == 0.5 and "directional_gate_at_rest" not in smooth
+    assert deployed_model(gated).gate_at_rest == 0.5 and deployed_model(smooth).gate_at_rest is None
+    assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
+        deploy_key(second, first, 20.0, speed_scale=0.1), deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 8
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -143,7 +151,9 @@ def test_deploy_config_names_trained_methods():
                        (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
                        (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
-                       (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale")]:
+                       (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
+                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), "gate_at_rest must be positive"),
+                       (DeployConfig(enabled=True, gate_at_rest=0.1), "gate_at_rest needs a speed_scale")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")
