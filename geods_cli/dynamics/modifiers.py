@@ -401,11 +401,13 @@ class DirectionalDissipation(Modifier):
     No state at rest is then balanced but x*: where the gate is whole, ⟨F_gated, n⟩ =
     −(Kx̃)ᵀG⁻¹(Kx̃) (inside G⁻¹: −|Kx̃|²) + λ_dir × a push with no uphill part < 0; elsewhere
     F_gated = 0 would need F = λ_dir w p_up, |F| ≤ λ_dir w |push| ≤ λ_dir, where w = 1. Its weight
-    ε_g²/(|ẋ|² + ε_g²) leaves moving states as they were. Keep ε_g well below ε: with ε the
-    smoothed term lets a start in the former stiction set creep along f₁ against the pull at
-    speeds ≈ ε (which is how the deployed column follows the demonstrations there; the
-    equilibria are where that creep stops), and a gate at ε_g = ε stops the creep too (LASA
-    Angle, seed 0: DTWD 245 → 392 mm).
+    ε_g²/(|ẋ|² + ε_g²) leaves moving states as they were. The smoothed term lets a start in the
+    former stiction set creep along f₁ against the pull at speeds ≈ ε (which is how the deployed
+    column follows the demonstrations there; the equilibria are where that creep stops): a gate
+    at ε_g = ε slows that creep too (LASA Angle, seed 0: DTWD 245 → 392 mm), one at 0.1 ε lets
+    the states near a former equilibrium out too slowly (NShape, seed 1: 2 starts still there
+    after 300 s); 0.3 ε frees all 8 that seed 1's deployment held (Line 5, NShape 2, RShape 1)
+    with DTWD within 2 % on 12 of 14 shapes measured (README).
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
