@@ -52,7 +52,8 @@ deploy:                    # a column without training: 2nd order + directional 
                            # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)
   gate_at_rest: null       # x speed_scale (e.g. 0.1): the push along f1 less its uphill part along K(x - x*) where a state
                            # at rest could balance it, so x* is the only equilibrium (seed 1, Line: 5 grid starts settle at
-                           # two spurious ones without it; README). Off: it slows the creep that follows the demos (Angle)
+                           # two spurious ones without it; README). Off: it slows the final approach (Angle, seed 0, 0.3:
+                           # 8/100 grid starts short of x* after 300 s, 0 without)
   eval_substeps: 5         # the column's test rollouts in k steps per eval_dt sample (dt 0.002, the grid's step; samples
                            # still every eval_dt). Seed 0 with the smoothed, capped term: Multi_Models_3's blow-up at dt
                            # 0.01 gone (1.35e6 -> 158 mm), median DTWD ratio 0.99 over the 30 (README); 1: the authors' step

@@ -407,7 +407,9 @@ class DirectionalDissipation(Modifier):
     at ε_g = ε slows that creep too (LASA Angle, seed 0: DTWD 245 → 392 mm), one at 0.1 ε lets
     the states near a former equilibrium out too slowly (NShape, seed 1: 2 starts still there
     after 300 s); 0.3 ε frees all 8 that seed 1's deployment held (Line 5, NShape 2, RShape 1)
-    with DTWD within 2 % on 13 of 14 shapes measured (README).
+    with DTWD within 2 % on 13 of 14 shapes measured, but slows the final approach where the
+    pull is weak and f₁ disagrees with it (Angle, seed 0, full grid: 8/100 starts 0.05–0.07 cm
+    short of x* after 300 s, 0 without the gate; README).
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
