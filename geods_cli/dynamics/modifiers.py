@@ -311,6 +311,18 @@ def _unit(u: Tensor, eps: float) -> Tensor:
 GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
 
 
+def check_gate(gate_at_rest: float | None, speed_scale: float | None) -> None:
+    """Refuse a ``gate_at_rest`` of :class:`DirectionalDissipation` that is not positive or has no
+    ``speed_scale`` (ValueError naming both; config checks call it before a run starts)."""
+    if gate_at_rest is None:
+        return
+    if not float(gate_at_rest) > 0:
+        raise ValueError(f"gate_at_rest must be positive (a multiple of speed_scale), got {gate_at_rest}; or null for off")
+    if speed_scale is None:
+        raise ValueError("gate_at_rest needs a speed_scale (the gate's speed is gate_at_rest x speed_scale); "
+                         "set speed_scale or gate_at_rest=null")
+
+
 class DirectionalDissipation(Modifier):
     """ẍ = f(x, ẋ) − λ_dir u (or − λ_dir G⁻¹u), u = ẋ/|ẋ| − f₁(x)/|f₁(x)|: steer the velocity
     toward a first-order field.
@@ -439,13 +451,11 @@ class DirectionalDissipation(Modifier):
         if speed_scale is not None and not float(speed_scale) > 0:
             raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
                              "the printed unit vector")
-        if gate_at_rest is not None and not float(gate_at_rest) > 0:
-            raise ValueError(f"directional dissipation gate_at_rest must be positive (a multiple of speed_scale), "
-                             f"got {gate_at_rest}; or None for off")
-        if gate_at_rest is not None and speed_scale is None:
-            raise ValueError("directional dissipation gate_at_rest needs a speed_scale (the gate's speed is "
-                             "gate_at_rest x speed_scale); set speed_scale or gate_at_rest=None")
-        if gate_at_rest is not None and not (callable(getattr(base, "stiffness", None)) and hasattr(base, "attractor")):
+        try:
+            check_gate(gate_at_rest, speed_scale)
+        except ValueError as err:
+            raise ValueError(f"directional dissipation {err}") from None
+        if gate_at_rest is not None and not callable(getattr(base, "stiffness", None)):
             raise ValueError(f"directional dissipation gate_at_rest needs a base system with a stiffness K; "
                              f"{type(base).__name__} has none, use gate_at_rest=None")
         self.gate_at_rest = None if gate_at_rest is None else float(gate_at_rest)

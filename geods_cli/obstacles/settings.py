@@ -302,10 +302,13 @@ class ObstacleSettings:
         if self.dissipation.speed_scale is not None and not self.dissipation.speed_scale > 0:
             raise ConfigError(f"dissipation.speed_scale must be positive (a speed in the data's units per second), "
                               f"got {self.dissipation.speed_scale}; or null for the printed unit vector")
-        g = self.dissipation.gate_at_rest
-        if g is not None and not (g > 0 and self.dissipation.speed_scale is not None):
-            raise ConfigError(f"dissipation.gate_at_rest must be positive (a multiple of dissipation.speed_scale) and "
-                              f"needs a speed_scale, got {g} with speed_scale {self.dissipation.speed_scale}; or null for off")
+        if self.dissipation.gate_at_rest is not None:
+            from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules)
+
+            try:
+                check_gate(self.dissipation.gate_at_rest, self.dissipation.speed_scale)
+            except ValueError as err:
+                raise ConfigError(f"dissipation.{err}") from None
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 

@@ -227,13 +227,13 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.speed_scale is not None and not d.speed_scale > 0:
             raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
                               f"speed), got {d.speed_scale}; or null for the printed unit vector")
-        if d.gate_at_rest is not None and not d.gate_at_rest > 0:
-            raise ConfigError(f"{where}.deploy.gate_at_rest must be positive (a multiple of the speed scale), got "
-                              f"{d.gate_at_rest}; or null for off")
-        if d.gate_at_rest is not None and d.speed_scale is None:
-            raise ConfigError(f"{where}.deploy.gate_at_rest needs a speed_scale (the gate's speed is gate_at_rest x "
-                              "the speed scale); set deploy.speed_scale or gate_at_rest=null")
-        from geods_cli.evaluation import check_substeps  # (the evaluation's own rule; torch loads only here)
+        from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules; torch loads only here)
+        from geods_cli.evaluation import check_substeps
+
+        try:
+            check_gate(d.gate_at_rest, d.speed_scale)
+        except ValueError as err:
+            raise ConfigError(f"{where}.deploy.{err}") from None
 
         try:
             check_substeps(d.eval_substeps)
