@@ -366,8 +366,9 @@ def test_gate_at_rest_leaves_x_star_the_only_equilibrium(in_metric, norm):
         # the gate only acts at rest where the push could be balanced, and fades with speed
         f = first(x)
         push = f / (second.metric_norm(x, f) if norm == "metric" else f.norm(dim=-1, keepdim=True))
-        held = plain._rest_force(x, push).norm(dim=-1) > 1.1 * lam   # out of the gate's reach
-        torch.testing.assert_close(gated(x[held], rest[held]), plain(x[held], rest[held]), rtol=0, atol=1e-12)
+        beyond = plain._rest_force(x, push).norm(dim=-1) > 1.1 * lam   # out of the gate's reach
+        assert beyond.sum() >= 100 and (~beyond).sum() >= 100
+        torch.testing.assert_close(gated(x[beyond], rest[beyond]), plain(x[beyond], rest[beyond]), rtol=0, atol=1e-12)
         fast = torch.randn(len(x), 2, dtype=torch.float64)
         fast = fast / fast.norm(dim=-1, keepdim=True) * 0.3   # |ẋ| = ε = 10 ε_g: weight 1/101
         assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= lam / 101 * 1.0001).all()
