@@ -25,8 +25,9 @@ class PsiConfig:
 
 @dataclass
 class SPDConfig:
-    structure: str = "full"
-    init: Optional[float] = 1.0
+    structure: str = "full"        # spherical | diagonal | full | eigen
+    init: Optional[float] = 1.0    # the start init·I (null: the model's default)
+    init_mode: str = "fixed"       # fixed: init·I | random: the authors' draw, eigenvalues init·e^u, u ~ U(0, 1)
     learnable: bool = True
 
 
@@ -123,6 +124,8 @@ class GenerateConfig:
 
 CONVENTIONS = ("paper_code", "paper_text")
 MODEL_KINDS = ("first_order", "second_order", "euclideanizing_flow")
+SPD_STRUCTURES = ("spherical", "diagonal", "full", "eigen")
+SPD_INIT_MODES = ("fixed", "random")
 
 
 def _one_line(err: Exception) -> str:
@@ -156,6 +159,14 @@ def _check_choices(obj: Any) -> None:
             raise ConfigError(f"unknown model.kind {obj.model.kind!r}; choose one of {MODEL_KINDS}")
         if obj.train.dtype not in ("float32", "float64"):
             raise ConfigError(f"train.dtype must be float32 or float64, got {obj.train.dtype!r}")
+        for part in ("stiffness", "damping"):
+            spd = getattr(obj.model, part)
+            if spd.structure not in SPD_STRUCTURES:
+                raise ConfigError(f"unknown model.{part}.structure {spd.structure!r}; choose one of {SPD_STRUCTURES}")
+            if spd.init_mode not in SPD_INIT_MODES:
+                raise ConfigError(f"unknown model.{part}.init_mode {spd.init_mode!r}; choose one of {SPD_INIT_MODES}")
+            if spd.init is not None and not spd.init > 0:
+                raise ConfigError(f"model.{part}.init must be > 0 (or null), got {spd.init}")
         if obj.train.max_epochs < 0:
             raise ConfigError("train.max_epochs must be >= 0")
     if isinstance(obj, EvaluateConfig) and obj.eval.convention not in CONVENTIONS:

@@ -11,14 +11,24 @@ from typing import Callable
 import torch
 
 from geods_cli.config import ModelConfig
-from geods_cli.dynamics.spd import SPDMatrix, spd_sqrt
+from geods_cli.dynamics.spd import SPDMatrix, random_spd, spd_sqrt
 from geods_cli.dynamics.systems import DynamicalSystem, FirstOrderDS, SecondOrderDS
 from geods_cli.errors import ConfigError
 from geods_cli.geometry.mlp import PsiMLP
 
 
-def _spd(dim: int, cfg, default: torch.Tensor | float) -> SPDMatrix:
-    init = default if cfg.init is None else cfg.init
+_DRAW_OFFSET = {"stiffness": 1, "damping": 2}
+
+
+def _spd(dim: int, cfg, default: torch.Tensor | float, part: str = "stiffness") -> SPDMatrix:
+    """K or D from its config. ``init_mode: random`` draws the authors' start (``random_spd``) from a
+    generator of its own, seeded by the run's seed, so ψ's initialisation is the same in both modes."""
+    if cfg.init_mode == "random":
+        scale = 1.0 if cfg.init is None else float(cfg.init)
+        gen = torch.Generator().manual_seed((torch.initial_seed() + _DRAW_OFFSET[part]) % 2**63)
+        init = random_spd(dim, scale, gen)
+    else:
+        init = default if cfg.init is None else cfg.init
     return SPDMatrix(dim, cfg.structure, init, cfg.learnable)
 
 
@@ -34,7 +44,7 @@ def _second(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSys
     stiffness = _spd(dim, cfg.stiffness, 1.0)
     with torch.no_grad():
         critical = 2.0 * spd_sqrt(stiffness().double()).to(torch.get_default_dtype())
-    damping = _spd(dim, cfg.damping, critical)
+    damping = _spd(dim, cfg.damping, critical, "damping")
     return SecondOrderDS(_psi(cfg, dim), stiffness, damping, attractor, damping_mode=cfg.damping_mode)
 
 

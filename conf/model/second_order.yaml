@@ -6,11 +6,13 @@ psi:
   activation: tanh
   init: default            # default | near_zero
 stiffness:
-  structure: full          # spherical | diagonal | full
+  structure: full          # spherical | diagonal | full | eigen (log-eigenvalues + rotation)
   init: 1.0
+  init_mode: fixed         # fixed: init * I | random: the authors' draw, eigenvalues init * e^u, u ~ U(0, 1)
   learnable: true
 damping:
   structure: full
   init: null               # null: critically damped in flat space, D = 2 sqrt(K)
+  init_mode: fixed         # fixed: init * I | random: the authors' draw, eigenvalues init * e^u, u ~ U(0, 1)
   learnable: true
 damping_mode: riemannian   # riemannian (paper: damping inside G^-1) | euclidean (authors' code)

@@ -3,10 +3,18 @@
 * ``spherical``: M = e^ξ I                       (1 parameter)
 * ``diagonal``:  M = diag(e^ξ_1, …, e^ξ_d)        (d parameters)
 * ``full``:      M = L Lᵀ, L lower triangular with diagonal e^ξ_i   (d(d+1)/2 parameters)
+* ``eigen``:     M = R diag(e^λ) Rᵀ, R = R₀ exp(A − Aᵀ), A strictly lower triangular
+                 (d(d+1)/2 parameters: log-eigenvalues and a rotation; R₀ is the initial value's
+                 eigenbasis, a fixed buffer). The authors' parameterisation (learned log-eigenvalues
+                 and eigenvectors), made deterministic.
 
 Unlike the paper's "QR of a matrix whose first column is α" (underdetermined for d ≥ 3; the
 authors' code completes it with fresh random columns on every call), M is a fixed function of
 its parameters, so K does not change from call to call.
+
+``random_spd`` draws the authors' starting value (their ``SPD`` class, ``covariances/full.py`` of
+github.com/nash169/learn-embedding): eigenvalues e^u, u ~ U(0, 1), and a first eigenvector along a
+vector of U(0, 1) entries (so, in 2-D, at a random angle in the first quadrant).
 """
 
 from __future__ import annotations
@@ -14,7 +22,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-STRUCTURES = ("spherical", "diagonal", "full")
+STRUCTURES = ("spherical", "diagonal", "full", "eigen")
 
 
 class SPDMatrix(nn.Module):
@@ -23,7 +31,7 @@ class SPDMatrix(nn.Module):
     Parameters
     ----------
     dim : int
-    structure : {"spherical", "diagonal", "full"}
+    structure : {"spherical", "diagonal", "full", "eigen"}
     init : float or Tensor (d, d)
         Initial value: a scalar s gives s·I; a matrix must be SPD (and diagonal/spherical to
         match the structure; off-diagonal terms are dropped otherwise).
@@ -47,6 +55,12 @@ class SPDMatrix(nn.Module):
             raw = torch.log(torch.diagonal(m).mean()).reshape(1)
         elif structure == "diagonal":
             raw = torch.log(torch.diagonal(m))
+        elif structure == "eigen":
+            evals, evecs = torch.linalg.eigh(0.5 * (m + m.t()))
+            if bool((evals <= 0).any()):
+                raise ValueError("SPD init must be positive definite")
+            self.register_buffer("basis", evecs.contiguous())
+            raw = torch.cat([torch.log(evals), evals.new_zeros(dim * (dim - 1) // 2)])
         else:
             chol = torch.linalg.cholesky(m)
             raw = chol.clone()
@@ -58,6 +72,8 @@ class SPDMatrix(nn.Module):
             self.register_buffer("raw", raw)
         if structure == "full":
             self.register_buffer("_tril", torch.tril_indices(dim, dim), persistent=False)
+        if structure == "eigen":
+            self.register_buffer("_tril", torch.tril_indices(dim, dim, offset=-1), persistent=False)
 
     def forward(self) -> Tensor:
         """The matrix M, shape (d, d)."""
@@ -65,6 +81,12 @@ class SPDMatrix(nn.Module):
             return torch.exp(self.raw) * torch.eye(self.dim, dtype=self.raw.dtype, device=self.raw.device)
         if self.structure == "diagonal":
             return torch.diag(torch.exp(self.raw))
+        if self.structure == "eigen":
+            d = self.dim
+            a = self.raw.new_zeros(d, d).index_put((self._tril[0], self._tril[1]), self.raw[d:])
+            rot = self.basis.to(self.raw.dtype) @ torch.linalg.matrix_exp(a - a.t())
+            half = rot * torch.exp(0.5 * self.raw[:d])
+            return half @ half.t()
         lower = self.raw.new_zeros(self.dim, self.dim)
         lower = lower.index_put((self._tril[0], self._tril[1]), self.raw)
         diag = torch.diagonal(lower)
@@ -79,3 +101,27 @@ def spd_sqrt(m: Tensor) -> Tensor:
     """Principal square root of an SPD matrix (for the critically damped D = 2√K)."""
     evals, evecs = torch.linalg.eigh(m)
     return (evecs * evals.clamp_min(0).sqrt()) @ evecs.t()
+
+
+def random_spd(dim: int, scale: float = 1.0, generator: torch.Generator | None = None) -> Tensor:
+    """The authors' random SPD start, times ``scale``: eigenvalues scale·e^u, u ~ U(0, 1), first
+    eigenvector along a vector of U(0, 1) entries, the others completing an orthonormal basis.
+
+    Drawn from torch's global generator unless ``generator`` is given (training seeds it).
+    """
+    if dim < 1:
+        raise ValueError(f"dim must be >= 1, got {dim}")
+    if not scale > 0:
+        raise ValueError(f"the SPD scale must be > 0, got {scale}")
+    u = torch.rand(dim, generator=generator, dtype=torch.float64)
+    v = torch.rand(dim, generator=generator, dtype=torch.float64) + 1e-12
+    # Householder reflection taking e_1 to v/|v|: an orthonormal basis whose first vector is v/|v|
+    e1 = torch.zeros(dim, dtype=torch.float64)
+    e1[0] = 1.0
+    w = v / v.norm() - e1
+    basis = torch.eye(dim, dtype=torch.float64)
+    if float(w.norm()) > 1e-12:
+        w = w / w.norm()
+        basis = basis - 2.0 * torch.outer(w, w)
+    m = (basis * (scale * torch.exp(u))) @ basis.t()
+    return (0.5 * (m + m.t())).to(torch.get_default_dtype())

@@ -90,6 +90,10 @@ def job_key(spec: dict) -> str:
         train.get("train", {}).pop(k, None)
     if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
         train.get("data", {}).pop("settle_tail", None)
+    for part in ("stiffness", "damping"):  # the fixed start (the default): keys of older jobs unchanged
+        spd = train.get("model", {}).get(part, {})
+        if spd.get("init_mode") == "fixed":
+            spd.pop("init_mode")
     stability = spec["stability"]
     if stability and stability.get("method") is None:  # the default integrator: keys of older jobs unchanged
         stability = {k: v for k, v in stability.items() if k != "method"}

@@ -43,9 +43,9 @@ def test_fields_match_oracle(d, n, mode):
     torch.testing.assert_close(geo(x, v), -oracle.christoffel_acceleration(psi, x, v), atol=1e-10, rtol=0)
 
 
-@pytest.mark.parametrize("structure", ["spherical", "diagonal", "full"])
+@pytest.mark.parametrize("structure", ["spherical", "diagonal", "full", "eigen"])
 def test_spd_parameterisation_is_spd_and_deterministic(structure):
-    init = _spd(3, 3) if structure == "full" else torch.diag(torch.tensor([0.5, 2.0, 3.0], dtype=torch.float64))
+    init = _spd(3, 3) if structure in ("full", "eigen") else torch.diag(torch.tensor([0.5, 2.0, 3.0], dtype=torch.float64))
     if structure == "spherical":
         init = torch.tensor(2.0, dtype=torch.float64)
     m = SPDMatrix(3, structure, init).double()
