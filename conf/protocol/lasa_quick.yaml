@@ -41,6 +41,7 @@ deploy:
   energy_cap: 0.25
   speed_scale: 0.1
   gate_at_rest: null
+  gate_mode: push
   eval_substeps: 5
 speed_floor:
   enabled: true

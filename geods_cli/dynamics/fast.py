@@ -199,7 +199,8 @@ def batched(model):
         if base is None or ref is None:
             return None
         return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm,
-                                      model.energy_cap, model.cap_band, model.speed_scale, model.gate_at_rest)
+                                      model.energy_cap, model.cap_band, model.speed_scale, model.gate_at_rest,
+                                      model.gate_mode)
     if type(model) is SpeedFloor:
         base = plain(model.base)
         return None if base is None else SpeedFloor(base, model.floor, model.eps)

@@ -308,12 +308,15 @@ def _unit(u: Tensor, eps: float) -> Tensor:
     return u / u.norm(dim=-1, keepdim=True).clamp_min(eps)
 
 
+GATE_MODES = ("push", "pull")  # DirectionalDissipation(gate_mode=...): what the gate at rest takes away
 GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
 
 
-def check_gate(gate_at_rest: float | None, speed_scale: float | None) -> None:
+def check_gate(gate_at_rest: float | None, speed_scale: float | None, gate_mode: str = "push") -> None:
     """Refuse a ``gate_at_rest`` of :class:`DirectionalDissipation` that is not positive or has no
     ``speed_scale`` (ValueError naming both; config checks call it before a run starts)."""
+    if gate_mode not in GATE_MODES:
+        raise ValueError(f"gate_mode must be one of {GATE_MODES}, got {gate_mode!r}")
     if gate_at_rest is None:
         return
     if not float(gate_at_rest) > 0:
@@ -426,7 +429,8 @@ class DirectionalDissipation(Modifier):
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
                  in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                 cap_band: float = 0.1, speed_scale: float | None = None, gate_at_rest: float | None = None):
+                 cap_band: float = 0.1, speed_scale: float | None = None, gate_at_rest: float | None = None,
+                 gate_mode: str = "push"):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -452,13 +456,14 @@ class DirectionalDissipation(Modifier):
             raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
                              "the printed unit vector")
         try:
-            check_gate(gate_at_rest, speed_scale)
+            check_gate(gate_at_rest, speed_scale, gate_mode)
         except ValueError as err:
             raise ValueError(f"directional dissipation {err}") from None
-        if gate_at_rest is not None and not callable(getattr(base, "stiffness", None)):
+        if gate_at_rest is not None and gate_mode == "push" and not callable(getattr(base, "stiffness", None)):
             raise ValueError(f"directional dissipation gate_at_rest needs a base system with a stiffness K; "
                              f"{type(base).__name__} has none, use gate_at_rest=None")
         self.gate_at_rest = None if gate_at_rest is None else float(gate_at_rest)
+        self.gate_mode = gate_mode
         self.speed_scale = None if speed_scale is None else float(speed_scale)
         self.reference, self.strength, self.eps = reference, float(strength), float(eps)
         self.in_metric, self.norm = bool(in_metric), norm
@@ -495,6 +500,15 @@ class DirectionalDissipation(Modifier):
         weight = near.clamp(0.0, 1.0) * slow / (nv * nv + slow)
         return push - weight * uphill.clamp_min(0.0) * n
 
+    def _yield(self, x: Tensor, nv: Tensor, f1: Tensor) -> Tensor:
+        """The acceleration that cancels the part of the base's rest force f(x, 0) opposing f₁,
+        weighted by ε_g²/(|ẋ|² + ε_g²) (``gate_mode="pull"``)."""
+        rest = self.base(x, torch.zeros_like(x))
+        unit = f1 / f1.norm(dim=-1, keepdim=True).clamp_min(self.eps)
+        against = (rest * unit).sum(-1, keepdim=True).clamp_max(0.0)
+        slow = (self.gate_at_rest * self.speed_scale) ** 2
+        return -(slow / (nv * nv + slow)) * against * unit
+
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
         if self.norm == "metric":
@@ -502,12 +516,14 @@ class DirectionalDissipation(Modifier):
             push = f1 / nf.clamp_min(self.eps)
         else:
             nv, push = v.norm(dim=-1, keepdim=True), _unit(f1, self.eps)
-        if self.gate_at_rest is not None:
+        if self.gate_at_rest is not None and self.gate_mode == "push":
             push = self._gated(x, nv, push)
         u = v / self._speed(nv) - push
         if self.in_metric:
             u = self.base.solve_metric(x, u)
         w = -self.strength * u
+        if self.gate_at_rest is not None and self.gate_mode == "pull":
+            w = w + self._yield(x, v.norm(dim=-1, keepdim=True), f1)
         return w if self.energy_cap is None else self._capped(x, v, w)
 
     def stuck_at_rest(self, x: Tensor) -> Tensor:
@@ -531,7 +547,8 @@ class DirectionalDissipation(Modifier):
 
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
-                                      self.energy_cap, self.cap_band, self.speed_scale, self.gate_at_rest)
+                                      self.energy_cap, self.cap_band, self.speed_scale, self.gate_at_rest,
+                                      self.gate_mode)
 
 
 class ExponentialDissipation(Modifier):

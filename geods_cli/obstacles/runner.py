@@ -159,7 +159,8 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
     if d.directional > 0:
         try:
             system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm,
-                                            speed_scale=d.speed_scale, gate_at_rest=d.gate_at_rest)
+                                            speed_scale=d.speed_scale, gate_at_rest=d.gate_at_rest,
+                                            gate_mode=d.gate_mode)
         except ValueError as err:
             raise ConfigError(f"dissipation: {err}") from None
     if d.exponential > 0:

@@ -140,8 +140,9 @@ class DissipationSettings:
     unit in G (dissipative too); ``speed_scale`` ε (data units per second) smooths the velocity's
     unit vector to ẋ/sqrt(|ẋ|² + ε²), so that no state is held at rest by the term's friction
     (:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``gate_at_rest`` (a multiple of
-    ``speed_scale``, the gate's speed) removes the push's uphill part along K(x − x*) at rest, so
-    that x* is the only equilibrium; ``exponential`` is λ_exp with
+    ``speed_scale``, the gate's speed) removes at rest the push's uphill part along K(x − x*)
+    (``gate_mode="push"``) or the base's pull against f₁ (``"pull"``), so that x* is the only
+    equilibrium; ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """
 
@@ -151,6 +152,7 @@ class DissipationSettings:
     norm: str = "euclidean"
     speed_scale: float | None = None
     gate_at_rest: float | None = None
+    gate_mode: str = "push"
     exponential: float = 0.0
     exponential_tau: float = 50.0
 
@@ -302,11 +304,11 @@ class ObstacleSettings:
         if self.dissipation.speed_scale is not None and not self.dissipation.speed_scale > 0:
             raise ConfigError(f"dissipation.speed_scale must be positive (a speed in the data's units per second), "
                               f"got {self.dissipation.speed_scale}; or null for the printed unit vector")
-        if self.dissipation.gate_at_rest is not None:
+        if self.dissipation.gate_at_rest is not None or self.dissipation.gate_mode != "push":
             from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules)
 
             try:
-                check_gate(self.dissipation.gate_at_rest, self.dissipation.speed_scale)
+                check_gate(self.dissipation.gate_at_rest, self.dissipation.speed_scale, self.dissipation.gate_mode)
             except ValueError as err:
                 raise ConfigError(f"dissipation.{err}") from None
         if self.bump.neighbours < 1:

@@ -50,7 +50,7 @@ _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "te
 
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
                norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1,
-               speed_scale: float | None = None, gate_at_rest: float | None = None) -> str:
+               speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push") -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
     ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
@@ -66,6 +66,8 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
         settings["speed_scale"] = float(speed_scale)
     if gate_at_rest is not None:
         settings["gate_at_rest"] = float(gate_at_rest)
+        if gate_mode != "push":
+            settings["gate_mode"] = gate_mode
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -86,14 +88,14 @@ def _floored(first, floor: float):
 
 def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
                  energy_cap: float | None = None, speed_scale: float | None = None,
-                 gate_at_rest: float | None = None):
+                 gate_at_rest: float | None = None, gate_mode: str = "push"):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
                                   in_metric=in_metric, norm=norm, energy_cap=energy_cap, speed_scale=speed_scale,
-                                  gate_at_rest=gate_at_rest)
+                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode)
 
 
 def data_energy(model, data) -> float:
@@ -129,7 +131,8 @@ def deployed_model(record: dict):
     first = runs.load_run(record["reference_run"])
     return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
                         record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"),
-                        record.get("directional_speed_scale_value"), record.get("directional_gate_at_rest"))
+                        record.get("directional_speed_scale_value"), record.get("directional_gate_at_rest"),
+                        record.get("directional_gate_mode", "push"))
 
 
 def _grid_of(folder: Path | None) -> dict | None:
@@ -183,8 +186,8 @@ def _held(model, npz: str) -> int:
 
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
-             energy_cap: float | None, speed_scale: float | None, gate_at_rest: float | None, eval_substeps: int,
-             grid_from: Path | None, folder: Path) -> dict:
+             energy_cap: float | None, speed_scale: float | None, gate_at_rest: float | None, gate_mode: str,
+             eval_substeps: int, grid_from: Path | None, folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
@@ -200,8 +203,8 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
         eps = float(speed_scale) * data_speed(second.train)
         fields.update(directional_speed_scale=float(speed_scale), directional_speed_scale_value=eps)
     if gate_at_rest is not None:
-        fields["directional_gate_at_rest"] = float(gate_at_rest)
-    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest)
+        fields.update(directional_gate_at_rest=float(gate_at_rest), directional_gate_mode=gate_mode)
+    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode)
     return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
@@ -214,8 +217,8 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                     speed_scale: float | None = None, gate_at_rest: float | None = None, eval_substeps: int = 1,
-                     n_jobs: int | None = None) -> list[dict]:
+                     speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
+                     eval_substeps: int = 1, n_jobs: int | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -226,8 +229,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     raise the energy (no blow-up); ``speed_scale``: None, or a multiple of the training data's median
     speed (:func:`data_speed`), the ε of the smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at
     rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
-    its uphill part where a state at rest could balance it (no equilibrium but x*; needs
-    ``speed_scale``); ``eval_substeps``: the evaluation's integrator steps per rollout
+    its uphill part where a state at rest could balance it (``gate_mode="push"``), or the base's
+    pull at rest less its part against f₁ (``"pull"``): no equilibrium but x*, needs
+    ``speed_scale``; ``eval_substeps``: the evaluation's integrator steps per rollout
     sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
     with another count is reused). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process).
@@ -240,16 +244,17 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         ref = done[(row, rep, reference)]
         here = Path(b["train_run"]).parent
         system = (b, ref, directional, in_metric, norm, energy_cap)
-        same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest}
+        same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest, "gate_mode": gate_mode}
         folder = here / f"deployed-{deploy_key(*system, eval_substeps=eval_substeps, **same)}"
         grid_from = here / f"deployed-{deploy_key(*system, **same)}"  # the same system
         tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
-                               gate_at_rest, int(eval_substeps), grid_from if grid_from != folder else None)))
+                               gate_at_rest, gate_mode, int(eval_substeps), grid_from if grid_from != folder else None)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     if speed_scale is not None:
         where += f", speed scale {speed_scale:g}x the data's median speed"
     if gate_at_rest is not None:
-        where += f", no uphill push at rest (gate {gate_at_rest:g}x the speed scale)"
+        what = "no uphill push" if gate_mode == "push" else "no pull against f1"
+        where += f", {what} at rest (gate {gate_at_rest:g}x the speed scale)"
     if int(eval_substeps) != 1:
         where += f", evaluated in {int(eval_substeps)} steps per sample"
     if energy_cap is not None:

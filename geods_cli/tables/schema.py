@@ -79,7 +79,8 @@ class DeployConfig:
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
     speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
-    gate_at_rest: Optional[float] = None  # x speed_scale: the push along f1 less its uphill part at rest (no equilibrium but x*)
+    gate_at_rest: Optional[float] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
+    gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull's part against f1 removed
     eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
@@ -231,7 +232,7 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         from geods_cli.evaluation import check_substeps
 
         try:
-            check_gate(d.gate_at_rest, d.speed_scale)
+            check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
 

@@ -402,3 +402,61 @@ def test_gate_at_rest_numpy_equals_torch_and_bad_gates_are_refused():
             DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=bad)
     with pytest.raises(ValueError, match="needs a speed_scale"):
         DirectionalDissipation(second, first, gate_at_rest=0.1)
+
+
+@pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (False, "metric"), (True, "euclidean")])
+def test_pull_gate_leaves_x_star_the_only_equilibrium_and_keeps_the_push(in_metric, norm):
+    lam = 20.0
+    second, first, xe = _balanced_pair(lam)
+    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3,
+                                   gate_at_rest=0.3, gate_mode="pull")
+    zero = torch.zeros(1, 2, dtype=torch.float64)
+    with torch.no_grad():
+        assert plain(xe[None], zero).norm() < 1e-9            # the plain term's spurious equilibrium
+        g = torch.stack(torch.meshgrid(torch.linspace(-3, 3, 61), torch.linspace(-0.5, 0.5, 61), indexing="xy"), -1)
+        x = torch.cat([g.reshape(-1, 2).double(), xe[None] * torch.linspace(0.5, 1.5, 41, dtype=torch.float64)[:, None]])
+        x = x[x.norm(dim=-1) > 1e-6]
+        rest = torch.zeros_like(x)
+        f1 = first(x)
+        along_plain, along = (plain(x, rest) * f1).sum(-1), (gated(x, rest) * f1).sum(-1)
+        assert (along_plain <= 0).any() and (along > 0).all()  # gated: every state at rest accelerates along f₁
+        # only the pull's part against f₁ goes, and only near rest: where f(x, 0) does not oppose f₁ nothing changes
+        pull = second(x, rest)
+        agrees = (pull * f1).sum(-1) >= 0
+        assert agrees.sum() >= 100 and (~agrees).sum() >= 100
+        torch.testing.assert_close(gated(x[agrees], rest[agrees]), plain(x[agrees], rest[agrees]), rtol=0, atol=1e-12)
+        # where it opposes, the gated rest acceleration is the plain one plus exactly that opposing part's removal
+        unit = f1 / f1.norm(dim=-1, keepdim=True)
+        against = ((pull * unit).sum(-1, keepdim=True) * unit)[~agrees]
+        torch.testing.assert_close(gated(x[~agrees], rest[~agrees]) - plain(x[~agrees], rest[~agrees]), -against,
+                                   rtol=1e-10, atol=1e-10)
+        fast = torch.randn(len(x), 2, dtype=torch.float64)
+        fast = fast / fast.norm(dim=-1, keepdim=True) * 0.9   # |ẋ| = 10 ε_g: weight 1/101
+        bound = pull.norm(dim=-1) / 101 * 1.0001 + 1e-12
+        assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= bound).all()
+    # the plain term holds a start next to x_e (printed form); gated, it reaches x*
+    start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
+    end_plain, end = (rollout(m, start, dt=0.005, steps=12000, method="semi_implicit", record_every=12000).x[-1]
+                      for m in (plain, gated))
+    if not in_metric and norm == "euclidean":
+        assert (end_plain - xe).norm() < 1e-3
+    assert end.norm() < 0.05 * xe.norm()
+
+
+def test_pull_gate_numpy_equals_torch_rebuilds_and_bad_modes_are_refused():
+    second, first = _opposed_flat_pair()
+    torch.manual_seed(0)
+    with torch.no_grad():
+        second.embedding.layers[-1].weight.normal_()   # not flat
+    model = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3, gate_mode="pull")
+    fast = batched(model)
+    assert fast.gate_mode == "pull" and model.rebuild(second).gate_mode == "pull"
+    x = 4.0 * torch.rand(400, 2, dtype=torch.float64) - 2.0
+    v = 0.02 * torch.randn(400, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        push = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3)
+        assert (model(x, v) - push(x, v)).abs().max() > 1e-3
+    with pytest.raises(ValueError, match="gate_mode"):
+        DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=0.3, gate_mode="both")

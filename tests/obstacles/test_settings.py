@@ -40,6 +40,7 @@ def test_defaults_round_trip():
         ({"dissipation": {"speed_scale": "slow"}}, ["dissipation.speed_scale", "float or null"]),
         ({"dissipation": {"gate_at_rest": 0.1}}, ["dissipation.gate_at_rest", "needs a speed_scale"]),
         ({"dissipation": {"gate_at_rest": -1.0, "speed_scale": 0.1}}, ["dissipation.gate_at_rest", "positive"]),
+        ({"dissipation": {"gate_at_rest": 0.1, "speed_scale": 0.1, "gate_mode": "both"}}, ["dissipation.gate_mode"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):

@@ -98,7 +98,15 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deployed_model(gated).gate_at_rest == 0.5 and deployed_model(smooth).gate_at_rest is None
     assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
         deploy_key(second, first, 20.0, speed_scale=0.1), deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 8
+    # the pull gate: recorded, rebuilt, keyed apart from the push gate (whose key is the one without a mode)
+    pulled = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull", n_jobs=1)[0]
+    assert pulled["directional_gate_mode"] == "pull" and gated["directional_gate_mode"] == "push"
+    assert deployed_model(pulled).gate_mode == "pull" and deployed_model(gated).gate_mode == "push"
+    assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
+        deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
+        deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 9
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -153,7 +161,8 @@ def test_deploy_config_names_trained_methods():
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
                        (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
                        (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), "gate_at_rest must be positive"),
-                       (DeployConfig(enabled=True, gate_at_rest=0.1), "gate_at_rest needs a speed_scale")]:
+                       (DeployConfig(enabled=True, gate_at_rest=0.1), "gate_at_rest needs a speed_scale"),
+                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.1, gate_mode="both"), "gate_mode")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")
