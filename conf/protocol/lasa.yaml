@@ -54,8 +54,9 @@ deploy:                    # a column without training: 2nd order + directional 
                            # at rest could balance it, so x* is the only equilibrium (seed 1, Line: 5 grid starts settle at
                            # two spurious ones without it; README). Off: it slows the final approach (Angle, seed 0, 0.3:
                            # 8/100 grid starts short of x* after 300 s, 0 without)
-  gate_mode: push          # push: as above | pull: instead the 2nd order's pull at rest less its part against f1 (keeps the
-                           # push whole, so x* is the only equilibrium without slowing the approach along f1)
+  gate_mode: push          # push: as above | pull: instead the 2nd order's pull at rest capped where it opposes f1 (the push
+                           # whole: no slowed approach; g = 1 frees seed 1's spurious equilibria but follows f1 off the data,
+                           # NShape DTWD 252 -> 623 mm; g = 0.3 leaves a small cycle on RShape; README)
   eval_substeps: 5         # the column's test rollouts in k steps per eval_dt sample (dt 0.002, the grid's step; samples
                            # still every eval_dt). Seed 0 with the smoothed, capped term: Multi_Models_3's blow-up at dt
                            # 0.01 gone (1.35e6 -> 158 mm), median DTWD ratio 0.99 over the 30 (README); 1: the authors' step

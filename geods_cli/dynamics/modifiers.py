@@ -309,6 +309,7 @@ def _unit(u: Tensor, eps: float) -> Tensor:
 
 
 GATE_MODES = ("push", "pull")  # DirectionalDissipation(gate_mode=...): what the gate at rest takes away
+PULL_ALLOWANCE = 0.5  # gate_mode="pull": the pull may oppose f1 at rest by up to this share of the push along f1
 GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
 
 
@@ -364,6 +365,11 @@ class DirectionalDissipation(Modifier):
         the base's potential where a state at rest could balance it, weighted by
         ε_g²/(|ẋ|² + ε_g²), ε_g = ``gate_at_rest`` × ε: whole at rest, ≈ 1 % of it at ten times ε_g
         (see Notes, *spurious equilibria*). None: the push as printed.
+    gate_mode : {"push", "pull"}
+        What the gate at rest takes away: ``"push"``, the push's uphill part along K(x − x*), as
+        above; ``"pull"``, instead the base's rest force f(x, 0)'s opposition to f₁ beyond half
+        the push's own acceleration along f₁, with the same weight, everywhere (no reach to ramp
+        out), the push left whole.
 
     Notes
     -----
@@ -425,6 +431,18 @@ class DirectionalDissipation(Modifier):
     with DTWD within 2 % on 13 of 14 shapes measured, but slows the final approach where the
     pull is weak and f₁ disagrees with it (Angle, seed 0, full grid: 8/100 starts 0.05–0.07 cm
     short of x* after 300 s, 0 without the gate; README).
+
+    ``gate_mode="pull"`` keeps the push and takes the opposition from the other side: at rest the
+    acceleration is f(x, 0) − min(⟨f(x, 0), f̂₁⟩ + a/2, 0) f̂₁ + the push term, a = the push term's
+    component along f̂₁ (λ_dir for the printed form, λ_dir f̂₁ᵀG⁻¹f̂₁ inside G⁻¹): the pull may oppose
+    f₁ by up to half the push (``PULL_ALLOWANCE``), no more, so the component along f̂₁ is ≥ a/2 > 0
+    wherever f₁ ≠ 0 and no state at rest but x* is an equilibrium, in every form, with no reach or
+    ramp that could hide one. Where the pull opposes f₁ by less than that nothing changes (on the
+    LASA data measured, everywhere: NShape, seed 1, 0 of 5049 samples), so the approach along the
+    demonstrations and into x* is not slowed. The guarantee is about equilibria, not cycles: with
+    no allowance, at ε_g = 0.3 ε a start of NShape, seed 1, ends in a relaxation cycle 7.7 cm from
+    x* (creeping along f₁ at ≈ ε_g, snapped back by the pull once faster); with it, no grid start
+    of the shapes measured fails (README).
     """
 
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
@@ -500,14 +518,17 @@ class DirectionalDissipation(Modifier):
         weight = near.clamp(0.0, 1.0) * slow / (nv * nv + slow)
         return push - weight * uphill.clamp_min(0.0) * n
 
-    def _yield(self, x: Tensor, nv: Tensor, f1: Tensor) -> Tensor:
-        """The acceleration that cancels the part of the base's rest force f(x, 0) opposing f₁,
-        weighted by ε_g²/(|ẋ|² + ε_g²) (``gate_mode="pull"``)."""
+    def _yield(self, x: Tensor, nv: Tensor, f1: Tensor, push: Tensor) -> Tensor:
+        """``gate_mode="pull"``: the acceleration that caps the opposition of the base's rest force
+        f(x, 0) to f₁ at ``PULL_ALLOWANCE`` × the push's own acceleration along f₁ at rest,
+        weighted by ε_g²/(|ẋ|² + ε_g²)."""
         rest = self.base(x, torch.zeros_like(x))
         unit = f1 / f1.norm(dim=-1, keepdim=True).clamp_min(self.eps)
-        against = (rest * unit).sum(-1, keepdim=True).clamp_max(0.0)
+        drive = self.strength * (self.base.solve_metric(x, push) if self.in_metric else push)  # the push at rest
+        allowed = PULL_ALLOWANCE * (drive * unit).sum(-1, keepdim=True)
+        excess = ((rest * unit).sum(-1, keepdim=True) + allowed).clamp_max(0.0)
         slow = (self.gate_at_rest * self.speed_scale) ** 2
-        return -(slow / (nv * nv + slow)) * against * unit
+        return -(slow / (nv * nv + slow)) * excess * unit
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
@@ -523,7 +544,7 @@ class DirectionalDissipation(Modifier):
             u = self.base.solve_metric(x, u)
         w = -self.strength * u
         if self.gate_at_rest is not None and self.gate_mode == "pull":
-            w = w + self._yield(x, v.norm(dim=-1, keepdim=True), f1)
+            w = w + self._yield(x, v.norm(dim=-1, keepdim=True), f1, push)
         return w if self.energy_cap is None else self._capped(x, v, w)
 
     def stuck_at_rest(self, x: Tensor) -> Tensor:

@@ -12,7 +12,7 @@ from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix
 from geods_cli.dynamics.systems import DynamicalSystem
 from geods_cli.dynamics.fast import batched
 from geods_cli.dynamics.integrate import rollout
-from geods_cli.dynamics.modifiers import DirectionalDissipation, ExponentialDissipation
+from geods_cli.dynamics.modifiers import PULL_ALLOWANCE, DirectionalDissipation, ExponentialDissipation
 from geods_cli.geometry import PsiMLP
 from geods_cli.geometry import closed_form as gm
 
@@ -421,19 +421,24 @@ def test_pull_gate_leaves_x_star_the_only_equilibrium_and_keeps_the_push(in_metr
         f1 = first(x)
         along_plain, along = (plain(x, rest) * f1).sum(-1), (gated(x, rest) * f1).sum(-1)
         assert (along_plain <= 0).any() and (along > 0).all()  # gated: every state at rest accelerates along f₁
-        # only the pull's part against f₁ goes, and only near rest: where f(x, 0) does not oppose f₁ nothing changes
+        # only the pull's opposition to f₁ beyond half the push's own acceleration along f₁ goes, and only
+        # near rest: elsewhere nothing changes
         pull = second(x, rest)
-        agrees = (pull * f1).sum(-1) >= 0
-        assert agrees.sum() >= 100 and (~agrees).sum() >= 100
-        torch.testing.assert_close(gated(x[agrees], rest[agrees]), plain(x[agrees], rest[agrees]), rtol=0, atol=1e-12)
-        # where it opposes, the gated rest acceleration is the plain one plus exactly that opposing part's removal
         unit = f1 / f1.norm(dim=-1, keepdim=True)
-        against = ((pull * unit).sum(-1, keepdim=True) * unit)[~agrees]
-        torch.testing.assert_close(gated(x[~agrees], rest[~agrees]) - plain(x[~agrees], rest[~agrees]), -against,
+        push = f1 / (second.metric_norm(x, f1) if norm == "metric" else f1.norm(dim=-1, keepdim=True))
+        drive = lam * (second.solve_metric(x, push) if in_metric else push)
+        excess = ((pull * unit).sum(-1, keepdim=True) + PULL_ALLOWANCE * (drive * unit).sum(-1, keepdim=True)).clamp_max(0)
+        acts = excess[:, 0] < 0
+        assert acts.sum() >= 100 and (~acts).sum() >= 100
+        torch.testing.assert_close(gated(x[~acts], rest[~acts]), plain(x[~acts], rest[~acts]), rtol=0, atol=1e-12)
+        torch.testing.assert_close(gated(x[acts], rest[acts]) - plain(x[acts], rest[acts]), -(excess * unit)[acts],
                                    rtol=1e-10, atol=1e-10)
+        # at rest the gated acceleration along f̂₁ is at least (1 − allowance) × the push's
+        assert (along[:, None] / f1.norm(dim=-1, keepdim=True) >=
+                (1 - PULL_ALLOWANCE) * (drive * unit).sum(-1, keepdim=True) - 1e-9).all()
         fast = torch.randn(len(x), 2, dtype=torch.float64)
         fast = fast / fast.norm(dim=-1, keepdim=True) * 0.9   # |ẋ| = 10 ε_g: weight 1/101
-        bound = pull.norm(dim=-1) / 101 * 1.0001 + 1e-12
+        bound = excess.norm(dim=-1) / 101 * 1.0001 + 1e-12
         assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= bound).all()
     # the plain term holds a start next to x_e (printed form); gated, it reaches x*
     start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
