@@ -21,8 +21,9 @@ _DRAW_OFFSET = {"stiffness": 1, "damping": 2}
 
 
 def _spd(dim: int, cfg, default: torch.Tensor | float, part: str = "stiffness") -> SPDMatrix:
-    """K or D from its config. ``init_mode: random`` draws the authors' start (``random_spd``) from a
-    generator of its own, seeded by the run's seed, so ψ's initialisation is the same in both modes."""
+    """K or D from its config. ``init_mode: random`` draws the authors' start (``random_spd``, scale
+    ``init``, 1 when null) from a generator of its own, seeded by the run's seed, so ψ's
+    initialisation is the same in both modes."""
     if cfg.init_mode == "random":
         scale = 1.0 if cfg.init is None else float(cfg.init)
         gen = torch.Generator().manual_seed((torch.initial_seed() + _DRAW_OFFSET[part]) % 2**63)
