@@ -346,13 +346,18 @@ def _balanced_pair(lam=20.0):
     return second, _Linear1(a), e * lam / (k @ e).norm()
 
 
+def _plain_and_gated(lam, in_metric, norm, **gate):
+    """The balanced pair, its x_e, and directional dissipation over it without and with a gate."""
+    second, first, xe = _balanced_pair(lam)
+    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3, **gate)
+    return second, first, xe, plain, gated
+
+
 @pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (False, "metric"), (True, "euclidean")])
 def test_gate_at_rest_leaves_x_star_the_only_equilibrium(in_metric, norm):
     lam = 20.0
-    second, first, xe = _balanced_pair(lam)
-    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
-    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3,
-                                   gate_at_rest=0.1)
+    second, first, xe, plain, gated = _plain_and_gated(lam, in_metric, norm, gate_at_rest=0.1)
     zero = torch.zeros(1, 2, dtype=torch.float64)
     with torch.no_grad():
         assert plain(xe[None], zero).norm() < 1e-9            # a spurious equilibrium of the plain term (G = I)
@@ -374,12 +379,18 @@ def test_gate_at_rest_leaves_x_star_the_only_equilibrium(in_metric, norm):
         assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= lam / 101 * 1.0001).all()
     # from next to x_e the plain term stays there (a stable equilibrium); gated, the state creeps out
     # downhill at a speed that grows with the gate's (printed form: 0.1 ε takes ≈ 200 s to x*, 0.3 ε ≈ 100 s, ε 60 s)
-    start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
     faster = gated.rebuild(second)
     faster.gate_at_rest = 1.0
+    _held_then_freed(plain, faster, xe, printed=not in_metric and norm == "euclidean")
+
+
+def _held_then_freed(plain, gated, xe, printed):
+    """From next to the spurious equilibrium x_e the plain term (printed form) stays there; gated, the
+    state reaches x* within 60 s."""
+    start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
     end_plain, end = (rollout(m, start, dt=0.005, steps=12000, method="semi_implicit", record_every=12000).x[-1]
-                      for m in (plain, faster))
-    if not in_metric and norm == "euclidean":
+                      for m in (plain, gated))
+    if printed:
         assert (end_plain - xe).norm() < 1e-3
     assert end.norm() < 0.05 * xe.norm()
 
@@ -407,10 +418,7 @@ def test_gate_at_rest_numpy_equals_torch_and_bad_gates_are_refused():
 @pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (False, "metric"), (True, "euclidean")])
 def test_pull_gate_leaves_x_star_the_only_equilibrium_and_keeps_the_push(in_metric, norm):
     lam = 20.0
-    second, first, xe = _balanced_pair(lam)
-    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
-    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3,
-                                   gate_at_rest=0.3, gate_mode="pull")
+    second, first, xe, plain, gated = _plain_and_gated(lam, in_metric, norm, gate_at_rest=0.3, gate_mode="pull")
     zero = torch.zeros(1, 2, dtype=torch.float64)
     with torch.no_grad():
         assert plain(xe[None], zero).norm() < 1e-9            # the plain term's spurious equilibrium
@@ -440,13 +448,7 @@ def test_pull_gate_leaves_x_star_the_only_equilibrium_and_keeps_the_push(in_metr
         fast = fast / fast.norm(dim=-1, keepdim=True) * 0.9   # |ẋ| = 10 ε_g: weight 1/101
         bound = excess.norm(dim=-1) / 101 * 1.0001 + 1e-12
         assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= bound).all()
-    # the plain term holds a start next to x_e (printed form); gated, it reaches x*
-    start = xe[None] + torch.tensor([[1e-3, 0.0]], dtype=torch.float64)
-    end_plain, end = (rollout(m, start, dt=0.005, steps=12000, method="semi_implicit", record_every=12000).x[-1]
-                      for m in (plain, gated))
-    if not in_metric and norm == "euclidean":
-        assert (end_plain - xe).norm() < 1e-3
-    assert end.norm() < 0.05 * xe.norm()
+    _held_then_freed(plain, gated, xe, printed=not in_metric and norm == "euclidean")
 
 
 def test_pull_gate_numpy_equals_torch_rebuilds_and_bad_modes_are_refused():
