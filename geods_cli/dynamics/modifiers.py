@@ -508,27 +508,30 @@ class DirectionalDissipation(Modifier):
             rest = (self.base.metric(x) @ rest.unsqueeze(-1)).squeeze(-1)
         return rest + self.strength * push
 
+    def _rest_weight(self, nv: Tensor) -> Tensor:
+        """The gates' weight ε_g²/(|ẋ|² + ε_g²), |ẋ| in the term's norm, ε_g = ``gate_at_rest`` × ε."""
+        slow = (self.gate_at_rest * self.speed_scale) ** 2
+        return slow / (nv * nv + slow)
+
     def _gated(self, x: Tensor, nv: Tensor, push: Tensor) -> Tensor:
         """``push`` less its uphill part along n = K(x − x*) where a state at rest could balance it
         (|F| ≤ λ_dir, ramped out by 1.1 λ_dir), weighted by ε_g²/(|ẋ|² + ε_g²)."""
         n = (x - self.base.attractor.to(x)) @ self.base.stiffness().to(x)      # K symmetric: ∇φ
         uphill = ((push * n).sum(-1, keepdim=True) / (n * n).sum(-1, keepdim=True).clamp_min(self.eps ** 2))
         near = ((1.0 + GATE_BAND) - self._rest_force(x, push).norm(dim=-1, keepdim=True) / self.strength) / GATE_BAND
-        slow = (self.gate_at_rest * self.speed_scale) ** 2
-        weight = near.clamp(0.0, 1.0) * slow / (nv * nv + slow)
+        weight = near.clamp(0.0, 1.0) * self._rest_weight(nv)
         return push - weight * uphill.clamp_min(0.0) * n
 
     def _yield(self, x: Tensor, nv: Tensor, f1: Tensor, push: Tensor) -> Tensor:
         """``gate_mode="pull"``: the acceleration that caps the opposition of the base's rest force
         f(x, 0) to f₁ at ``PULL_ALLOWANCE`` × the push's own acceleration along f₁ at rest,
-        weighted by ε_g²/(|ẋ|² + ε_g²)."""
+        weighted like the push gate (:meth:`_rest_weight`)."""
         rest = self.base(x, torch.zeros_like(x))
-        unit = f1 / f1.norm(dim=-1, keepdim=True).clamp_min(self.eps)
+        unit = _unit(f1, self.eps)
         drive = self.strength * (self.base.solve_metric(x, push) if self.in_metric else push)  # the push at rest
         allowed = PULL_ALLOWANCE * (drive * unit).sum(-1, keepdim=True)
         excess = ((rest * unit).sum(-1, keepdim=True) + allowed).clamp_max(0.0)
-        slow = (self.gate_at_rest * self.speed_scale) ** 2
-        return -(slow / (nv * nv + slow)) * excess * unit
+        return -self._rest_weight(nv) * excess * unit
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         f1 = self.reference(x)
@@ -544,7 +547,7 @@ class DirectionalDissipation(Modifier):
             u = self.base.solve_metric(x, u)
         w = -self.strength * u
         if self.gate_at_rest is not None and self.gate_mode == "pull":
-            w = w + self._yield(x, v.norm(dim=-1, keepdim=True), f1, push)
+            w = w + self._yield(x, nv, f1, push)
         return w if self.energy_cap is None else self._capped(x, v, w)
 
     def stuck_at_rest(self, x: Tensor) -> Tensor:

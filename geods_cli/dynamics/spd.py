@@ -22,7 +22,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-STRUCTURES = ("spherical", "diagonal", "full", "eigen")
+from geods_cli.config import SPD_STRUCTURES as STRUCTURES  # one list: the config check and the class
 
 
 class SPDMatrix(nn.Module):

@@ -304,13 +304,12 @@ class ObstacleSettings:
         if self.dissipation.speed_scale is not None and not self.dissipation.speed_scale > 0:
             raise ConfigError(f"dissipation.speed_scale must be positive (a speed in the data's units per second), "
                               f"got {self.dissipation.speed_scale}; or null for the printed unit vector")
-        if self.dissipation.gate_at_rest is not None or self.dissipation.gate_mode != "push":
-            from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules)
+        from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules)
 
-            try:
-                check_gate(self.dissipation.gate_at_rest, self.dissipation.speed_scale, self.dissipation.gate_mode)
-            except ValueError as err:
-                raise ConfigError(f"dissipation.{err}") from None
+        try:
+            check_gate(self.dissipation.gate_at_rest, self.dissipation.speed_scale, self.dissipation.gate_mode)
+        except ValueError as err:
+            raise ConfigError(f"dissipation.{err}") from None
         if self.bump.neighbours < 1:
             raise ConfigError(f"bump.neighbours must be ≥ 1, got {self.bump.neighbours}")
 
