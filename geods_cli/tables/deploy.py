@@ -253,7 +253,7 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     if speed_scale is not None:
         where += f", speed scale {speed_scale:g}x the data's median speed"
     if gate_at_rest is not None:
-        what = "no uphill push" if gate_mode == "push" else "no pull against f1"
+        what = "no uphill push" if gate_mode == "push" else "the pull against f1 capped"
         where += f", {what} at rest (gate {gate_at_rest:g}x the speed scale)"
     if int(eval_substeps) != 1:
         where += f", evaluated in {int(eval_substeps)} steps per sample"
