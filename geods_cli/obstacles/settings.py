@@ -141,7 +141,7 @@ class DissipationSettings:
     unit vector to ẋ/sqrt(|ẋ|² + ε²), so that no state is held at rest by the term's friction
     (:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``gate_at_rest`` (a multiple of
     ``speed_scale``, the gate's speed) removes at rest the push's uphill part along K(x − x*)
-    (``gate_mode="push"``) or the base's pull against f₁ (``"pull"``), so that x* is the only
+    (``gate_mode="push"``) or caps the base's pull against f₁ at half the push (``"pull"``), so that x* is the only
     equilibrium; ``exponential`` is λ_exp with
     ``exponential_tau`` τ (authors: 150 and 50).
     """

@@ -159,7 +159,7 @@ def stability_note(exp: ExperimentConfig) -> str:
                            if d.speed_scale is not None else "")
                         + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"
                            if d.gate_at_rest is not None and d.gate_mode == "push" else "")
-                        + (f", the base's pull against f₁ removed at rest (gate at {d.gate_at_rest:g} × that speed)"
+                        + (f", the base's pull against f₁ at rest capped at half the push (gate at {d.gate_at_rest:g} × that speed)"
                            if d.gate_at_rest is not None and d.gate_mode == "pull" else "")
                         + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:

@@ -80,7 +80,7 @@ class DeployConfig:
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
     speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
     gate_at_rest: Optional[float] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
-    gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull's part against f1 removed
+    gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
     eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
