@@ -50,13 +50,13 @@ deploy:                    # a column without training: 2nd order + directional 
   speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
                            # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (593 of
                            # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)
-  gate_at_rest: null       # x speed_scale (e.g. 0.1): the push along f1 less its uphill part along K(x - x*) where a state
-                           # at rest could balance it, so x* is the only equilibrium (seed 1, Line: 5 grid starts settle at
-                           # two spurious ones without it; README). Off: it slows the final approach (Angle, seed 0, 0.3:
-                           # 8/100 grid starts short of x* after 300 s, 0 without)
-  gate_mode: push          # push: as above | pull: instead the 2nd order's pull at rest capped where it opposes f1 (the push
-                           # whole: no slowed approach; g = 1 frees seed 1's spurious equilibria but follows f1 off the data,
-                           # NShape DTWD 252 -> 623 mm; g = 0.3 leaves a small cycle on RShape; README)
+  gate_at_rest: 1.0        # x speed_scale: the gate's speed (null: off). With gate_mode pull, x* is the only equilibrium of
+                           # the deployed system: seed 1's 8 grid starts at spurious equilibria (Line 5, NShape 2, RShape 1)
+                           # reach x*, seed 0 unchanged (6 shapes: same failed starts, DTWD within 0.5 %); the cost: where
+                           # test rollouts leave the data they follow f1 (NShape seed 1 DTWD 252 -> 623 mm; docs/reproduction.md)
+  gate_mode: pull          # pull: the 2nd order's pull at rest capped at half the push where it opposes f1 (the push whole) |
+                           # push: the push less its uphill part along K(x - x*) where a state at rest could balance it
+                           # (slows the final approach: Angle, seed 0, g 0.3: 8/100 grid starts short of x* after 300 s)
   eval_substeps: 5         # the column's test rollouts in k steps per eval_dt sample (dt 0.002, the grid's step; samples
                            # still every eval_dt). Seed 0 with the smoothed, capped term: Multi_Models_3's blow-up at dt
                            # 0.01 gone (1.35e6 -> 158 mm), median DTWD ratio 0.99 over the 30 (README); 1: the authors' step

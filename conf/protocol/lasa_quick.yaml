@@ -40,8 +40,8 @@ deploy:
   norm: euclidean
   energy_cap: 0.25
   speed_scale: 0.1
-  gate_at_rest: null
-  gate_mode: push
+  gate_at_rest: 1.0
+  gate_mode: pull
   eval_substeps: 5
 speed_floor:
   enabled: true

@@ -133,6 +133,8 @@ def test_reproduce_configs_compose(data_root):
     assert full.ablation.grid.widths == [8, 16, 32, 64, 128, 256] and full.lasa.reps == 3
     assert quick.profile == "quick" and quick.evaluation.name == "evaluation_quick"
     assert lasa.tables == ["lasa"] and lasa.lasa.lasa.shapes == ["Angle", "Sshape"]
+    for profile in (full.lasa, lasa.lasa):  # the deployed column: x* its only equilibrium (the pull gate)
+        assert (profile.deploy.gate_mode, profile.deploy.gate_at_rest, profile.deploy.speed_scale) == ("pull", 1.0, 0.1)
     jobs = experiment_jobs(full.evaluation, Path("J"), str(data_root))
     assert len(jobs) == 6 * 4 * 5  # EF, first, second (Theorem 1), second (Euclidean damping)
     ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
