@@ -14,9 +14,11 @@ rows:
   f: [dataset=arm2_demo6]
 methods:
   euclideanizing_flow: [model=euclideanizing_flow]   # 10 layers x 200 features, lengthscale 1.5
-  first_order: [model=first_order]                   # psi 2x64 tanh, K full SPD learned
-  second_order: [model=second_order]                 # psi 2x64 tanh, K and D full SPD learned (Theorem-1 damping G^-1 D xdot)
-  second_order_euclidean: [model=second_order, model.damping_mode=euclidean]   # the authors' code: damping D xdot (DESIGN §1)
+  # psi 2x64 tanh starting flat (the paper's text's near-zero init: output layer std 1e-3; DESIGN §4's PyTorch
+  # default leaves first order b/d/e and the Euclidean second order's b above the published bound; docs/reproduction.md)
+  first_order: [model=first_order, model.psi.init=near_zero]            # K full SPD learned
+  second_order: [model=second_order, model.psi.init=near_zero]          # K and D full SPD learned (Theorem-1 damping G^-1 D xdot)
+  second_order_euclidean: [model=second_order, model.damping_mode=euclidean, model.psi.init=near_zero]   # the authors' code: D xdot
 reps: 5
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable

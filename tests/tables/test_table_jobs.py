@@ -140,6 +140,9 @@ def test_reproduce_configs_compose(data_root):
     ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
     assert (ef["model"]["n_layers"], ef["model"]["n_features"], ef["model"]["lengthscale"]) == (10, 200, 1.5)
     assert ef["train"]["lr"] == 0.01 and ef["train"]["max_epochs"] == 5000
+    for s, _ in jobs:  # the manifold methods start flat (the paper's text), the authors' network otherwise
+        if s["method"] != "euclideanizing_flow":
+            assert s["train"]["model"]["psi"]["init"] == "near_zero" and s["train"]["model"]["psi"]["hidden"] == [64, 64]
     abl = experiment_jobs(replace(full.ablation, reps=1), Path("J"), str(data_root))
     assert len(abl) == 36 and abl[-1][0]["train"]["model"]["psi"]["hidden"] == [256] * 6
     assert not abl[0][0]["train"]["model"]["stiffness"]["learnable"]
