@@ -134,6 +134,8 @@ def lasa_experiment(exp: ExperimentConfig, data_root: str) -> tuple[ExperimentCo
 
 def stability_note(exp: ExperimentConfig) -> str:
     """The grid-check settings, for the table's caption (horizon, step, integrator)."""
+    from geods_cli.dynamics.modifiers import PULL_ALLOWANCE
+
     st = exp.stability
     if not st.enabled:
         return ""
@@ -159,7 +161,7 @@ def stability_note(exp: ExperimentConfig) -> str:
                            if d.speed_scale is not None else "")
                         + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"
                            if d.gate_at_rest is not None and d.gate_mode == "push" else "")
-                        + (f", the base's pull against f₁ at rest capped at half the push (gate at {d.gate_at_rest:g} × that speed)"
+                        + (f", the base's pull against f₁ at rest capped at {PULL_ALLOWANCE:g} × the push (gate at {d.gate_at_rest:g} × that speed)"
                            if d.gate_at_rest is not None and d.gate_mode == "pull" else "")
                         + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:
