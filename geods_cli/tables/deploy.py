@@ -67,7 +67,10 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
     if gate_at_rest is not None:
         settings["gate_at_rest"] = float(gate_at_rest)
         if gate_mode != "push":
-            settings["gate_mode"] = gate_mode
+            from geods_cli.dynamics.modifiers import PULL_ALLOWANCE
+
+            # the allowance is a constant of the term: keyed, so a deployment measured with another is not reused
+            settings.update(gate_mode=gate_mode, pull_allowance=PULL_ALLOWANCE)
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 

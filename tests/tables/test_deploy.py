@@ -106,6 +106,14 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
         deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
         deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
+    import geods_cli.dynamics.modifiers as modifiers
+
+    pull_key = deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull")
+    modifiers.PULL_ALLOWANCE, kept = 0.9, modifiers.PULL_ALLOWANCE
+    try:  # another allowance is another deployment
+        assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
+    finally:
+        modifiers.PULL_ALLOWANCE = kept
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 9
     json.dumps(rec)  # a plain JSON record like every job's
 
