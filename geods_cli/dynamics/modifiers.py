@@ -313,6 +313,19 @@ PULL_ALLOWANCE = 0.5  # gate_mode="pull": the pull may oppose f1 at rest by up t
 GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
 
 
+def check_energy_levels(energy_cap: float | None, energy_floor: float | None, cap_band: float = 0.1) -> None:
+    """Raise ValueError unless the floor (if any) is positive and its ramp, up to floor × (1 + band),
+    ends below the cap's, from cap × (1 − band): the two must not overlap."""
+    if energy_floor is None:
+        return
+    if not float(energy_floor) > 0:
+        raise ValueError(f"energy_floor must be positive, got {energy_floor}; or None for off")
+    if energy_cap is not None and not float(energy_floor) * (1.0 + float(cap_band)) <= float(energy_cap) * (1.0 - float(cap_band)):
+        raise ValueError(f"energy_floor ({energy_floor:g}) must lie below energy_cap ({energy_cap:g}) with room for "
+                         f"their ramps (floor × {1 + float(cap_band):g} ≤ cap × {1 - float(cap_band):g}): lower the "
+                         "floor or raise the cap")
+
+
 def check_gate(gate_at_rest: float | None, speed_scale: float | None, gate_mode: str = "push") -> None:
     """Refuse a ``gate_at_rest`` of :class:`DirectionalDissipation` that is not positive or has no
     ``speed_scale`` (ValueError naming both; config checks call it before a run starts)."""
@@ -355,7 +368,12 @@ class DirectionalDissipation(Modifier):
         V ≤ max(V(0), cap). It is ramped in from
         ``cap × (1 − cap_band)`` (continuous field). Below the cap the term is unchanged. None: off.
     cap_band : float
-        Width of that ramp as a share of the cap, in (0, 1].
+        Width of that ramp as a share of the cap, in (0, 1] (and of the floor's, above it).
+    energy_floor : float, optional
+        A level of V below which the term may not raise V either (the same projection, ramped out
+        by ``floor × (1 + cap_band)``): the sublevel set {V ≤ floor} is then forward invariant for
+        the exact flow of a Theorem-1 base, and with ``gate_mode="pull"`` (no equilibrium but x*)
+        a region of attraction of x* by LaSalle's principle (see Notes, *cycles*). None: off.
     speed_scale : float, optional
         ε: the velocity's unit vector smoothed to ẋ/sqrt(|ẋ|² + ε²) (in the chosen norm), so that a
         state at rest feels the push λ_dir f₁/|f₁| without the friction −λ_dir ẋ/|ẋ| (see Notes,
@@ -396,6 +414,15 @@ class DirectionalDissipation(Modifier):
       the training data's largest V: 3 / 17 / 6 / 13, the 17 and 13 with blow-ups again — which
       the exact flow cannot do under the cap: they are semi-implicit Euler's at dt 0.002 on the
       steep ψ, and the count is not monotone in the cap. An option, not a fix.
+
+    * ``energy_floor``: the same projection at low energy. A trajectory whose V falls below the
+      floor can no longer be pumped: V̇ = −ẋᵀDẋ + ⟨ẋ, w⟩_G ≤ −ẋᵀDẋ there, so it stays in
+      {V ≤ floor}, and the largest invariant set in {ẋ = 0} is the set of equilibria, x* alone
+      under the pull gate. *Cycles*: the pull gate rules out equilibria, not periodic orbits;
+      LASA WShape, seed 2, 37 of the 100 grid starts end on one around x* (0.27–2.8 cm from it,
+      up to 17 cm/s, V between 0.0016 and 0.24 × the data's largest V: pumped up by the term to
+      the cap and back down through the damping, every cycle passing near x* at low energy). A
+      floor above the orbit's lowest V catches it on its next pass (README).
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
@@ -448,7 +475,7 @@ class DirectionalDissipation(Modifier):
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
                  in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
                  cap_band: float = 0.1, speed_scale: float | None = None, gate_at_rest: float | None = None,
-                 gate_mode: str = "push"):
+                 gate_mode: str = "push", energy_floor: float | None = None):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -462,14 +489,18 @@ class DirectionalDissipation(Modifier):
             raise ValueError(f"directional dissipation {'inside the metric' if in_metric else 'in the metric norm'} "
                              f"needs a manifold base system; {type(base).__name__} has none, use in_metric=False, "
                              "norm='euclidean'")
-        if energy_cap is not None:
-            if not float(energy_cap) > 0:
+        try:
+            check_energy_levels(energy_cap, energy_floor, cap_band)
+        except ValueError as err:
+            raise ValueError(f"directional dissipation {err}") from None
+        if energy_cap is not None or energy_floor is not None:
+            if energy_cap is not None and not float(energy_cap) > 0:
                 raise ValueError(f"directional dissipation energy_cap must be positive, got {energy_cap}; or None for off")
             if not 0 < float(cap_band) <= 1:
                 raise ValueError(f"directional dissipation cap_band must be in (0, 1], got {cap_band}")
             if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "potential", None))):
-                raise ValueError(f"an energy cap needs a manifold base system (metric and potential); "
-                                 f"{type(base).__name__} has none, use energy_cap=None")
+                raise ValueError(f"an energy cap or floor needs a manifold base system (metric and potential); "
+                                 f"{type(base).__name__} has none, use energy_cap=None, energy_floor=None")
         if speed_scale is not None and not float(speed_scale) > 0:
             raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
                              "the printed unit vector")
@@ -487,14 +518,21 @@ class DirectionalDissipation(Modifier):
         self.in_metric, self.norm = bool(in_metric), norm
         self.energy_cap = None if energy_cap is None else float(energy_cap)
         self.cap_band = float(cap_band)
+        self.energy_floor = None if energy_floor is None else float(energy_floor)
 
     def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
-        """``w`` less its energy-raising part along ẋ where V is near or above the cap."""
+        """``w`` less its energy-raising part along ẋ where V is near or above the cap, or near or
+        below the floor."""
         nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
         power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
         energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)   # base.energy, from the norm at hand
-        low = self.energy_cap * (1.0 - self.cap_band)
-        ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
+        ramp = torch.zeros_like(energy)
+        if self.energy_cap is not None:
+            low = self.energy_cap * (1.0 - self.cap_band)
+            ramp = ((energy - low) / (self.energy_cap - low)).clamp(0.0, 1.0)
+        if self.energy_floor is not None:
+            high = self.energy_floor * (1.0 + self.cap_band)
+            ramp = torch.maximum(ramp, ((high - energy) / (high - self.energy_floor)).clamp(0.0, 1.0))
         return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v
 
     def _speed(self, nv: Tensor) -> Tensor:
@@ -548,7 +586,7 @@ class DirectionalDissipation(Modifier):
         w = -self.strength * u
         if self.gate_at_rest is not None and self.gate_mode == "pull":
             w = w + self._yield(x, nv, f1, push)
-        return w if self.energy_cap is None else self._capped(x, v, w)
+        return w if self.energy_cap is None and self.energy_floor is None else self._capped(x, v, w)
 
     def stuck_at_rest(self, x: Tensor) -> Tensor:
         """Which states x (B, d), at rest, the term's friction −λ_dir ẋ/|ẋ| holds there forever (B,) bool:
@@ -572,7 +610,7 @@ class DirectionalDissipation(Modifier):
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
                                       self.energy_cap, self.cap_band, self.speed_scale, self.gate_at_rest,
-                                      self.gate_mode)
+                                      self.gate_mode, self.energy_floor)
 
 
 class ExponentialDissipation(Modifier):

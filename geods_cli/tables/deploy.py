@@ -50,7 +50,8 @@ _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "te
 
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
                norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1,
-               speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push") -> str:
+               speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
+               energy_floor: float | None = None) -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
     ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
@@ -60,6 +61,8 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
         settings["norm"] = norm
     if energy_cap is not None:
         settings["energy_cap"] = float(energy_cap)
+    if energy_floor is not None:
+        settings["energy_floor"] = float(energy_floor)
     if int(eval_substeps) != 1:
         settings["eval_substeps"] = int(eval_substeps)
     if speed_scale is not None:
@@ -91,14 +94,14 @@ def _floored(first, floor: float):
 
 def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
                  energy_cap: float | None = None, speed_scale: float | None = None,
-                 gate_at_rest: float | None = None, gate_mode: str = "push"):
+                 gate_at_rest: float | None = None, gate_mode: str = "push", energy_floor: float | None = None):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
                                   in_metric=in_metric, norm=norm, energy_cap=energy_cap, speed_scale=speed_scale,
-                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode)
+                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode, energy_floor=energy_floor)
 
 
 def data_energy(model, data) -> float:
@@ -135,7 +138,7 @@ def deployed_model(record: dict):
     return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
                         record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"),
                         record.get("directional_speed_scale_value"), record.get("directional_gate_at_rest"),
-                        record.get("directional_gate_mode", "push"))
+                        record.get("directional_gate_mode", "push"), record.get("directional_energy_floor_value"))
 
 
 def _grid_of(folder: Path | None) -> dict | None:
@@ -190,24 +193,29 @@ def _held(model, npz: str) -> int:
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
              energy_cap: float | None, speed_scale: float | None, gate_at_rest: float | None, gate_mode: str,
-             eval_substeps: int, grid_from: Path | None, folder: Path) -> dict:
+             eval_substeps: int, grid_from: Path | None, energy_floor: float | None, folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
     fields = {"reference_method": reference["method"], "reference_run": reference["train_run"],
               "directional": float(directional), "directional_in_metric": bool(in_metric), "directional_norm": norm}
-    cap = None
+    cap = low = None
+    if energy_cap is not None or energy_floor is not None:
+        scale = data_energy(second.model, second.train)
     if energy_cap is not None:
-        cap = float(energy_cap) * data_energy(second.model, second.train)
+        cap = float(energy_cap) * scale
         fields.update(directional_energy_cap=float(energy_cap), directional_energy_cap_value=cap)
+    if energy_floor is not None:
+        low = float(energy_floor) * scale
+        fields.update(directional_energy_floor=float(energy_floor), directional_energy_floor_value=low)
     eps = None
     if speed_scale is not None:
         eps = float(speed_scale) * data_speed(second.train)
         fields.update(directional_speed_scale=float(speed_scale), directional_speed_scale_value=eps)
     if gate_at_rest is not None:
         fields.update(directional_gate_at_rest=float(gate_at_rest), directional_gate_mode=gate_mode)
-    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode)
+    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode, low)
     return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
@@ -221,7 +229,8 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
 def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
                      speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
-                     eval_substeps: int = 1, n_jobs: int | None = None) -> list[dict]:
+                     eval_substeps: int = 1, n_jobs: int | None = None,
+                     energy_floor: float | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -229,7 +238,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     Euclidean (printed) or metric unit vectors (dissipative; see
     :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
     multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
-    raise the energy (no blow-up); ``speed_scale``: None, or a multiple of the training data's median
+    raise the energy (no blow-up); ``energy_floor``: None, or a multiple of the same below which it may
+    not either (a region of attraction of x*: no cycle through it); ``speed_scale``: None, or a multiple of the training data's median
     speed (:func:`data_speed`), the ε of the smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at
     rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
     its uphill part where a state at rest could balance it (``gate_mode="push"``), or the base's
@@ -247,11 +257,13 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         ref = done[(row, rep, reference)]
         here = Path(b["train_run"]).parent
         system = (b, ref, directional, in_metric, norm, energy_cap)
-        same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest, "gate_mode": gate_mode}
+        same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest, "gate_mode": gate_mode,
+                "energy_floor": energy_floor}
         folder = here / f"deployed-{deploy_key(*system, eval_substeps=eval_substeps, **same)}"
         grid_from = here / f"deployed-{deploy_key(*system, **same)}"  # the same system
         tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
-                               gate_at_rest, gate_mode, int(eval_substeps), grid_from if grid_from != folder else None)))
+                               gate_at_rest, gate_mode, int(eval_substeps), grid_from if grid_from != folder else None,
+                               energy_floor)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     if speed_scale is not None:
         where += f", speed scale {speed_scale:g}x the data's median speed"
@@ -262,6 +274,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         where += f", evaluated in {int(eval_substeps)} steps per sample"
     if energy_cap is not None:
         where += f", energy cap {energy_cap:g}x the data's"
+    if energy_floor is not None:
+        where += f", energy floor {energy_floor:g}x the data's"
     out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
                                                    f"{directional:g}, toward {reference})")
     return [_with_stiction(r) for r in out]

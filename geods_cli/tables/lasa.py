@@ -157,6 +157,8 @@ def stability_note(exp: ExperimentConfig) -> str:
                         + (" (unit vectors in the metric G)" if d.norm == "metric" else "")
                         + (f", not raising the energy above {d.energy_cap:g} × the training data's largest"
                            if d.energy_cap is not None else "")
+                        + (f", nor below {d.energy_floor:g} × that energy (no cycle through x*'s neighbourhood)"
+                           if d.energy_floor is not None else "")
                         + (f", ẋ/|ẋ| smoothed at {d.speed_scale:g} × the data's median speed"
                            if d.speed_scale is not None else "")
                         + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"

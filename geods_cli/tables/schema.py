@@ -78,6 +78,7 @@ class DeployConfig:
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
+    energy_floor: Optional[float] = None  # x the same: below it the term may not raise V either (a region of attraction)
     speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
     gate_at_rest: Optional[float] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
     gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
@@ -228,11 +229,12 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.speed_scale is not None and not d.speed_scale > 0:
             raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
                               f"speed), got {d.speed_scale}; or null for the printed unit vector")
-        from geods_cli.dynamics.modifiers import check_gate  # (the term's own rules; torch loads only here)
-        from geods_cli.evaluation import check_substeps
+        from geods_cli.dynamics.modifiers import check_energy_levels, check_gate  # (the term's own rules; torch
+        from geods_cli.evaluation import check_substeps                           # loads only here)
 
         try:
             check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
+            check_energy_levels(d.energy_cap, d.energy_floor)
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
 

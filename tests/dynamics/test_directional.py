@@ -188,6 +188,45 @@ def test_energy_cap_bounds_the_energy_along_rollouts():
     assert (energy[-1] < 0.05 * energy[0]).sum() >= 12
 
 
+def test_energy_floor_removes_the_pumping_below_the_floor_only():
+    """Below the floor the term's power is clipped to ≤ 0 as above the cap; between
+    floor·(1 + band) and cap·(1 − band) it is the capped term unchanged."""
+    second, first = _pair(steep=30.0)
+    x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
+    cap, floor = 20.0, 2.0
+    capped = DirectionalDissipation(second, first, 20.0, energy_cap=cap)
+    both = DirectionalDissipation(second, first, 20.0, energy_cap=cap, energy_floor=floor)
+    with torch.no_grad():
+        energy = second.energy(x, v)
+        p_both, p_cap = _power(both, x, v), _power(capped, x, v)
+        w_both, w_cap = both.term(x, v), capped.term(x, v)
+    low, mid = energy <= floor, (energy >= floor * 1.1) & (energy <= cap * 0.9)
+    assert low.sum() > 200 and mid.sum() > 500 and (p_cap[low] > 1.0).sum() > 20   # the cap alone pumps there
+    assert (p_both[low] <= 1e-9).all()
+    torch.testing.assert_close(w_both[mid], w_cap[mid], rtol=0, atol=0)
+    assert (p_both <= torch.maximum(p_cap, torch.zeros_like(p_cap)) + 1e-9).all()
+
+
+def test_energy_floor_is_a_region_of_attraction_along_rollouts():
+    """Starts whose V lies below the floor: with the printed term V rises above the floor on some
+    of them; with the floor it never does (up to the integrator's error) and all reach x*."""
+    second, first = _pair(seed=2, steep=30.0)
+    torch.manual_seed(0)
+    x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
+    free, _ = _energy_along(DirectionalDissipation(second, first, 20.0), second, x0, v0, 0.002)
+    j = int((free.max(0).values / free[0]).argmax())
+    floor = 1.2 * float(free[0, j])
+    below = free[0] < floor
+    assert below.sum() >= 3 and free[:, j].max() > 1.5 * floor          # the printed term pumps start j out
+    dt, lam = 0.002, 20.0
+    kept, speed = _energy_along(DirectionalDissipation(second, first, lam, energy_floor=floor), second,
+                                x0[below], v0[below], dt)
+    assert kept.max() <= floor * 1.01
+    moving = torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt        # (through rest a step may jump: see above)
+    assert not ((kept[1:] > kept[:-1] + 1e-12) & moving).any()          # non-increasing while moving
+    assert (kept[-1] < 0.05 * kept[0]).all()
+
+
 def test_energy_cap_numpy_path_equals_torch_and_bad_caps_are_refused():
     second, first = _pair(seed=2)
     model = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, cap_band=0.2)
@@ -197,12 +236,21 @@ def test_energy_cap_numpy_path_equals_torch_and_bad_caps_are_refused():
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
     assert model.rebuild(second).energy_cap == 0.5
+    floored = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, cap_band=0.2, energy_floor=0.3)
+    assert batched(floored).energy_floor == 0.3 and floored.rebuild(second).energy_floor == 0.3
+    x, v = torch.cat([x, second.attractor + 0.05 * x]), torch.cat([v, 0.1 * v])   # and states of low energy
+    with torch.no_grad():
+        np.testing.assert_allclose(batched(floored)(x, v).numpy(), floored(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        assert not torch.equal(floored(x, v), model(x, v))
     for kw, msg in (({"energy_cap": 0.0}, "positive"), ({"energy_cap": 1.0, "cap_band": 0.0}, "cap_band"),
-                    ({"energy_cap": -1.0}, "positive")):
+                    ({"energy_cap": -1.0}, "positive"), ({"energy_floor": 0.0}, "energy_floor must be positive"),
+                    ({"energy_cap": 1.0, "energy_floor": 0.9}, "below energy_cap")):
         with pytest.raises(ValueError, match=msg):
             DirectionalDissipation(second, first, **kw)
     with pytest.raises(ValueError, match="manifold base"):
         DirectionalDissipation(ExponentialDissipation(second), first, energy_cap=1.0)
+    with pytest.raises(ValueError, match="manifold base"):
+        DirectionalDissipation(ExponentialDissipation(second), first, energy_floor=1.0)
 
 
 def _opposed_flat_pair():

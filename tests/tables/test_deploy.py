@@ -78,6 +78,17 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deploy_key(second, first, 20.0, energy_cap=0.5) not in {deploy_key(second, first, 20.0),
                                                                   deploy_key(second, first, 20.0, energy_cap=1.0)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 6
+    # an energy floor: the same scale, its own key and folder, rebuilt with the cap it came with
+    floored = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                               energy_cap=0.5, energy_floor=0.1, n_jobs=1)[0]
+    assert floored["directional_energy_floor"] == 0.1
+    assert floored["directional_energy_floor_value"] == pytest.approx(0.1 * scale)
+    rebuilt = deployed_model(floored)
+    assert rebuilt.energy_floor == pytest.approx(0.1 * scale) and rebuilt.energy_cap == pytest.approx(0.5 * scale)
+    assert deployed_model(capped).energy_floor is None and "directional_energy_floor" not in capped
+    assert deploy_key(second, first, 20.0, energy_cap=0.5, energy_floor=0.1) != deploy_key(second, first, 20.0,
+                                                                                          energy_cap=0.5)
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
     # a speed scale: a multiple of the training data's median speed, recorded in both forms
     smooth = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                               speed_scale=0.1, n_jobs=1)[0]
@@ -90,7 +101,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert smooth["dtwd_paper_code"] == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
     assert deploy_key(second, first, 20.0, speed_scale=0.1) not in {deploy_key(second, first, 20.0),
                                                                    deploy_key(second, first, 20.0, speed_scale=0.2)}
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 8
     # a gate at rest (on top of the speed scale): recorded, rebuilt, keyed
     gated = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                              speed_scale=0.1, gate_at_rest=0.5, n_jobs=1)[0]
@@ -114,7 +125,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
         assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
     finally:
         modifiers.PULL_ALLOWANCE = kept
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 9
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 10
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -166,6 +177,8 @@ def test_deploy_config_names_trained_methods():
     for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
                        (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
                        (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
+                       (DeployConfig(enabled=True, energy_floor=0.0), "energy_floor must be positive"),
+                       (DeployConfig(enabled=True, energy_cap=0.25, energy_floor=0.25), "below energy_cap"),
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
                        (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
                        (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), "gate_at_rest must be positive"),
