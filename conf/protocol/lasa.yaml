@@ -47,6 +47,8 @@ deploy:                    # a column without training: 2nd order + directional 
   energy_cap: 0.25         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
                            # blow-up; null: off). With speed_scale 0.1, seed 0: 2/3000 failed grid starts (NShape), against
                            # 14 without both (README)
+  energy_floor: null       # x the same: below it the term may not raise V either, so {V <= floor} is a region of
+                           # attraction of x* (no cycle through it; geods_cli/dynamics/modifiers.py); null: off
   speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
                            # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (593 of
                            # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)

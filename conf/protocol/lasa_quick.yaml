@@ -39,6 +39,7 @@ deploy:
   in_metric: false
   norm: euclidean
   energy_cap: 0.25
+  energy_floor: null
   speed_scale: 0.1
   gate_at_rest: 1.0
   gate_mode: pull
