@@ -422,7 +422,7 @@ class DirectionalDissipation(Modifier):
       LASA WShape, seed 2, 37 of the 100 grid starts end on one around x* (0.27–2.8 cm from it,
       up to 17 cm/s, V between 0.0016 and 0.24 × the data's largest V: pumped up by the term to
       the cap and back down through the damping, every cycle passing near x* at low energy). A
-      floor above the orbit's lowest V catches it on its next pass (README).
+      floor above the orbit's lowest V catches it on its next pass (docs/reproduction.md).
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
