@@ -172,17 +172,25 @@ def test_energy_cap_removes_the_pumping_above_the_cap_only():
     assert (p_cap <= torch.maximum(p_out, torch.zeros_like(p_out)) + 1e-9).all()  # never adds power
 
 
-def test_energy_cap_bounds_the_energy_along_rollouts():
-    """The printed form lifts V to 2.4× its start on this steep ψ; with the cap at 1.2× that start's
-    energy, every start below the cap stays below it (up to the integrator's error)."""
+@pytest.fixture(scope="module")
+def pumped():
+    """16 starts on a steep ψ, V along the printed form's RK4 rollouts from them, and a level 1.2× the
+    start energy of the start it pumps most (to 2.4× its start): below that level, at least 3 starts."""
     second, first = _pair(seed=2, steep=30.0)
     torch.manual_seed(0)
     x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
     free, _ = _energy_along(DirectionalDissipation(second, first, 20.0), second, x0, v0, 0.002)
     j = int((free.max(0).values / free[0]).argmax())
-    cap = 1.2 * float(free[0, j])
+    level = 1.2 * float(free[0, j])
+    assert free[:, j].max() > 2.0 * free[0, j] and (free[0] < level).sum() >= 3
+    return second, first, x0, v0, free, level
+
+
+def test_energy_cap_bounds_the_energy_along_rollouts(pumped):
+    """With the cap at that level, every start below the cap stays below it (up to the integrator's
+    error)."""
+    second, first, x0, v0, free, cap = pumped
     below = free[0] < cap
-    assert free[:, j].max() > 2.0 * free[0, j] and below.sum() >= 3
     energy, _ = _energy_along(DirectionalDissipation(second, first, 20.0, energy_cap=cap), second, x0, v0, 0.002)
     assert energy[:, below].max() <= cap * 1.01
     assert (energy[-1] < 0.05 * energy[0]).sum() >= 12
@@ -207,17 +215,12 @@ def test_energy_floor_removes_the_pumping_below_the_floor_only():
     assert (p_both <= torch.maximum(p_cap, torch.zeros_like(p_cap)) + 1e-9).all()
 
 
-def test_energy_floor_is_a_region_of_attraction_along_rollouts():
-    """Starts whose V lies below the floor: with the printed term V rises above the floor on some
-    of them; with the floor it never does (up to the integrator's error) and all reach x*."""
-    second, first = _pair(seed=2, steep=30.0)
-    torch.manual_seed(0)
-    x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
-    free, _ = _energy_along(DirectionalDissipation(second, first, 20.0), second, x0, v0, 0.002)
-    j = int((free.max(0).values / free[0]).argmax())
-    floor = 1.2 * float(free[0, j])
+def test_energy_floor_is_a_region_of_attraction_along_rollouts(pumped):
+    """Starts whose V lies below the floor: the printed term lifts one of them above it (the fixture);
+    with the floor V never rises above it (up to the integrator's error) and all reach x*."""
+    second, first, x0, v0, free, floor = pumped
     below = free[0] < floor
-    assert below.sum() >= 3 and free[:, j].max() > 1.5 * floor          # the printed term pumps start j out
+    assert (free[:, below].max(0).values > floor).any()                  # the printed term pumps one out
     dt, lam = 0.002, 20.0
     kept, speed = _energy_along(DirectionalDissipation(second, first, lam, energy_floor=floor), second,
                                 x0[below], v0[below], dt)
