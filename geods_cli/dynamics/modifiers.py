@@ -314,13 +314,17 @@ GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out 
 
 
 def check_energy_levels(energy_cap: float | None, energy_floor: float | None, cap_band: float = 0.1) -> None:
-    """Raise ValueError unless the floor (if any) is positive and its ramp, up to floor × (1 + band),
-    ends below the cap's, from cap × (1 − band): the two must not overlap."""
-    if energy_floor is None:
-        return
-    if not float(energy_floor) > 0:
-        raise ValueError(f"energy_floor must be positive, got {energy_floor}; or None for off")
-    if energy_cap is not None and not float(energy_floor) * (1.0 + float(cap_band)) <= float(energy_cap) * (1.0 - float(cap_band)):
+    """Refuse energy levels of :class:`DirectionalDissipation` that are not positive, a ``cap_band``
+    outside (0, 1], or a floor whose ramp, up to floor × (1 + band), overlaps the cap's, from
+    cap × (1 − band) (ValueError naming the setting; config checks call it before a run starts)."""
+    if energy_cap is not None and not float(energy_cap) > 0:
+        raise ValueError(f"energy_cap must be positive, got {energy_cap}; or None (null) for off")
+    if energy_floor is not None and not float(energy_floor) > 0:
+        raise ValueError(f"energy_floor must be positive, got {energy_floor}; or None (null) for off")
+    if (energy_cap is not None or energy_floor is not None) and not 0 < float(cap_band) <= 1:
+        raise ValueError(f"cap_band must be in (0, 1], got {cap_band}")
+    if energy_cap is not None and energy_floor is not None \
+            and not float(energy_floor) * (1.0 + float(cap_band)) <= float(energy_cap) * (1.0 - float(cap_band)):
         raise ValueError(f"energy_floor ({energy_floor:g}) must lie below energy_cap ({energy_cap:g}) with room for "
                          f"their ramps (floor × {1 + float(cap_band):g} ≤ cap × {1 - float(cap_band):g}): lower the "
                          "floor or raise the cap")
@@ -494,10 +498,6 @@ class DirectionalDissipation(Modifier):
         except ValueError as err:
             raise ValueError(f"directional dissipation {err}") from None
         if energy_cap is not None or energy_floor is not None:
-            if energy_cap is not None and not float(energy_cap) > 0:
-                raise ValueError(f"directional dissipation energy_cap must be positive, got {energy_cap}; or None for off")
-            if not 0 < float(cap_band) <= 1:
-                raise ValueError(f"directional dissipation cap_band must be in (0, 1], got {cap_band}")
             if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "potential", None))):
                 raise ValueError(f"an energy cap or floor needs a manifold base system (metric and potential); "
                                  f"{type(base).__name__} has none, use energy_cap=None, energy_floor=None")

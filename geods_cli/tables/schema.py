@@ -223,9 +223,6 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         if d.in_metric and d.norm == "metric":
             raise ConfigError(f"{where}.deploy: in_metric=true with norm=metric has no sign in the energy; "
                               "set one of them")
-        if d.energy_cap is not None and not d.energy_cap > 0:
-            raise ConfigError(f"{where}.deploy.energy_cap must be positive (a multiple of the training data's largest "
-                              f"energy), got {d.energy_cap}; or null for off")
         if d.speed_scale is not None and not d.speed_scale > 0:
             raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
                               f"speed), got {d.speed_scale}; or null for the printed unit vector")
