@@ -200,7 +200,7 @@ def batched(model):
             return None
         return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm,
                                       model.energy_cap, model.cap_band, model.speed_scale, model.gate_at_rest,
-                                      model.gate_mode, model.energy_floor)
+                                      model.gate_mode, model.energy_floor, model.descent_budget)
     if type(model) is SpeedFloor:
         base = plain(model.base)
         return None if base is None else SpeedFloor(base, model.floor, model.eps)

@@ -479,7 +479,7 @@ class DirectionalDissipation(Modifier):
     def __init__(self, base: DynamicalSystem, reference: DynamicalSystem, strength: float = 20.0, eps: float = 1e-9,
                  in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
                  cap_band: float = 0.1, speed_scale: float | None = None, gate_at_rest: float | None = None,
-                 gate_mode: str = "push", energy_floor: float | None = None):
+                 gate_mode: str = "push", energy_floor: float | None = None, descent_budget: float | None = None):
         super().__init__(base)
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
@@ -501,6 +501,17 @@ class DirectionalDissipation(Modifier):
             if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(base, "potential", None))):
                 raise ValueError(f"an energy cap or floor needs a manifold base system (metric and potential); "
                                  f"{type(base).__name__} has none, use energy_cap=None, energy_floor=None")
+        if descent_budget is not None:
+            if not float(descent_budget) > 0:
+                raise ValueError(f"directional dissipation descent_budget must be positive, got {descent_budget}; "
+                                 "or None (null) for off")
+            if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(reference, "stiffness", None))):
+                raise ValueError(f"a descent budget needs a manifold base (metric) and a reference with a stiffness "
+                                 f"K₁; {type(base).__name__} / {type(reference).__name__} lack one, use "
+                                 "descent_budget=None")
+            if not torch.allclose(base.attractor.to(torch.float64), reference.attractor.to(torch.float64)):
+                raise ValueError("a descent budget needs the base and the reference to share their attractor x*; "
+                                 "train both on the same demonstrations")
         if speed_scale is not None and not float(speed_scale) > 0:
             raise ValueError(f"directional dissipation speed_scale must be positive, got {speed_scale}; or None for "
                              "the printed unit vector")
@@ -519,12 +530,30 @@ class DirectionalDissipation(Modifier):
         self.energy_cap = None if energy_cap is None else float(energy_cap)
         self.cap_band = float(cap_band)
         self.energy_floor = None if energy_floor is None else float(energy_floor)
+        self.descent_budget = None if descent_budget is None else float(descent_budget)
+
+    def _limited(self) -> bool:
+        """Whether the term's power is limited at all (cap, floor or budget)."""
+        return self.energy_cap is not None or self.energy_floor is not None or self.descent_budget is not None
 
     def _capped(self, x: Tensor, v: Tensor, w: Tensor) -> Tensor:
         """``w`` less its energy-raising part along ẋ where V is near or above the cap, or near or
-        below the floor."""
+        below the floor; then, with a descent budget κ, less what its power ⟨ẋ, w⟩_G has beyond
+        κ × the reference's descent rate −K₁(x − x*)·ẋ."""
         nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
         power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
+        speed2 = (nv ** 2).clamp_min(self.eps ** 2)
+        if self.energy_cap is not None or self.energy_floor is not None:
+            cut = self._ramp(x, nv) * power.clamp_min(0.0)
+            w, power = w - cut / speed2 * v, power - cut
+        if self.descent_budget is not None:
+            grad1 = (x - self.reference.attractor.to(x)) @ self.reference.stiffness().to(x)   # ∇φ₁ (K₁ symmetric)
+            allowed = -self.descent_budget * (grad1 * v).sum(-1, keepdim=True)            # κ × (−φ̇₁)
+            w = w - (power - allowed).clamp_min(0.0) / speed2 * v
+        return w
+
+    def _ramp(self, x: Tensor, nv: Tensor) -> Tensor:
+        """The cap's and floor's weight in [0, 1] on the energy-raising part of the term."""
         energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)   # base.energy, from the norm at hand
         ramp = torch.zeros_like(energy)
         if self.energy_cap is not None:
@@ -533,7 +562,7 @@ class DirectionalDissipation(Modifier):
         if self.energy_floor is not None:
             high = self.energy_floor * (1.0 + self.cap_band)
             ramp = torch.maximum(ramp, ((high - energy) / (high - self.energy_floor)).clamp(0.0, 1.0))
-        return w - ramp * power.clamp_min(0.0) / (nv ** 2).clamp_min(self.eps ** 2) * v
+        return ramp
 
     def _speed(self, nv: Tensor) -> Tensor:
         """The length that divides ẋ: max(|ẋ|, eps), or sqrt(|ẋ|² + ε²) with a speed scale."""
@@ -586,7 +615,7 @@ class DirectionalDissipation(Modifier):
         w = -self.strength * u
         if self.gate_at_rest is not None and self.gate_mode == "pull":
             w = w + self._yield(x, nv, f1, push)
-        return w if self.energy_cap is None and self.energy_floor is None else self._capped(x, v, w)
+        return self._capped(x, v, w) if self._limited() else w
 
     def stuck_at_rest(self, x: Tensor) -> Tensor:
         """Which states x (B, d), at rest, the term's friction −λ_dir ẋ/|ẋ| holds there forever (B,) bool:
@@ -610,7 +639,7 @@ class DirectionalDissipation(Modifier):
     def rebuild(self, base):
         return DirectionalDissipation(base, self.reference, self.strength, self.eps, self.in_metric, self.norm,
                                       self.energy_cap, self.cap_band, self.speed_scale, self.gate_at_rest,
-                                      self.gate_mode, self.energy_floor)
+                                      self.gate_mode, self.energy_floor, self.descent_budget)
 
 
 class ExponentialDissipation(Modifier):

@@ -43,7 +43,8 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy", "data_speed"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy", "data_potential",
+           "data_speed"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
@@ -51,7 +52,7 @@ _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "te
 def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
                norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1,
                speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
-               energy_floor: float | None = None) -> str:
+               energy_floor: float | None = None, descent_budget: float | None = None) -> str:
     """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
     ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
     settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
@@ -63,6 +64,8 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
         settings["energy_cap"] = float(energy_cap)
     if energy_floor is not None:
         settings["energy_floor"] = float(energy_floor)
+    if descent_budget is not None:
+        settings["descent_budget"] = float(descent_budget)
     if int(eval_substeps) != 1:
         settings["eval_substeps"] = int(eval_substeps)
     if speed_scale is not None:
@@ -94,14 +97,16 @@ def _floored(first, floor: float):
 
 def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
                  energy_cap: float | None = None, speed_scale: float | None = None,
-                 gate_at_rest: float | None = None, gate_mode: str = "push", energy_floor: float | None = None):
+                 gate_at_rest: float | None = None, gate_mode: str = "push", energy_floor: float | None = None,
+                 descent_budget: float | None = None):
     import torch
 
     from geods_cli.dynamics.modifiers import DirectionalDissipation
 
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
                                   in_metric=in_metric, norm=norm, energy_cap=energy_cap, speed_scale=speed_scale,
-                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode, energy_floor=energy_floor)
+                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode, energy_floor=energy_floor,
+                                  descent_budget=descent_budget)
 
 
 def data_energy(model, data) -> float:
@@ -114,6 +119,18 @@ def data_energy(model, data) -> float:
     x, v, _ = stack(data)
     with torch.no_grad():
         return float(model.to(torch.float64).energy(torch.as_tensor(x), torch.as_tensor(v)).max())
+
+
+def data_potential(model, data) -> float:
+    """The largest potential φ = ½(x − x*)ᵀK(x − x*) of ``model`` over the positions of the
+    demonstrations ``data`` (a Dataset)."""
+    import torch
+
+    from geods_cli.data import stack
+
+    x, _, _ = stack(data)
+    with torch.no_grad():
+        return float(model.to(torch.float64).potential(torch.as_tensor(x)).max())
 
 
 def data_speed(data) -> float:
@@ -138,7 +155,8 @@ def deployed_model(record: dict):
     return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
                         record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"),
                         record.get("directional_speed_scale_value"), record.get("directional_gate_at_rest"),
-                        record.get("directional_gate_mode", "push"), record.get("directional_energy_floor_value"))
+                        record.get("directional_gate_mode", "push"), record.get("directional_energy_floor_value"),
+                        record.get("directional_descent_budget_value"))
 
 
 def _grid_of(folder: Path | None) -> dict | None:
@@ -193,7 +211,8 @@ def _held(model, npz: str) -> int:
 
 def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
              energy_cap: float | None, speed_scale: float | None, gate_at_rest: float | None, gate_mode: str,
-             eval_substeps: int, grid_from: Path | None, energy_floor: float | None, folder: Path) -> dict:
+             eval_substeps: int, grid_from: Path | None, energy_floor: float | None, descent_budget: float | None,
+             folder: Path) -> dict:
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
@@ -209,13 +228,18 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
     if energy_floor is not None:
         low = float(energy_floor) * scale
         fields.update(directional_energy_floor=float(energy_floor), directional_energy_floor_value=low)
+    kappa = None
+    if descent_budget is not None:   # κ in units of the data's largest V per the reference's largest potential
+        kappa = float(descent_budget) * data_energy(second.model, second.train) / data_potential(first.model, second.train)
+        fields.update(directional_descent_budget=float(descent_budget), directional_descent_budget_value=kappa)
     eps = None
     if speed_scale is not None:
         eps = float(speed_scale) * data_speed(second.train)
         fields.update(directional_speed_scale=float(speed_scale), directional_speed_scale_value=eps)
     if gate_at_rest is not None:
         fields.update(directional_gate_at_rest=float(gate_at_rest), directional_gate_mode=gate_mode)
-    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode, low)
+    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode, low,
+                         kappa)
     return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
@@ -230,7 +254,7 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
                      speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
                      eval_substeps: int = 1, n_jobs: int | None = None,
-                     energy_floor: float | None = None) -> list[dict]:
+                     energy_floor: float | None = None, descent_budget: float | None = None) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -239,7 +263,10 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
     multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
     raise the energy (no blow-up); ``energy_floor``: None, or a multiple of the same below which it may
-    not either (a region of attraction of x*: no cycle through it); ``speed_scale``: None, or a multiple of the training data's median
+    not either (a region of attraction of x*: no cycle through it); ``descent_budget``: None, or κ
+    in units of the training data's largest energy per the reference's largest potential
+    (:func:`data_potential`): the term's power may not exceed κ × the rate at which the reference's
+    potential φ₁ falls, so V + κφ₁ is a Lyapunov function of the deployed system; ``speed_scale``: None, or a multiple of the training data's median
     speed (:func:`data_speed`), the ε of the smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at
     rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
     its uphill part where a state at rest could balance it (``gate_mode="push"``), or the base's
@@ -258,12 +285,12 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         here = Path(b["train_run"]).parent
         system = (b, ref, directional, in_metric, norm, energy_cap)
         same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest, "gate_mode": gate_mode,
-                "energy_floor": energy_floor}
+                "energy_floor": energy_floor, "descent_budget": descent_budget}
         folder = here / f"deployed-{deploy_key(*system, eval_substeps=eval_substeps, **same)}"
         grid_from = here / f"deployed-{deploy_key(*system, **same)}"  # the same system
         tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
                                gate_at_rest, gate_mode, int(eval_substeps), grid_from if grid_from != folder else None,
-                               energy_floor)))
+                               energy_floor, descent_budget)))
     where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
     if speed_scale is not None:
         where += f", speed scale {speed_scale:g}x the data's median speed"
@@ -276,6 +303,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
         where += f", energy cap {energy_cap:g}x the data's"
     if energy_floor is not None:
         where += f", energy floor {energy_floor:g}x the data's"
+    if descent_budget is not None:
+        where += f", descent budget {descent_budget:g}"
     out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
                                                    f"{directional:g}, toward {reference})")
     return [_with_stiction(r) for r in out]

@@ -159,6 +159,9 @@ def stability_note(exp: ExperimentConfig) -> str:
                            if d.energy_cap is not None else "")
                         + (f", nor below {d.energy_floor:g} × that energy (no cycle through x*'s neighbourhood)"
                            if d.energy_floor is not None else "")
+                        + (f", its power at most {d.descent_budget:g} (× the data's largest V over {name(d.reference)}'s "
+                           "largest potential φ₁) times the rate φ₁ falls (V + κφ₁ never rises: no cycle)"
+                           if d.descent_budget is not None else "")
                         + (f", ẋ/|ẋ| smoothed at {d.speed_scale:g} × the data's median speed"
                            if d.speed_scale is not None else "")
                         + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"

@@ -180,6 +180,7 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
         columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
                                                              directional=d.directional, in_metric=d.in_metric, norm=d.norm,
                                                              energy_cap=d.energy_cap, energy_floor=d.energy_floor,
+                                                             descent_budget=d.descent_budget,
                                                              speed_scale=d.speed_scale,
                                                              gate_at_rest=d.gate_at_rest, gate_mode=d.gate_mode,
                                                              eval_substeps=d.eval_substeps,

@@ -79,6 +79,8 @@ class DeployConfig:
     norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
     energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
     energy_floor: Optional[float] = None  # x the same: below it the term may not raise V either (a region of attraction)
+    descent_budget: Optional[float] = None  # kappa x (data's largest V / its largest potential of f1): the term's power at
+    #                                         most kappa x the rate f1's potential falls (V + kappa phi1 never rises)
     speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
     gate_at_rest: Optional[float] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
     gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
@@ -232,6 +234,8 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         try:
             check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
             check_energy_levels(d.energy_cap, d.energy_floor)
+            if d.descent_budget is not None and not d.descent_budget > 0:
+                raise ValueError(f"descent_budget must be positive, got {d.descent_budget}; or null for off")
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
 

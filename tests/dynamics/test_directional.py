@@ -518,3 +518,70 @@ def test_pull_gate_numpy_equals_torch_rebuilds_and_bad_modes_are_refused():
         assert (model(x, v) - push(x, v)).abs().max() > 1e-3
     with pytest.raises(ValueError, match="gate_mode"):
         DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=0.3, gate_mode="both")
+
+
+def test_descent_budget_bounds_the_power_by_the_reference_descent():
+    """With a descent budget κ the term's power ⟨ẋ, w⟩_G is at most κ × (−∇φ₁·ẋ), φ₁ the reference's
+    potential: where the capped term is within that budget it is unchanged, elsewhere cut to it
+    exactly (moving uphill in φ₁ it brakes: negative power)."""
+    second, first = _pair(steep=30.0)
+    x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
+    kappa = 20.0
+    capped = DirectionalDissipation(second, first, 20.0, energy_cap=20.0)
+    budget = DirectionalDissipation(second, first, 20.0, energy_cap=20.0, descent_budget=kappa)
+    with torch.no_grad():
+        p_cap, p_bud = _power(capped, x, v), _power(budget, x, v)
+        w_cap, w_bud = capped.term(x, v), budget.term(x, v)
+        allowed = -kappa * ((x - first.attractor) @ first.stiffness() * v).sum(-1)
+    within = p_cap <= allowed
+    assert within.sum() > 500 and (~within).sum() > 200
+    assert (allowed[~within] < 0).sum() > 100 and (allowed[~within] > 0).sum() > 50   # brakes, and pumping cut
+    torch.testing.assert_close(w_bud[within], w_cap[within], rtol=0, atol=0)
+    torch.testing.assert_close(p_bud[~within], allowed[~within], rtol=1e-9, atol=1e-9)
+    # the cut is along ẋ only
+    cut = w_cap - w_bud
+    assert (cut[:, 0] * v[:, 1] - cut[:, 1] * v[:, 0]).abs().max() < 1e-9
+
+
+def test_descent_budget_makes_v_plus_kappa_phi1_a_lyapunov_function(pumped):
+    """Along RK4 rollouts from the fixture's starts, W = V + κφ₁ rises under the capped term (it pumps
+    a start to 2.4× its energy) and never rises with the budget, up to one step's jump through rest
+    (the projection, like the printed unit vector, switches at ẋ = 0); every start reaches x*."""
+    second, first, x0, v0, free, cap = pumped
+    dt, lam, kappa = 0.002, 20.0, 0.5
+
+    def lyapunov(model):
+        with torch.no_grad():
+            out = rollout(batched(model), x0, v0, dt=dt, steps=2000, method="rk4")
+            x, v = out.x.reshape(-1, 2), out.v.reshape(-1, 2)
+            w = second.energy(x, v) + kappa * first.potential(x)
+        return w.reshape(out.x.shape[:2]), out.v.norm(dim=-1), out.x
+
+    w_free, _, _ = lyapunov(DirectionalDissipation(second, first, lam))
+    assert (w_free.max(0).values > 1.5 * w_free[0]).any()
+    w, speed, x = lyapunov(DirectionalDissipation(second, first, lam, descent_budget=kappa))
+    moving = torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt
+    assert not ((w[1:] > w[:-1] + 1e-9 * w[0]) & moving).any()
+    assert (w.max(0).values <= w[0] * 1.001).all()
+    assert ((x[-1] - second.attractor).norm(dim=-1) < 0.05).all()
+
+
+def test_descent_budget_numpy_path_equals_torch_and_bad_budgets_are_refused():
+    second, first = _pair(seed=2)
+    model = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, descent_budget=20.0, speed_scale=0.1,
+                                   gate_at_rest=1.0, gate_mode="pull")
+    fast = batched(model)
+    assert fast.descent_budget == 20.0 and model.rebuild(second).descent_budget == 20.0
+    x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        assert not torch.equal(model(x, v), DirectionalDissipation(second, first, 15.0, energy_cap=0.5, speed_scale=0.1,
+                                                                   gate_at_rest=1.0, gate_mode="pull")(x, v))
+    for bad in (0.0, -1.0):
+        with pytest.raises(ValueError, match="descent_budget must be positive"):
+            DirectionalDissipation(second, first, descent_budget=bad)
+    elsewhere = FirstOrderDS(first.embedding, first.stiffness, second.attractor + 1.0).double()
+    with pytest.raises(ValueError, match="share their attractor"):
+        DirectionalDissipation(second, elsewhere, descent_budget=1.0)
+    with pytest.raises(ValueError, match="manifold base"):
+        DirectionalDissipation(ExponentialDissipation(second), first, descent_budget=1.0)

@@ -15,7 +15,8 @@ from geods_cli import runs
 from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.tables.deploy import data_energy, deploy_key, deployed_model, deployed_records, floored_records
+from geods_cli.tables.deploy import (data_energy, data_potential, deploy_key, deployed_model, deployed_records,
+                                     floored_records)
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
@@ -126,6 +127,17 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     finally:
         modifiers.PULL_ALLOWANCE = kept
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 10
+    # a descent budget: κ in units of the data's largest V per the reference's largest potential φ₁
+    budget = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+                              energy_cap=0.5, descent_budget=0.1, n_jobs=1)[0]
+    unit = scale / data_potential(f.model, s.train)
+    assert budget["directional_descent_budget"] == 0.1
+    assert budget["directional_descent_budget_value"] == pytest.approx(0.1 * unit, rel=1e-12)
+    assert deployed_model(budget).descent_budget == pytest.approx(0.1 * unit) and deployed_model(capped).descent_budget is None
+    assert "directional_descent_budget" not in capped
+    assert deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=0.1) not in {
+        deploy_key(second, first, 20.0, energy_cap=0.5), deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=1.0)}
+    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 11
     json.dumps(rec)  # a plain JSON record like every job's
 
 
@@ -179,6 +191,7 @@ def test_deploy_config_names_trained_methods():
                        (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
                        (DeployConfig(enabled=True, energy_floor=0.0), "energy_floor must be positive"),
                        (DeployConfig(enabled=True, energy_cap=0.25, energy_floor=0.25), "below energy_cap"),
+                       (DeployConfig(enabled=True, descent_budget=0.0), "descent_budget must be positive"),
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
                        (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
                        (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), "gate_at_rest must be positive"),
