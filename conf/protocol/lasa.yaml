@@ -49,8 +49,10 @@ deploy:                    # a column without training: 2nd order + directional 
                            # 14 without both (README)
   energy_floor: null       # x the same: below it the term may not raise V either, so {V <= floor} is a region of
                            # attraction of x* (no cycle through it; geods_cli/dynamics/modifiers.py); null: off
-  descent_budget: null     # kappa x (the data's largest V / the 1st order's largest potential phi1 on the data): the term's
-                           # power at most kappa x the rate phi1 falls, so V + kappa phi1 never rises (no cycle); null: off
+  descent_budget: 1.0      # kappa x (the data's largest V / the 1st order's largest potential phi1 on the data): the term's
+                           # power at most kappa x the rate phi1 falls, so V + kappa phi1 is a Lyapunov function (no cycle,
+                           # no blow-up). Seed 2, 30 shapes: 33 -> 0/3000 failed grid starts (WShape's cycle), DTWD median
+                           # ratio 1.004, wins 14 -> 12 (docs/reproduction.md); null: off
   speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
                            # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1 (593 of
                            # the 3000 seed-0 grid starts, passed only by the integrator's creep; README)

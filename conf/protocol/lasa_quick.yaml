@@ -40,7 +40,7 @@ deploy:
   norm: euclidean
   energy_cap: 0.25
   energy_floor: null
-  descent_budget: null
+  descent_budget: 1.0
   speed_scale: 0.1
   gate_at_rest: 1.0
   gate_mode: pull

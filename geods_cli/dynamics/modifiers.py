@@ -378,6 +378,12 @@ class DirectionalDissipation(Modifier):
         by ``floor × (1 + cap_band)``): the sublevel set {V ≤ floor} is then forward invariant for
         the exact flow of a Theorem-1 base, and with ``gate_mode="pull"`` (no equilibrium but x*)
         a region of attraction of x* by LaSalle's principle (see Notes, *cycles*). None: off.
+    descent_budget : float, optional
+        κ > 0: the term's power ⟨ẋ, w⟩_G may not exceed κ × (−∇φ₁·ẋ), the rate at which the
+        reference's potential φ₁ = ½(x − x*)ᵀK₁(x − x*) falls (after the cap and floor; the excess
+        removed along ẋ, as theirs). Then W = V + κφ₁ never rises for a Theorem-1 base: a Lyapunov
+        function of the deployed system (see Notes, *descent budget*). Needs the reference's stiffness
+        and the same x*. None: off.
     speed_scale : float, optional
         ε: the velocity's unit vector smoothed to ẋ/sqrt(|ẋ|² + ε²) (in the chosen norm), so that a
         state at rest feels the push λ_dir f₁/|f₁| without the friction −λ_dir ẋ/|ẋ| (see Notes,
@@ -427,6 +433,21 @@ class DirectionalDissipation(Modifier):
       up to 17 cm/s, V between 0.0016 and 0.24 × the data's largest V: pumped up by the term to
       the cap and back down through the damping, every cycle passing near x* at low energy). A
       floor above the orbit's lowest V catches it on its next pass (docs/reproduction.md).
+
+    * ``descent_budget``: where the cap and the floor bound V, the budget bounds the energy the term
+      may add by what the reference's potential loses: Ẇ = V̇ + κφ̇₁ = −ẋᵀDẋ + ⟨ẋ, w⟩_G + κ∇φ₁·ẋ ≤
+      −ẋᵀDẋ, so W = ½|ẋ|²_G + φ + κφ₁ (radially unbounded) never rises, V ≤ W(0) (no blow-up), and
+      the largest invariant set in {ẋ = 0} is the set of equilibria, x* alone under the pull gate:
+      every trajectory of the exact flow that does not stick at rest (below) tends to x* (LaSalle;
+      no cycle, since a cycle would need ∮Ẇ = 0 while ẋ ≠ 0). Moving along f₁ (φ₁ falls) the term may pump at up to κ|φ̇₁|; moving
+      uphill in φ₁ it must brake, at a power κ∇φ₁·ẋ, a force of bounded size opposing ẋ (Coulomb-
+      like, like the printed unit vector, so the projection switches at ẋ = 0, where the Filippov
+      solution could hold a state whose rest acceleration points uphill in φ₁). The braking is what
+      the one-step velocity error at the demonstrations' states sees where they climb φ₁ (RMSE
+      grows with κ); rollouts, which follow f₁, barely meet it. LASA WShape, seed 2
+      (docs/reproduction.md): the cycle's 37 starts → 0 for κ = 0.1 … 10 (in units of the data's
+      largest V per φ₁'s largest), 5 at 0.01; on all 30 shapes of seed 2 at κ = 1,
+      0 of 3000 after the grid check's finer-step re-run.
 
     In every form the term vanishes when ẋ is aligned with f₁(x); the printed one is bounded by
     2λ_dir, the metric one by 2λ_dir in G-length.
