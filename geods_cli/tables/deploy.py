@@ -43,8 +43,8 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy", "data_potential",
-           "data_speed"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy",
+           "data_potential", "data_speed"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
@@ -109,28 +109,27 @@ def _directional(second, first, directional: float, in_metric: bool = False, nor
                                   descent_budget=descent_budget)
 
 
-def data_energy(model, data) -> float:
-    """The largest energy V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the second-order ``model`` over the
-    samples (x, ẋ) of the demonstrations ``data`` (a Dataset): the scale of ``deploy.energy_cap``."""
+def _data_max(quantity, model, data) -> float:
+    """The largest value of ``quantity(model, x, ẋ)`` over the samples of the demonstrations ``data``."""
     import torch
 
     from geods_cli.data import stack
 
     x, v, _ = stack(data)
     with torch.no_grad():
-        return float(model.to(torch.float64).energy(torch.as_tensor(x), torch.as_tensor(v)).max())
+        return float(quantity(model.to(torch.float64), torch.as_tensor(x), torch.as_tensor(v)).max())
+
+
+def data_energy(model, data) -> float:
+    """The largest energy V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the second-order ``model`` over the
+    samples (x, ẋ) of the demonstrations ``data`` (a Dataset): the scale of ``deploy.energy_cap``."""
+    return _data_max(lambda m, x, v: m.energy(x, v), model, data)
 
 
 def data_potential(model, data) -> float:
     """The largest potential φ = ½(x − x*)ᵀK(x − x*) of ``model`` over the positions of the
-    demonstrations ``data`` (a Dataset)."""
-    import torch
-
-    from geods_cli.data import stack
-
-    x, _, _ = stack(data)
-    with torch.no_grad():
-        return float(model.to(torch.float64).potential(torch.as_tensor(x)).max())
+    demonstrations ``data`` (a Dataset): with :func:`data_energy`, the scale of ``deploy.descent_budget``."""
+    return _data_max(lambda m, x, v: m.potential(x), model, data)
 
 
 def data_speed(data) -> float:
@@ -219,8 +218,8 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
     fields = {"reference_method": reference["method"], "reference_run": reference["train_run"],
               "directional": float(directional), "directional_in_metric": bool(in_metric), "directional_norm": norm}
-    cap = low = None
-    if energy_cap is not None or energy_floor is not None:
+    cap = low = kappa = None
+    if energy_cap is not None or energy_floor is not None or descent_budget is not None:
         scale = data_energy(second.model, second.train)
     if energy_cap is not None:
         cap = float(energy_cap) * scale
@@ -228,9 +227,8 @@ def _measure(base: dict, reference: dict, directional: float, in_metric: bool, n
     if energy_floor is not None:
         low = float(energy_floor) * scale
         fields.update(directional_energy_floor=float(energy_floor), directional_energy_floor_value=low)
-    kappa = None
     if descent_budget is not None:   # κ in units of the data's largest V per the reference's largest potential
-        kappa = float(descent_budget) * data_energy(second.model, second.train) / data_potential(first.model, second.train)
+        kappa = float(descent_budget) * scale / data_potential(first.model, second.train)
         fields.update(directional_descent_budget=float(descent_budget), directional_descent_budget_value=kappa)
     eps = None
     if speed_scale is not None:
@@ -266,9 +264,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     not either (a region of attraction of x*: no cycle through it); ``descent_budget``: None, or κ
     in units of the training data's largest energy per the reference's largest potential
     (:func:`data_potential`): the term's power may not exceed κ × the rate at which the reference's
-    potential φ₁ falls, so V + κφ₁ is a Lyapunov function of the deployed system; ``speed_scale``: None, or a multiple of the training data's median
-    speed (:func:`data_speed`), the ε of the smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at
-    rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
+    potential φ₁ falls, so V + κφ₁ is a Lyapunov function of the deployed system; ``speed_scale``:
+    None, or a multiple of the training data's median speed (:func:`data_speed`), the ε of the
+    smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
     its uphill part where a state at rest could balance it (``gate_mode="push"``), or the base's
     pull at rest against f₁ capped at half the push (``"pull"``): no equilibrium but x*, needs
     ``speed_scale``; ``eval_substeps``: the evaluation's integrator steps per rollout
