@@ -313,10 +313,14 @@ PULL_ALLOWANCE = 0.5  # gate_mode="pull": the pull may oppose f1 at rest by up t
 GATE_BAND = 0.1  # DirectionalDissipation(gate_at_rest=...): the gate ramps out over |F| in [1, 1 + band] λ_dir
 
 
-def check_energy_levels(energy_cap: float | None, energy_floor: float | None, cap_band: float = 0.1) -> None:
-    """Refuse energy levels of :class:`DirectionalDissipation` that are not positive, a ``cap_band``
-    outside (0, 1], or a floor whose ramp, up to floor × (1 + band), overlaps the cap's, from
-    cap × (1 − band) (ValueError naming the setting; config checks call it before a run starts)."""
+def check_energy_levels(energy_cap: float | None, energy_floor: float | None, cap_band: float = 0.1,
+                        descent_budget: float | None = None) -> None:
+    """Refuse power limits of :class:`DirectionalDissipation` that are not positive (cap, floor,
+    descent budget), a ``cap_band`` outside (0, 1], or a floor whose ramp, up to floor × (1 + band),
+    overlaps the cap's, from cap × (1 − band) (ValueError naming the setting; config checks call it
+    before a run starts)."""
+    if descent_budget is not None and not float(descent_budget) > 0:
+        raise ValueError(f"descent_budget must be positive, got {descent_budget}; or None (null) for off")
     if energy_cap is not None and not float(energy_cap) > 0:
         raise ValueError(f"energy_cap must be positive, got {energy_cap}; or None (null) for off")
     if energy_floor is not None and not float(energy_floor) > 0:
@@ -439,12 +443,13 @@ class DirectionalDissipation(Modifier):
       −ẋᵀDẋ, so W = ½|ẋ|²_G + φ + κφ₁ (radially unbounded) never rises, V ≤ W(0) (no blow-up), and
       the largest invariant set in {ẋ = 0} is the set of equilibria, x* alone under the pull gate:
       every trajectory of the exact flow that does not stick at rest (below) tends to x* (LaSalle;
-      no cycle, since a cycle would need ∮Ẇ = 0 while ẋ ≠ 0). Moving along f₁ (φ₁ falls) the term may pump at up to κ|φ̇₁|; moving
-      uphill in φ₁ it must brake, at a power κ∇φ₁·ẋ, a force of bounded size opposing ẋ (Coulomb-
-      like, like the printed unit vector, so the projection switches at ẋ = 0, where the Filippov
-      solution could hold a state whose rest acceleration points uphill in φ₁). The braking is what
-      the one-step velocity error at the demonstrations' states sees where they climb φ₁ (RMSE
-      grows with κ); rollouts, which follow f₁, barely meet it. LASA WShape, seed 2
+      no cycle, since a cycle would need ∮Ẇ = 0 while ẋ ≠ 0). Moving along f₁ (φ₁ falls) the term
+      may pump at up to κ|φ̇₁|; moving uphill in φ₁ it must brake, at a power κ∇φ₁·ẋ, a force of
+      bounded size opposing ẋ (Coulomb-like, like the printed unit vector, so the projection
+      switches at ẋ = 0, where the Filippov solution could hold a state whose rest acceleration
+      points uphill in φ₁). The one-step velocity error at the demonstrations' states sees the
+      braking where they climb φ₁ (RMSE grows with κ); the rollouts meet the budget where they lag
+      behind f₁ or need more pumping than it allows (DTWD changes both ways). LASA WShape, seed 2
       (docs/reproduction.md): the cycle's 37 starts → 0 for κ = 0.1 … 10 (in units of the data's
       largest V per φ₁'s largest), 5 at 0.01; on all 30 shapes of seed 2 at κ = 1,
       0 of 3000 after the grid check's finer-step re-run.
@@ -515,7 +520,7 @@ class DirectionalDissipation(Modifier):
                              f"needs a manifold base system; {type(base).__name__} has none, use in_metric=False, "
                              "norm='euclidean'")
         try:
-            check_energy_levels(energy_cap, energy_floor, cap_band)
+            check_energy_levels(energy_cap, energy_floor, cap_band, descent_budget)
         except ValueError as err:
             raise ValueError(f"directional dissipation {err}") from None
         if energy_cap is not None or energy_floor is not None:
@@ -523,9 +528,6 @@ class DirectionalDissipation(Modifier):
                 raise ValueError(f"an energy cap or floor needs a manifold base system (metric and potential); "
                                  f"{type(base).__name__} has none, use energy_cap=None, energy_floor=None")
         if descent_budget is not None:
-            if not float(descent_budget) > 0:
-                raise ValueError(f"directional dissipation descent_budget must be positive, got {descent_budget}; "
-                                 "or None (null) for off")
             if not (callable(getattr(base, "metric_norm", None)) and callable(getattr(reference, "stiffness", None))):
                 raise ValueError(f"a descent budget needs a manifold base (metric) and a reference with a stiffness "
                                  f"K₁; {type(base).__name__} / {type(reference).__name__} lack one, use "

@@ -266,8 +266,9 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     (:func:`data_potential`): the term's power may not exceed κ × the rate at which the reference's
     potential φ₁ falls, so V + κφ₁ is a Lyapunov function of the deployed system; ``speed_scale``:
     None, or a multiple of the training data's median speed (:func:`data_speed`), the ε of the
-    smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at rest); ``gate_at_rest``: None, or the gate's speed as a multiple of ε: the push along f₁ less
-    its uphill part where a state at rest could balance it (``gate_mode="push"``), or the base's
+    smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at rest); ``gate_at_rest``: None, or the
+    gate's speed as a multiple of ε: the push along f₁ less its uphill part where a state at rest could
+    balance it (``gate_mode="push"``), or the base's
     pull at rest against f₁ capped at half the push (``"pull"``): no equilibrium but x*, needs
     ``speed_scale``; ``eval_substeps``: the evaluation's integrator steps per rollout
     sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured

@@ -233,9 +233,7 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
 
         try:
             check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
-            check_energy_levels(d.energy_cap, d.energy_floor)
-            if d.descent_budget is not None and not d.descent_budget > 0:
-                raise ValueError(f"descent_budget must be positive, got {d.descent_budget}; or null for off")
+            check_energy_levels(d.energy_cap, d.energy_floor, descent_budget=d.descent_budget)
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
 

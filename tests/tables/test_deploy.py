@@ -130,6 +130,10 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     # a descent budget: κ in units of the data's largest V per the reference's largest potential φ₁
     budget = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                               energy_cap=0.5, descent_budget=0.1, n_jobs=1)[0]
+    x = np.concatenate([t.x for t in s.train.trajectories])
+    e = x - f.model.attractor.detach().double().numpy()
+    k1 = f.model.stiffness().detach().double().numpy()
+    assert data_potential(f.model, s.train) == pytest.approx(float((0.5 * ((e @ k1) * e).sum(-1)).max()), rel=1e-9)
     unit = scale / data_potential(f.model, s.train)
     assert budget["directional_descent_budget"] == 0.1
     assert budget["directional_descent_budget_value"] == pytest.approx(0.1 * unit, rel=1e-12)
