@@ -113,6 +113,27 @@ def bench_rollout(batch: int = 100, steps: int = 2000) -> tuple[float, float]:
     return out[0], out[1]
 
 
+def bench_flow_rollout(batch: int = 100, steps: int = 1000) -> tuple[float, float]:
+    """Seconds of a grid rollout of the paper's Euclideanizing Flow (10 layers x 200 features, output
+    layers drawn away from the identity) through torch and through :class:`~geods_cli.dynamics.fast.NumpyFlow`."""
+    from geods_cli.dynamics.fast import batched
+    from geods_cli.dynamics.flows import EuclideanizingFlow
+
+    torch.manual_seed(0)
+    m = EuclideanizingFlow(2).double()
+    with torch.no_grad():
+        for layer in m.layers:
+            layer.net.output.weight.normal_(0.0, 0.1)
+    x0 = torch.randn(batch, 2, dtype=torch.float64)
+    out = []
+    for system in (m, batched(m)):
+        rollout(system, x0, dt=0.01, steps=20)  # warm-up
+        t = time.perf_counter()
+        rollout(system, x0, dt=0.01, steps=steps)
+        out.append(time.perf_counter() - t)
+    return out[0], out[1]
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=20)
@@ -129,6 +150,9 @@ def main(argv=None) -> None:
     sec, fast = bench_rollout()
     print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
           f"batched numpy {fast:.2f} s = {1e6 * fast / 2000:.0f} us/step, {sec / fast:.1f}x")
+    sec, fast = bench_flow_rollout()
+    print(f"rollout EF (10 x 200), 100 starts x 1000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 1000:.0f} us/step, "
+          f"numpy flow {fast:.2f} s = {1e6 * fast / 1000:.0f} us/step, {sec / fast:.1f}x")
     if not args.no_robot:
         try:
             from geods_cli.robot.bench import bench_controllers

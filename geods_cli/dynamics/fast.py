@@ -12,7 +12,8 @@ forward directional pass; a single state is a batch of one, ≈ 40 µs per query
 :func:`batched` wraps it, optionally with directional dissipation,
 for :func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables).
 
-Only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component are supported;
+Manifold systems: only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component
+are supported. :class:`NumpyFlow` does the same for the Euclideanizing Flows baseline;
 ``tests/dynamics/test_fast.py`` proves equality with the torch model (1e-6 in float32, 1e-10 in
 float64).
 """
@@ -132,6 +133,100 @@ class NumpyDS:
         return out
 
 
+class NumpyFlow:
+    r"""A Euclideanizing Flow (:class:`~geods_cli.dynamics.flows.EuclideanizingFlow`) evaluated in
+    numpy on (B, d) batches: the same closed forms (coupling chain forward with each layer's
+    :math:`C` and :math:`e^{s}`, then the inverse-Jacobian solves in reverse order), with
+    :math:`\Phi(x^*)` computed once instead of at every query. The (B, F) Fourier features go
+    through torch (its vectorised cos and sin are ≈ 9× numpy's); the small products, the squashing
+    and the solves are numpy (a few µs per op against torch's ≈ 10).
+    ``tests/dynamics/test_fast.py`` proves equality with the torch model (1e-10 in float64).
+    """
+
+    order = 1
+
+    def __init__(self, layers, offset, scale, attractor, variant="paper", speed=1.0, latent_eps=1e-3):
+        self.layers = layers  # dicts: a, b (index arrays), W (F, n_a), beta (F,), L (2 n_b, F), c, K, s_max
+        self.offset = np.asarray(offset, dtype=np.float64)
+        self.scale = np.asarray(scale, dtype=np.float64)
+        self.attractor = np.asarray(attractor, dtype=np.float64)
+        self.dim = self.attractor.shape[0]
+        self.variant, self.speed, self.latent_eps = variant, float(speed), float(latent_eps)
+        self.y_star = self.transform(self.attractor[None])
+
+    @classmethod
+    def from_model(cls, flow) -> "NumpyFlow":
+        import torch
+
+        det = lambda t: t.detach().cpu().double().numpy()  # noqa: E731
+        layers = []
+        for layer in flow.layers:
+            net = layer.net
+            W, L = det(net.weight), det(net.output.weight) * net.amplitude
+            n_b, n_a = layer.n_b, W.shape[1]
+            # K[(o, i), f] = −√(2/F) L_of W_fi: ∂r/∂x_a = sin z Kᵀ, reshaped (B, 2 n_b, n_a)
+            K = -(L[:, None, :] * W.T[None, :, :]).reshape(2 * n_b * n_a, -1)
+            layers.append(dict(a=det(layer.a_idx).astype(int), b=det(layer.b_idx).astype(int), W=W, beta=det(net.phase),
+                               L=L, c=det(net.output.bias), K=K, s_max=layer.s_max, n_b=n_b, n_a=n_a,
+                               WT_t=torch.from_numpy(np.ascontiguousarray(W.T)), beta_t=torch.from_numpy(det(net.phase))))
+        return cls(layers, det(flow.offset), det(flow.scale), det(flow.attractor), flow.variant,
+                   float(flow.speed), flow.latent_eps)
+
+    def transform(self, x: np.ndarray) -> np.ndarray:
+        """Φ(x), (B, d) → (B, d)."""
+        y = (np.asarray(x, dtype=np.float64) - self.offset) * self.scale
+        for l in self.layers:
+            out = np.cos(y[:, l["a"]] @ l["W"].T + l["beta"]) @ l["L"].T + l["c"]
+            s = l["s_max"] * np.tanh(out[:, : l["n_b"]] / l["s_max"])
+            y = y.copy()
+            y[:, l["b"]] = y[:, l["b"]] * np.exp(s) + out[:, l["n_b"]:]
+        return y
+
+    def batch(self, x: np.ndarray) -> np.ndarray:
+        """ẋ = −J_Φ(x)⁻¹ ∇V(Φ(x)) (or Rana's normalised field) at a batch x (B, d)."""
+        import torch
+
+        y = (np.asarray(x, dtype=np.float64) - self.offset) * self.scale
+        B, states = y.shape[0], []
+        for l in self.layers:
+            a, b, nb = l["a"], l["b"], l["n_b"]
+            z = torch.addmm(l["beta_t"], torch.from_numpy(y[:, a]), l["WT_t"])  # (B, F)
+            out = torch.cos(z).numpy() @ l["L"].T + l["c"]  # torch's vectorised cos/sin: ≈ 9× numpy's
+            dr = (torch.sin(z).numpy() @ l["K"].T).reshape(B, 2 * nb, l["n_a"])
+            th = np.tanh(out[:, :nb] / l["s_max"])
+            exp_s = np.exp(l["s_max"] * th)
+            xb_e = y[:, b] * exp_s
+            states.append(((xb_e * (1.0 - th * th))[:, :, None] * dr[:, :nb] + dr[:, nb:], exp_s))
+            y = y.copy()
+            y[:, b] = xb_e + out[:, nb:]
+        v = y - self.y_star
+        if self.variant == "paper":
+            v = -v
+        else:
+            v = -self.speed * v / np.sqrt((v * v).sum(-1, keepdims=True) + self.latent_eps**2)
+        for l, (coupling, exp_s) in zip(reversed(self.layers), reversed(states)):
+            v = v.copy()
+            v[:, l["b"]] = (v[:, l["b"]] - np.einsum("nij,nj->ni", coupling, v[:, l["a"]])) / exp_s
+        return v / self.scale
+
+
+class BatchedNumpyFlow:
+    """A torch-facing wrapper of :meth:`NumpyFlow.batch` for :func:`~geods_cli.dynamics.integrate.rollout`."""
+
+    order = 1
+
+    def __init__(self, flow: NumpyFlow):
+        import torch
+
+        self.flow, self.dim = flow, flow.dim
+        self.attractor = torch.as_tensor(flow.attractor, dtype=torch.float64)
+
+    def __call__(self, x):
+        import torch
+
+        return torch.from_numpy(self.flow.batch(x.detach().cpu().numpy()))
+
+
 class BatchedNumpySystem:
     """A torch-facing wrapper of :meth:`NumpyDS.batch` for :func:`~geods_cli.dynamics.integrate.rollout`:
     (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem."""
@@ -180,11 +275,16 @@ class BatchedNumpySystem:
 
 def batched(model):
     """The numpy batch path of ``model`` when it has one, else None: a plain first- or second-order
-    manifold DS with a one-component PsiMLP becomes a :class:`BatchedNumpySystem`; a
+    manifold DS with a one-component PsiMLP becomes a :class:`BatchedNumpySystem`, a Euclideanizing
+    Flow a :class:`BatchedNumpyFlow`; a
     DirectionalDissipation or a SpeedFloor of such systems keeps its own (torch) term around numpy
     base (and reference) fields."""
+    from geods_cli.dynamics.flows import EuclideanizingFlow
     from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+
+    if type(model) is EuclideanizingFlow:
+        return BatchedNumpyFlow(NumpyFlow.from_model(model))
 
     def plain(m):
         if type(m) not in (FirstOrderDS, SecondOrderDS):

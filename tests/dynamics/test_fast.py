@@ -87,3 +87,40 @@ def test_numpy_batch_path_equals_torch_and_rolls_out_identically(mode):
     b = rollout(batched(dd), x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
     np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-9)
     assert batched(ExponentialDissipation(second)) is None  # no batch path: callers fall back to torch
+
+
+@pytest.mark.parametrize("variant", ["paper", "rana"])
+@pytest.mark.parametrize("d", [2, 3])
+def test_numpy_flow_equals_torch_and_rolls_out_identically(variant, d):
+    """The numpy Euclideanizing Flow (the grid check's fast path) against the torch model: field
+    values to 1e-10 away from identity (random output layers, a normalisation, an attractor off the
+    origin), and the same Euler rollout."""
+    from geods_cli.dynamics.fast import BatchedNumpyFlow, NumpyFlow, batched
+    from geods_cli.dynamics.flows import EuclideanizingFlow
+    from geods_cli.dynamics.integrate import rollout
+
+    torch.manual_seed(d)
+    flow = EuclideanizingFlow(d, n_layers=4, n_features=32, variant=variant, seed=3,
+                              attractor=torch.full((d,), 0.3)).double()
+    with torch.no_grad():
+        for layer in flow.layers:
+            layer.net.output.weight.normal_(0.0, 0.5)
+            layer.net.output.bias.normal_(0.0, 0.2)
+        if variant == "rana":
+            flow.log_speed.fill_(0.4)
+    flow.set_normalisation(torch.linspace(-0.2, 0.1, d, dtype=torch.float64), 0.7)
+    fast = batched(flow)
+    assert isinstance(fast, BatchedNumpyFlow)
+    x = torch.randn(64, d, dtype=torch.float64)
+    with torch.no_grad():
+        ref = flow(x)
+    assert ref.abs().max() > 0.1  # far from the identity flow's field, so the comparison has teeth
+    np.testing.assert_allclose(fast(x).numpy(), ref.numpy(), atol=1e-10, rtol=1e-10)
+    np.testing.assert_allclose(NumpyFlow.from_model(flow).transform(x.numpy()), flow.transform(x).detach().numpy(),
+                               atol=1e-12)
+    # Rana's unit-speed field chatters about x* once there (steps of speed × dt across it), which
+    # amplifies rounding: compare its rollouts before they arrive
+    steps = 200 if variant == "paper" else 10
+    a = rollout(flow, x[:8], dt=0.01, steps=steps).x
+    b = rollout(fast, x[:8], dt=0.01, steps=steps).x
+    np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-9)
