@@ -127,7 +127,7 @@ def bench_flow_rollout(batch: int = 100, steps: int = 1000) -> tuple[float, floa
     x0 = torch.randn(batch, 2, dtype=torch.float64)
     out = []
     for system in (m, batched(m)):
-        rollout(system, x0, dt=0.01, steps=20)  # warm-up
+        rollout(system, x0, dt=0.01, steps=200)  # warm-up (allocator, caches)
         t = time.perf_counter()
         rollout(system, x0, dt=0.01, steps=steps)
         out.append(time.perf_counter() - t)

@@ -139,7 +139,7 @@ def stability_check(
         Evaluate the field with the batched numpy closed forms
         (:func:`geods_cli.dynamics.fast.batched`) when the model has them (plain manifold systems,
         also under directional dissipation, ≈ 2.5× faster than torch on a 100-start batch; the
-        Euclideanizing Flow, ≈ 3×: lasa EF jobs' 300-s check from ≈ 7 min to ≈ 2.5 min). The
+        Euclideanizing Flow, ≈ 3×: a lasa EF job's 300-s check from ≈ 7 min to ≈ 3 min). The
         field values agree with torch to 1e-11; plain systems' final states to 1e-12 after 30 s.
         Under directional dissipation the rollouts are sensitive to rounding (the unit vectors
         switch direction near x* and along f₁'s ridges): on lasa/Angle, seed 0, 20 s at dt 0.002,
