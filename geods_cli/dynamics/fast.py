@@ -166,9 +166,10 @@ class NumpyFlow:
             n_b, n_a = layer.n_b, W.shape[1]
             # K[(o, i), f] = −√(2/F) L_of W_fi: ∂r/∂x_a = sin z Kᵀ, reshaped (B, 2 n_b, n_a)
             K = -(L[:, None, :] * W.T[None, :, :]).reshape(2 * n_b * n_a, -1)
-            layers.append(dict(a=det(layer.a_idx).astype(int), b=det(layer.b_idx).astype(int), W=W, beta=det(net.phase),
+            beta = det(net.phase)
+            layers.append(dict(a=det(layer.a_idx).astype(int), b=det(layer.b_idx).astype(int), W=W, beta=beta,
                                L=L, c=det(net.output.bias), K=K, s_max=layer.s_max, n_b=n_b, n_a=n_a,
-                               WT_t=torch.from_numpy(np.ascontiguousarray(W.T)), beta_t=torch.from_numpy(det(net.phase))))
+                               WT_t=torch.from_numpy(np.ascontiguousarray(W.T)), beta_t=torch.from_numpy(beta)))
         return cls(layers, det(flow.offset), det(flow.scale), det(flow.attractor), flow.variant,
                    float(flow.speed), flow.latent_eps)
 
