@@ -78,3 +78,7 @@ followup:                  # after the sweep: each listed method's failed grid s
 refine:                    # after the sweep: each listed method's failed grid starts again over stability.horizon with a
   dt: 0.0005               # finer step, to tell the system's failures from the integrator's (semi-implicit Euler at 0.002
   methods: [second_order_dd]   # blows up on steep psi: Zshape, seed 0, 2nd + dir. diss.: 15 failed at 0.002, 0 at 0.0005)
+exact:                     # after the sweep: each listed method's failed grid starts again through its exact, closed-form
+  methods: [euclideanizing_flow]   # flow (EF: the latent solution mapped back through its inverse; no step), over
+                           # stability.horizon: what still fails is the model's, the rest the step's (seed 0: EF's 28
+                           # blow-ups at dt 0.002 → 0; GShape's 6 → 2 at dt 0.0005). Empty: off

@@ -56,3 +56,5 @@ followup:
 refine:
   dt: 0.005
   methods: [second_order_dd]
+exact:
+  methods: [euclideanizing_flow]

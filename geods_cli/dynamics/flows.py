@@ -646,3 +646,72 @@ class EuclideanizingFlow(nn.Module):
         # autograd scatter every (B, F) state back into zeros (measured: ~2x slower steps)
         y_star = self.transform(self.attractor.unsqueeze(0))
         return self._solve_chain(states, self.latent_velocity(y, y_star)) / self.scale
+
+    @torch.no_grad()
+    def flow(self, x0: Tensor, times: Tensor | Sequence[float]) -> Tensor:
+        r"""The exact solution :math:`x(t)` of the field from ``x0``, at ``times``: no time step.
+
+        :math:`\Phi` maps solutions of :math:`\dot x = J_\Phi^{-1} \dot y(\Phi(x))` to those of the
+        latent field (:math:`\frac{d}{dt}\Phi(x) = J_\Phi \dot x = \dot y`), which are known in
+        closed form, so :math:`x(t) = \Phi^{-1}(y(t))`:
+
+        * ``"paper"``: :math:`y(t) = y^* + (y_0 - y^*) e^{-t}`;
+        * ``"rana"``: :math:`y(t) = y^* + r(t)\,(y_0 - y^*)/r_0`, a straight line to :math:`y^*`
+          whose radius solves :math:`\dot r = -\sigma r/\sqrt{r^2 + \varepsilon^2}`, i.e.
+          :math:`F(r(t)) = F(r_0) - \sigma t` with the increasing
+          :math:`F(r) = \sqrt{r^2 + \varepsilon^2} + \varepsilon \ln\big(r / (\varepsilon + \sqrt{r^2 + \varepsilon^2})\big)`
+          (:math:`F' = \sqrt{r^2 + \varepsilon^2}/r`), solved by bisection in :math:`\ln r`.
+
+        What a time-stepped rollout of this field approaches as its step goes to zero; the grid
+        check uses it to tell EF's own failures (there are none: :math:`x(t) \to x^*` from every
+        start) from the integrator's (:func:`geods_cli.tables.stability.stability_check`,
+        ``method="exact"``).
+
+        Parameters
+        ----------
+        x0 : Tensor, (B, d)
+            Starts, data units.
+        times : Tensor or sequence, (T,)
+            Non-negative times (s).
+
+        Returns
+        -------
+        Tensor, (T, B, d)
+        """
+        _check_points(x0, self.dim, "x0")
+        t = torch.as_tensor(times, dtype=x0.dtype, device=x0.device).reshape(-1, 1, 1)
+        if (t < 0).any():
+            raise ValueError("flow: times must be non-negative")
+        y0 = self.transform(x0).unsqueeze(0)  # (1, B, d)
+        y_star = self.transform(self.attractor.to(x0.dtype).unsqueeze(0)).unsqueeze(0)
+        diff = y0 - y_star
+        if self.variant == "paper":
+            shrink = torch.exp(-t)  # (T, 1, 1)
+        else:
+            shrink = self._rana_shrink(diff.norm(dim=-1, keepdim=True), t)  # (T, B, 1)
+        y = y_star + diff * shrink
+        T, B, d = y.shape
+        return self.inverse(y.reshape(T * B, d)).reshape(T, B, d)
+
+    def _rana_shrink(self, r0: Tensor, t: Tensor, iters: int = 200) -> Tensor:
+        """r(t)/r0 of the ``"rana"`` latent field (see :meth:`flow`); ``r0`` (1, B, 1), ``t`` (T, 1, 1)."""
+        eps, sigma = self.latent_eps, float(self.speed)
+
+        def F(log_r: Tensor) -> Tensor:
+            r = torch.exp(log_r)
+            s = torch.sqrt(r * r + eps * eps)
+            return s + eps * (log_r - torch.log(eps + s))
+
+        r0 = r0.clamp_min(torch.finfo(r0.dtype).tiny)
+        hi = torch.log(r0).expand(t.shape[0], -1, -1).clone()
+        target = F(hi) - sigma * t
+        s0 = torch.sqrt(r0 * r0 + eps * eps)
+        # F(r) <= s0 + eps ln r - eps ln(2 eps) for r <= r0, so F(e^lo) <= target (clamped: r ~ 1e-300 is x*)
+        lo = torch.clamp((target - s0) / eps + math.log(2 * eps), min=-690.0)
+        lo = torch.minimum(lo, hi)
+        for _ in range(iters):
+            mid = 0.5 * (lo + hi)
+            above = F(mid) > target
+            hi = torch.where(above, mid, hi)
+            lo = torch.where(above, lo, mid)
+        return torch.exp(0.5 * (lo + hi)) / r0

@@ -407,13 +407,14 @@ def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATIO
 LASA_METRICS = ("dtwd", "rmse", "cs")  # column order of the LASA table
 LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "diverged", "recovered", "excluded",
                 "missing", "stability_failed", "stability_starts", "stability_followup_failed", "stability_followup_horizon",
-                "stability_refined_failed", "stability_refined_dt", "stability_stuck_at_rest", "dtwd_rank"]
+                "stability_refined_failed", "stability_refined_dt", "stability_exact_failed", "stability_stuck_at_rest",
+                "dtwd_rank"]
 
 
 def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float] | None:
-    """(starts still failing in the follow-up, its horizon (``followup``) or step (``refined``))
-    over ``rs``, or None unless every record has it (:mod:`geods_cli.tables.followup`)."""
-    what = "horizon" if kind == "followup" else "dt"
+    """(starts still failing in the follow-up, its horizon (``followup``, ``exact``) or step
+    (``refined``)) over ``rs``, or None unless every record has it (:mod:`geods_cli.tables.followup`)."""
+    what = "dt" if kind == "refined" else "horizon"
     if not rs or any(r.get(f"stability_{kind}_failed") is None for r in rs):
         return None
     return sum(int(r[f"stability_{kind}_failed"]) for r in rs), float(rs[0][f"stability_{kind}_{what}"])
@@ -428,8 +429,10 @@ def _stuck(rs: Sequence[Mapping]) -> int | None:
 
 
 def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int, float] | None = None,
-                   refined: tuple[int, float] | None = None, stuck: int | None = None, latex: bool = False) -> str:
-    """``failed/starts`` [``(k div.)``] [``[s held]``] [``→ n at T s``] [``→ m at dt h``]: the grid check's cell."""
+                   refined: tuple[int, float] | None = None, stuck: int | None = None,
+                   exact: tuple[int, float] | None = None, latex: bool = False) -> str:
+    """``failed/starts`` [``(k div.)``] [``[s held]``] [``→ n at T s``] [``→ m at dt h``]
+    [``→ e in the exact flow``]: the grid check's cell."""
     if not starts:
         return "--" if latex else "—"
     text = f"{failed}/{starts}" + (f" ({diverged} div.)" if diverged else "") + (f" [{stuck} held]" if stuck else "")
@@ -438,6 +441,8 @@ def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int
         text += arrow + f"{later[0]} at {later[1]:g} s"
     if refined is not None and failed:
         text += ("; " if later is not None else arrow) + f"{refined[0]} at dt {refined[1]:g} s"
+    if exact is not None and failed:
+        text += ("; " if later is not None or refined is not None else arrow) + f"{exact[0]} in the exact flow"
     return text
 
 
@@ -484,7 +489,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
             starts = sum(int(r["stability_starts"]) for r in rs)
             diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
             later, refined = _followup(rs), _followup(rs, "refined")
-            stab[m] = (failed, starts, diverged, later, refined, _stuck(rs))
+            stab[m] = (failed, starts, diverged, later, refined, _stuck(rs), _followup(rs, "exact"))
             unstable_total[m][0] += failed
             unstable_total[m][1] += starts
         for metric in P.METRICS:
@@ -499,6 +504,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                                  "stability_followup_horizon": stab[m][3][1] if stab[m][3] else None,
                                  "stability_refined_failed": stab[m][4][0] if stab[m][4] else None,
                                  "stability_refined_dt": stab[m][4][1] if stab[m][4] else None,
+                                 "stability_exact_failed": stab[m][6][0] if stab[m][6] else None,
                                  "stability_stuck_at_rest": stab[m][5],
                                  "dtwd_rank": shape_rank.get(m) if metric == "dtwd" else None})
         md_cells = [shape]
@@ -515,14 +521,15 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
     every = {m: [r for shape in shapes for r in checked[(shape, m)]] for m in methods}
     later_total = {m: _followup(every[m]) for m in methods}
     refined_total = {m: _followup(every[m], "refined") for m in methods}
+    exact_total = {m: _followup(every[m], "exact") for m in methods}
     stuck_total = {m: _stuck(every[m]) for m in methods}
     summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
                  [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m],
-                                                             stuck_total[m]) for m in methods]
+                                                             stuck_total[m], exact_total[m]) for m in methods]
     md_body.append(summary_md)
     tex_body.append(["summary"] + [f"wins {wins[m]:g}, rank {fmt(mean_rank[m])}" for m in methods] + [""] * (2 * len(methods))
                     + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], stuck_total[m],
-                                      latex=True) for m in methods])
+                                      exact_total[m], latex=True) for m in methods])
     for m in methods:
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_wins", "convention": convention, "mean": wins[m]})
         csv_rows.append({"shape": "summary", "method": m, "metric": "dtwd_mean_rank", "convention": convention, "mean": mean_rank[m]})
@@ -532,6 +539,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                          "stability_followup_horizon": later_total[m][1] if later_total[m] else None,
                          "stability_refined_failed": refined_total[m][0] if refined_total[m] else None,
                          "stability_refined_dt": refined_total[m][1] if refined_total[m] else None,
+                         "stability_exact_failed": exact_total[m][0] if exact_total[m] else None,
                          "stability_stuck_at_rest": stuck_total[m]})
     md = ("# LASA handwriting benchmark\n\n"
           f"Mean ± std over seeds; DTWD and RMSE in mm and mm/s (`{convention}` convention), CS dimensionless; "
@@ -540,7 +548,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
           "one extent; the rest stalled; [s held]: s of the grid starts are held at rest for ever by the directional "
           "term's friction in the exact flow (|F| ≤ λ_dir at ẋ = 0), whether or not the time-stepped check lets them "
           "creep out; → k at T s: the failed starts run again to T s, k still failing; "
-          "→ k at dt h s: the failed starts run again with the finer step h, k still failing)."
+          "→ k at dt h s: the failed starts run again with the finer step h, k still failing; "
+          "→ k in the exact flow: the failed starts through the model's closed-form solution, no time step)."
           + (f" {stability_note}" if stability_note else "") + "\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
     tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
     t = Table(name, "LASA benchmark", LASA_COLUMNS, csv_rows, md, tex)
@@ -548,6 +557,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts"
                + (f" ({later_total[m][0]} at {later_total[m][1]:g} s)" if later_total[m] else "")
                + (f" ({refined_total[m][0]} at dt {refined_total[m][1]:g} s)" if refined_total[m] else "")
+               + (f" ({exact_total[m][0]} in the exact flow)" if exact_total[m] else "")
                + (f" [{stuck_total[m]} held at rest]" if stuck_total[m] else "") for m in methods]
     return t
 

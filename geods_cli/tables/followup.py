@@ -45,6 +45,15 @@ second order's pull opposes f₁ (593 of the 3000 seed-0 grid starts; explicit s
 set at a speed ∝ dt, so a finer step fails more of them: NShape, seed 0, 23 such starts: 3 failed at
 dt 0.002, 7 at dt 0.0005); see ``speed_scale`` in
 :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`.
+**Exact flow.** ``followup_records(..., exact=True)`` re-runs the failed starts of a model with a
+closed-form solution (the Euclideanizing Flow: :meth:`~geods_cli.dynamics.flows.EuclideanizingFlow.flow`)
+through that solution instead of a time-stepped rollout, to the grid's horizon, and adds
+``stability_exact_failed``, ``stability_exact_diverged``, ``stability_exact_horizon`` and
+``stability_exact_max_settle_time`` (cached in ``exact-<key>/``): a start that fails there is the
+model's failure (too slow for the horizon: the flow cannot stall or cycle), one that does not is the
+step's. Measured on LASA, seed 0: EF's 28 failed grid starts (all blown up by explicit Euler at dt
+0.002; GShape's 6 → 2 still at dt 0.0005) → 0 in the exact flow.
+
 Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
 smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
 run alone), so its follow-up counts are robust as counts, not start by start.
@@ -63,12 +72,14 @@ from geods_cli import runs
 from geods_cli.tables.jobs import record_spec, stability_file
 from geods_cli.tables.posthoc import measure_all
 
-__all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS"]
+__all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS", "EXACT_FIELDS"]
 
 FIELDS = ("stability_followup_horizon", "stability_followup_failed", "stability_followup_diverged",
           "stability_followup_max_settle_time")
 REFINED_FIELDS = ("stability_refined_dt", "stability_refined_horizon", "stability_refined_failed",
                   "stability_refined_diverged", "stability_refined_max_settle_time")
+EXACT_FIELDS = ("stability_exact_horizon", "stability_exact_failed", "stability_exact_diverged",
+                "stability_exact_max_settle_time")
 
 
 def _settings(record: dict) -> dict:
@@ -78,15 +89,18 @@ def _settings(record: dict) -> dict:
     return spec["stability"]
 
 
-def followup_key(record: dict, horizon: float, dt: float | None = None) -> str:
-    """8 hex digits naming the follow-up of one record's grid check to ``horizon`` (with step ``dt``)."""
+def followup_key(record: dict, horizon: float, dt: float | None = None, exact: bool = False) -> str:
+    """8 hex digits naming the follow-up of one record's grid check to ``horizon`` (with step ``dt``,
+    or through the model's exact flow)."""
     what = {"key": record.get("key"), "npz": stability_file(record).parent.name, "horizon": float(horizon)}
     if dt is not None:  # (absent for the longer horizon at the grid's step: its keys stay valid)
         what["dt"] = float(dt)
+    if exact:
+        what["exact"] = True
     return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
 
 
-def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> dict:
+def _measure(record: dict, horizon: float, dt: float | None, exact: bool, folder: Path) -> dict:
     import torch
 
     from geods_cli.tables.deploy import deployed_model
@@ -100,8 +114,9 @@ def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> di
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
     step = st["dt"] if dt is None else float(dt)
     res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=step,
-                          record_every=max(1, int(round(1.0 / step))), method=st.get("method"), starts=starts)
-    p = f"stability_{_kind(dt)}_"
+                          record_every=max(1, int(round(1.0 / step))),
+                          method="exact" if exact else st.get("method"), starts=starts)
+    p = f"stability_{_kind(dt, exact)}_"
     out = {f"{p}horizon": float(horizon), f"{p}failed": res.n_failed, f"{p}diverged": res.n_diverged,
            f"{p}max_settle_time": float(np.max(res.settle_time)), f"{p}starts": len(starts)}
     if dt is not None:
@@ -111,26 +126,33 @@ def _measure(record: dict, horizon: float, dt: float | None, folder: Path) -> di
     return out
 
 
-def _kind(dt: float | None) -> str:
-    """``followup`` (longer horizon, the grid's step) or ``refined`` (finer step): the name of the
-    record fields (``stability_<kind>_*``) and of the cache folder (``<kind>-<key>``)."""
+def _kind(dt: float | None, exact: bool = False) -> str:
+    """``followup`` (longer horizon, the grid's step), ``refined`` (finer step) or ``exact`` (the
+    model's closed-form flow): the name of the record fields (``stability_<kind>_*``) and of the
+    cache folder (``<kind>-<key>``)."""
+    if exact:
+        return "exact"
     return "followup" if dt is None else "refined"
 
 
 def followup_records(records: Sequence[dict], *, horizon: float | None = None, dt: float | None = None,
-                     methods: Sequence[str] = (), n_jobs: int | None = None) -> list[dict]:
+                     exact: bool = False, methods: Sequence[str] = (), n_jobs: int | None = None) -> list[dict]:
     """``records`` with the follow-up fields added to every finished record of ``methods``
     (empty: all) that ran a grid check; the others are returned unchanged.
 
     ``dt`` None: the failed starts to the longer ``horizon`` at the grid's step (:data:`FIELDS`).
     ``dt`` given: the failed starts with that step, to ``horizon`` or (None) the grid's own horizon
     (:data:`REFINED_FIELDS`).
+    ``exact``: the failed starts through the model's exact flow, to ``horizon`` or the grid's own
+    (:data:`EXACT_FIELDS`; models without one make the follow-up raise).
     """
-    if horizon is None and dt is None:
+    if exact and dt is not None:
+        raise ValueError("an exact-flow follow-up takes no step dt")
+    if horizon is None and dt is None and not exact:
         raise ValueError("a follow-up needs a longer horizon, a finer step dt, or both")
-    kind = _kind(dt)
+    kind = _kind(dt, exact)
     p = f"stability_{kind}_"
-    keep = REFINED_FIELDS if dt is not None else FIELDS
+    keep = EXACT_FIELDS if exact else REFINED_FIELDS if dt is not None else FIELDS
     out = [dict(r) for r in records]
     tasks: list[tuple[Path, tuple]] = []
     where: list[int] = []
@@ -144,9 +166,10 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
             if dt is not None:
                 r[f"{p}dt"] = float(dt)
             continue
-        tasks.append((stability_file(r).parent / f"{kind}-{followup_key(r, until, dt)}", (r, until, dt)))
+        tasks.append((stability_file(r).parent / f"{kind}-{followup_key(r, until, dt, exact)}", (r, until, dt, exact)))
         where.append(i)
-    what = f"stability follow-up to {horizon:g} s" if dt is None else f"stability re-run at dt {dt:g} s"
+    what = ("stability re-run in the exact flow" if exact else f"stability follow-up to {horizon:g} s" if dt is None
+            else f"stability re-run at dt {dt:g} s")
     for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what)):
         out[i].update({k: v for k, v in extra.items() if k in keep})
     return out

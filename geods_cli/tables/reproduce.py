@@ -196,7 +196,8 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
 
 def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
     """``records`` with the grid follow-ups' fields: the failed starts to a longer horizon
-    (``followup``) and with a finer step (``refine``; see :mod:`geods_cli.tables.followup`)."""
+    (``followup``), with a finer step (``refine``) and through the model's exact flow (``exact``; see
+    :mod:`geods_cli.tables.followup`)."""
     from geods_cli.tables.followup import followup_records
 
     f, rf = exp.followup, exp.refine
@@ -205,6 +206,8 @@ def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
         passes.append((f"to {f.horizon:g} s", dict(horizon=f.horizon, methods=f.methods)))
     if rf.dt is not None:
         passes.append((f"at dt {rf.dt:g} s", dict(dt=rf.dt, methods=rf.methods)))
+    if exp.exact.methods:
+        passes.append(("in the exact flow", dict(exact=True, methods=exp.exact.methods)))
     for what, kwargs in passes:
         try:
             records = followup_records(records, n_jobs=n_jobs, **kwargs)
@@ -252,6 +255,8 @@ def _lasa_checks(rows: list[dict], methods: list[str]) -> dict:
                 out[f"lasa_{r['method']}_unstable_starts_at_{r['stability_followup_horizon']:g}s"] = r["stability_followup_failed"]
             if r.get("stability_refined_failed") is not None:
                 out[f"lasa_{r['method']}_unstable_starts_at_dt_{r['stability_refined_dt']:g}"] = r["stability_refined_failed"]
+            if r.get("stability_exact_failed") is not None:
+                out[f"lasa_{r['method']}_unstable_starts_in_exact_flow"] = r["stability_exact_failed"]
             if r.get("stability_stuck_at_rest") is not None:
                 out[f"lasa_{r['method']}_starts_held_at_rest"] = r["stability_stuck_at_rest"]
     return out

@@ -119,6 +119,15 @@ class RefineConfig:
 
 
 @dataclass
+class ExactConfig:
+    """After the sweep, re-run each listed method's failed grid starts through the model's exact,
+    closed-form flow (the Euclideanizing Flow's; no time step) over the grid's horizon: what still
+    fails is the model's, the rest the integrator's (:mod:`geods_cli.tables.followup`)."""
+
+    methods: list[str] = field(default_factory=list)  # empty: off (only some models have an exact flow)
+
+
+@dataclass
 class ExperimentConfig:
     """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
 
@@ -143,6 +152,7 @@ class ExperimentConfig:
     speed_floor: SpeedFloorConfig = field(default_factory=SpeedFloorConfig)
     followup: FollowupConfig = field(default_factory=FollowupConfig)
     refine: RefineConfig = field(default_factory=RefineConfig)
+    exact: ExactConfig = field(default_factory=ExactConfig)
 
 
 @dataclass
@@ -251,8 +261,8 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.speed_floor.floor must be positive (a fraction of the flat-space speed), got {sf.floor}")
     known = (list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
              + ([exp.speed_floor.label] if exp.speed_floor.enabled else []))
-    f, rf = exp.followup, exp.refine
-    for name, on in (("followup", f.horizon is not None), ("refine", rf.dt is not None)):
+    f, rf, ex = exp.followup, exp.refine, exp.exact
+    for name, on in (("followup", f.horizon is not None), ("refine", rf.dt is not None), ("exact", bool(ex.methods))):
         if on and not exp.stability.enabled:
             raise ConfigError(f"{where}.{name} needs {where}.stability.enabled=true (it re-runs the grid's failed starts)")
     if f.horizon is not None and not f.horizon > exp.stability.horizon:
@@ -261,7 +271,8 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
     if rf.dt is not None and not 0 < rf.dt < exp.stability.dt:
         raise ConfigError(f"{where}.refine.dt ({rf.dt:g} s) must be positive and below {where}.stability.dt "
                           f"({exp.stability.dt:g} s); or set it to null to turn the re-run off")
-    for name, cfg, on in (("followup", f, f.horizon is not None), ("refine", rf, rf.dt is not None)):
+    for name, cfg, on in (("followup", f, f.horizon is not None), ("refine", rf, rf.dt is not None),
+                          ("exact", ex, bool(ex.methods))):
         unknown = sorted(set(cfg.methods) - set(known))
         if on and unknown:
             raise ConfigError(f"{where}.{name}.methods names unknown methods {unknown}; choose from {known}")

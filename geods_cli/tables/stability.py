@@ -11,7 +11,10 @@ rest (*stalled*: still on their way, or caught by a spurious attractor), so a ta
 convergence from instability.
 
 Integrator. ``method=None`` keeps the historical choice (explicit Euler for order 1, semi-implicit
-Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta. The continuous-time systems
+Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta; ``"exact"`` takes the
+states from the model's exact solution (``model.flow(x0, times)``, the Euclideanizing Flow's:
+its latent flow in closed form mapped back through Φ⁻¹), so what fails there is the system's own
+failure, not a step's. The continuous-time systems
 are globally asymptotically stable (V̇ = −ẋᵀDẋ for the second order), so a start whose Lyapunov
 function grows is an integration artefact: on LASA the incrementally trained second-order models
 (K up to ≈ 100, |∇ψ| up to ≈ 60 on the data) blow up under semi-implicit Euler at dt = 0.01.
@@ -133,8 +136,9 @@ def stability_check(
         See the module docstring; explicit Euler (order 1) / semi-implicit Euler (order 2).
     record_every : int
         Stride of the recorded paths (figures).
-    method : {None, "euler", "semi_implicit", "rk4"}
-        Integrator; None: explicit Euler (order 1) / semi-implicit Euler (order 2).
+    method : {None, "euler", "semi_implicit", "rk4", "exact"}
+        Integrator; None: explicit Euler (order 1) / semi-implicit Euler (order 2); ``"exact"``:
+        the model's closed-form solution at the same record times (a model with ``flow``).
     fast : bool
         Evaluate the field with the batched numpy closed forms
         (:func:`geods_cli.dynamics.fast.batched`) when the model has them (plain manifold systems,
@@ -173,9 +177,17 @@ def stability_check(
 
         system = batched(model) or model
     steps = int(round(horizon / dt))
-    with np.errstate(all="ignore"):
-        out = rollout(system, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
-    paths = out.x.numpy()
+    if method == "exact":
+        if not hasattr(model, "flow"):
+            raise ValueError(f"stability_check: method='exact' needs a model with a closed-form flow "
+                             f"(the Euclideanizing Flow), not {type(model).__name__}")
+        times = [i * dt for i in range(steps + 1) if i % record_every == 0 or i == steps]
+        with np.errstate(all="ignore"):
+            paths = model.flow(torch.as_tensor(starts), times).numpy()
+    else:
+        with np.errstate(all="ignore"):
+            out = rollout(system, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
+        paths = out.x.numpy()
     final = paths[-1]
     dist = np.linalg.norm(final - att, axis=-1)
     dist = np.where(np.isfinite(dist), dist, np.inf)

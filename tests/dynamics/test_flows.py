@@ -268,3 +268,54 @@ def test_seed_fixes_the_random_features():
     assert torch.equal(wa, wb) and not torch.equal(wa, wc)
     assert not torch.equal(a.layers[0].net.weight, a.layers[2].net.weight)
     assert "layers.0.net.weight" in a.state_dict()  # frequencies travel with checkpoints
+
+
+@pytest.mark.parametrize("variant", ["paper", "rana"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_exact_flow_matches_a_fine_rollout_and_reaches_the_attractor(dim, variant):
+    """``flow`` (latent closed form mapped back through Φ⁻¹) against RK4 at a step small enough
+    to be exact to 1e-8, from random starts; then x(t) → x* (Rana's straight line arrives in
+    finite time, r₀/σ plus the ε-smoothed tail)."""
+    from geods_cli.dynamics.integrate import rollout
+
+    # output layers at std 0.1: J_Φ well conditioned, so RK4 at dt 0.001 is an exact reference
+    # (at make_flow's 0.3 some starts sit where J_Φ is near-singular and |ẋ| ≈ 80)
+    model = randomise(make_flow(dim, variant), 3, std=0.1)
+    x0 = points(12, dim, seed=11) * 1.2
+    dt, steps, every = 0.001, 1500, 250
+    ref = rollout(model, x0, dt=dt, steps=steps, method="rk4", record_every=every)
+    with torch.no_grad():
+        exact = model.flow(x0, ref.t)
+    assert exact.shape == ref.x.shape
+    torch.testing.assert_close(exact[0], x0, atol=1e-12, rtol=0)
+    moved = (ref.x[-1] - x0).norm(dim=-1)
+    assert moved.min() > 0.05  # the comparison is about motion, not the start
+    # Rana's field turns on the scale ε = 1e-3 at y* (time scale ε/σ < dt): compare before arrival
+    r = (model.transform(exact.reshape(-1, dim)) - model.transform(model.attractor[None])).norm(dim=-1)
+    away = (r > 0.05).reshape(exact.shape[:2])
+    assert away.float().mean() > 0.5
+    torch.testing.assert_close(exact[away], ref.x.detach()[away], atol=1e-8, rtol=0)
+    late = model.flow(x0, [60.0])[0]
+    assert (late - model.attractor).norm(dim=-1).max() < 1e-6
+
+
+def test_exact_flow_grid_check_has_no_failures_where_euler_blows_up():
+    """The grid check's ``method="exact"``: a flow whose layers scale by up to e^{±3} each has
+    Jacobian inverses large enough that explicit Euler at a coarse step leaves the data; its exact
+    flow reaches x* from every grid start."""
+    import numpy as np
+
+    from geods_cli.tables.stability import stability_check
+
+    model = randomise(EuclideanizingFlow(2, n_layers=10, n_features=40, seed=2).double(), 5, std=0.8)
+    pts = np.random.default_rng(0).uniform(-1, 1, (50, 2))
+    euler = stability_check(model, pts, grid=6, horizon=30.0, dt=0.05, fast=False)
+    exact = stability_check(model, pts, grid=6, horizon=30.0, dt=0.05, method="exact")
+    assert euler.n_diverged > 0
+    assert exact.n_failed == 0 and np.isfinite(exact.settle_time).all()
+    from geods_cli.dynamics import FirstOrderDS, SPDMatrix
+    from geods_cli.geometry import PsiMLP
+
+    manifold = FirstOrderDS(PsiMLP(2, [8]), SPDMatrix(2, "full", torch.eye(2)), torch.zeros(2)).double()
+    with pytest.raises(ValueError, match="closed-form flow"):
+        stability_check(manifold, pts, grid=2, horizon=1.0, method="exact")

@@ -14,8 +14,10 @@ from geods_cli.errors import ConfigError
 from geods_cli.tables import builders as B
 from geods_cli.tables.deploy import deployed_records
 from geods_cli.tables.followup import followup_records
-from geods_cli.tables.schema import (DeployConfig, ExperimentConfig, FollowupConfig, RefineConfig, StabilityConfig,
-                                     check_experiment)
+from geods_cli.tables.experiment import compose_train
+from geods_cli.tables.jobs import job_dir, make_spec, run_job
+from geods_cli.tables.schema import (DeployConfig, ExactConfig, ExperimentConfig, FollowupConfig, RefineConfig,
+                                     StabilityConfig, check_experiment)
 from geods_cli.tables.stability import stability_check
 
 # a horizon far too short for most starts: the follow-up has something to do
@@ -83,6 +85,30 @@ def test_failed_starts_rerun_with_a_finer_step(pair):
         followup_records([first])
 
 
+def test_failed_starts_rerun_in_the_exact_flow(pair, data_root, tmp_path):
+    """An EF job's failed grid starts through its closed-form flow: the count equals the exact
+    flow's on the whole grid restricted to them; to a horizon long enough, none fails (the flow has
+    no other equilibrium); a model without an exact flow is refused."""
+    cfg = compose_train(["model=euclideanizing_flow", "model.n_layers=2", "model.n_features=16", "data.n_points=60",
+                         "train.max_epochs=25", "train.checkpoint_every=25", f"data.root={data_root}"])
+    spec = make_spec("t", "a", "euclideanizing_flow", 0, cfg, eval_dt=0.05, eval_horizon=4.0, stability=STAB)
+    ef = run_job(spec, job_dir(tmp_path, spec))
+    assert ef["stability_failed"] > 0, "1 s of e^-t in latent space should leave starts short of x*"
+    rec = followup_records([ef], exact=True)[0]
+    assert rec["stability_exact_horizon"] == STAB["horizon"] and "stability_refined_failed" not in rec
+    loaded, pts = _grid_points(ef)
+    full = stability_check(loaded.model, pts, loaded.attractor, grid=3, tol=0.01, horizon=STAB["horizon"],
+                           dt=STAB["dt"], method="exact")
+    before = np.load(Path(ef["train_run"]).parent / "stability.npz")["failed"]
+    assert rec["stability_exact_failed"] == int((full.failed & before).sum()) > 0
+    assert followup_records([ef], exact=True, horizon=60.0)[0]["stability_exact_failed"] == 0
+    assert len(list(Path(ef["train_run"]).parent.glob("exact-*/metrics.json"))) == 2
+    with pytest.raises(ValueError, match="closed-form flow"):
+        followup_records([pair[0]], exact=True)
+    with pytest.raises(ValueError, match="no step"):
+        followup_records([ef], exact=True, dt=0.01)
+
+
 def test_method_filter_and_records_without_failures(pair):
     first, second = pair
     clean = {**first, "stability_failed": 0, "stability_max_settle_time": 0.7, "key": "clean"}
@@ -116,6 +142,9 @@ def test_followup_config_is_checked():
     off = ExperimentConfig(rows={"a": []}, methods={"first_order": []}, followup=FollowupConfig(horizon=3000.0))
     with pytest.raises(ConfigError, match="stability.enabled"):
         check_experiment(off, "lasa")
+    check_experiment(exp(exact=ExactConfig(methods=["first_order"])), "lasa")
+    with pytest.raises(ConfigError, match="exact.methods"):
+        check_experiment(exp(exact=ExactConfig(methods=["euclideanizing_flow"])), "lasa")
     check_experiment(exp(refine=RefineConfig(dt=0.001, methods=["second_order"])), "lasa")
     for bad, match in [(RefineConfig(dt=0.05), "below"), (RefineConfig(dt=0.0), "positive"),
                        (RefineConfig(dt=0.001, methods=["second_order_dd"]), "refine.methods")]:
@@ -145,6 +174,13 @@ def test_lasa_table_shows_the_followup():
     assert "23/200 → 1 at dt 0.0005 s" in B.lasa_table(alone, ["Angle"], methods=["first_order"]).markdown
     row = [r for r in t3.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
     assert row["stability_refined_failed"] == 1 and row["stability_refined_dt"] == 0.0005
+    # the exact-flow re-run, after the finer step or alone
+    both = [{**r, "stability_exact_failed": 0, "stability_exact_horizon": 300.0} for r in alone]
+    assert "23/200 → 1 at dt 0.0005 s; 0 in the exact flow" in B.lasa_table(both, ["Angle"], methods=["first_order"]).markdown
+    exact = [{k: v for k, v in r.items() if "refined" not in k} for r in both]
+    t4 = B.lasa_table(exact, ["Angle", "Sshape"], methods=["first_order"])
+    assert "23/200 → 0 in the exact flow" in t4.markdown and "(0 in the exact flow)" in t4.notes[0]
+    assert [r for r in t4.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]["stability_exact_failed"] == 0
 
 
 def test_lasa_table_shows_the_starts_held_at_rest():
