@@ -45,6 +45,7 @@ second order's pull opposes f₁ (593 of the 3000 seed-0 grid starts; explicit s
 set at a speed ∝ dt, so a finer step fails more of them: NShape, seed 0, 23 such starts: 3 failed at
 dt 0.002, 7 at dt 0.0005); see ``speed_scale`` in
 :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`.
+
 **Exact flow.** ``followup_records(..., exact=True)`` re-runs the failed starts of a model with a
 closed-form solution (the Euclideanizing Flow: :meth:`~geods_cli.dynamics.flows.EuclideanizingFlow.flow`)
 through that solution instead of a time-stepped rollout, to the grid's horizon, and adds
