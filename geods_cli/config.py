@@ -27,7 +27,8 @@ class PsiConfig:
 class SPDConfig:
     structure: str = "full"        # spherical | diagonal | full | eigen
     init: Optional[float] = 1.0    # the start init·I (null: the model's default)
-    init_mode: str = "fixed"       # fixed: init·I | random: the authors' draw, eigenvalues init·e^u, u ~ U(0, 1)
+    init_mode: str = "fixed"       # fixed: init·I | random: the authors' draw, eigenvalues init·e^u, u ~ U(0, 1) |
+                                   # descent (K only): where the demonstrations descend ½x̃ᵀKx̃, det K = init^d
     learnable: bool = True
 
 
@@ -125,7 +126,7 @@ class GenerateConfig:
 CONVENTIONS = ("paper_code", "paper_text")
 MODEL_KINDS = ("first_order", "second_order", "euclideanizing_flow")
 SPD_STRUCTURES = ("spherical", "diagonal", "full", "eigen")
-SPD_INIT_MODES = ("fixed", "random")
+SPD_INIT_MODES = ("fixed", "random", "descent")
 
 
 def _one_line(err: Exception) -> str:
@@ -165,6 +166,9 @@ def _check_choices(obj: Any) -> None:
                 raise ConfigError(f"unknown model.{part}.structure {spd.structure!r}; choose one of {SPD_STRUCTURES}")
             if spd.init_mode not in SPD_INIT_MODES:
                 raise ConfigError(f"unknown model.{part}.init_mode {spd.init_mode!r}; choose one of {SPD_INIT_MODES}")
+            if part == "damping" and spd.init_mode == "descent":
+                raise ConfigError("model.damping.init_mode=descent is for the stiffness only (D follows K: 2√K); "
+                                  "use fixed or random")
             if spd.init is not None and not spd.init > 0:
                 raise ConfigError(f"model.{part}.init must be > 0 (or null), got {spd.init}")
         if obj.train.max_epochs < 0:

@@ -74,6 +74,25 @@ def _train_data(model, train, settle: float = 0.0) -> TrainData:
     return TrainData(t(x), t(v), t(a) if model.order == 2 else None)
 
 
+def _descent_start(model, data: TrainData, mcfg) -> None:
+    """``model.stiffness.init_mode=descent``: K starts where the training demonstrations descend its
+    potential (:func:`geods_cli.dynamics.spd.descent_spd`, det K = init^d); a critically damped D
+    (the default, ``damping.init`` null) follows it, D = 2√K."""
+    from geods_cli.dynamics.spd import SPDMatrix, descent_spd, spd_sqrt
+
+    dtype = next(model.parameters()).dtype
+    scale = 1.0 if mcfg.stiffness.init is None else float(mcfg.stiffness.init)
+    k = descent_spd(data.x - model.attractor.to(torch.float64), data.v, scale)
+    fresh = SPDMatrix(model.dim, mcfg.stiffness.structure, k.to(dtype), mcfg.stiffness.learnable)
+    model.stiffness.load_state_dict(fresh.state_dict())
+    if getattr(model, "damping", None) is not None and mcfg.damping.init is None and mcfg.damping.init_mode == "fixed":
+        d = SPDMatrix(model.dim, mcfg.damping.structure, (2.0 * spd_sqrt(model.stiffness().detach().double())).to(dtype),
+                      mcfg.damping.learnable)
+        model.damping.load_state_dict(d.state_dict())
+    runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
+                  [round(float(e), 4) for e in torch.linalg.eigvalsh(model.stiffness().detach().double())])
+
+
 def _init_from(model, source: str, cfg: TrainConfig) -> None:
     """Incremental learning: start from a trained first-order run's ψ and K."""
     src = runs.load_run(source)
@@ -149,6 +168,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     if state is None:
         torch.manual_seed(cfg.seed)
     data = _train_data(model, train, cfg.data.settle_tail)
+    if state is None and not cfg.init_from and getattr(cfg.model.stiffness, "init_mode", "") == "descent":
+        _descent_start(model, data, cfg.model)
     settings = cfg.train
     if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
         settings = _rana_settings(model, settings, data)

@@ -125,3 +125,53 @@ def random_spd(dim: int, scale: float = 1.0, generator: torch.Generator | None =
         basis = basis - 2.0 * torch.outer(w, w)
     m = (basis * (scale * torch.exp(u))) @ basis.t()
     return (0.5 * (m + m.t())).to(torch.get_default_dtype())
+
+
+def descent_spd(x_tilde: Tensor, v: Tensor, scale: float = 1.0, *, steps: int = 400, temperature: float = 0.05,
+                isotropy: float = 1e-3) -> Tensor:
+    r"""An SPD K, det K = scale^d, under whose potential φ = ½ x̃ᵀKx̃ the demonstrations descend.
+
+    A first-order model of the method is a gradient flow of φ in the learned metric, so along its
+    paths φ̇ = −∇φᵀG⁻¹∇φ ≤ 0 whatever ψ is: where a demonstration climbs φ (ẋᵀKx̃ > 0) no ψ lets
+    it follow. Minimises the mean over points of the smoothed violation
+    τ·softplus(cᵢ/τ), cᵢ = ẋᵢᵀKx̃ᵢ / (|ẋᵢ| |Kx̃ᵢ|) the cosine between the velocity and ∇φ, plus
+    ``isotropy`` × |log K − tr(log K)/d I|² (of the K that descend, the nearest to isotropic), over
+    K = scale · exp(S − tr(S)/d I), S symmetric, by Adam from S = 0 (K = scale·I).
+
+    Parameters
+    ----------
+    x_tilde, v : Tensor (N, d)
+        Positions relative to the attractor and velocities of the training points (points at rest
+        are ignored).
+    scale : float
+        Geometric mean of K's eigenvalues (the fixed start's ``init``).
+
+    Returns
+    -------
+    Tensor (d, d), float64.
+    """
+    x_tilde, v = torch.as_tensor(x_tilde, dtype=torch.float64), torch.as_tensor(v, dtype=torch.float64)
+    d = x_tilde.shape[-1]
+    moving = (v.norm(dim=-1) > 1e-9 * float(v.norm(dim=-1).max().clamp_min(1e-300))) & (x_tilde.norm(dim=-1) > 0)
+    x_tilde, v = x_tilde[moving], v[moving]
+    u = v / v.norm(dim=-1, keepdim=True)
+    tril = torch.tril_indices(d, d)
+    raw = torch.zeros(tril.shape[1], dtype=torch.float64, requires_grad=True)
+    opt = torch.optim.Adam([raw], lr=0.05)
+
+    def log_k(p: Tensor) -> Tensor:
+        a = p.new_zeros(d, d).index_put((tril[0], tril[1]), p)
+        s = a + a.t() - torch.diag(torch.diagonal(a))
+        return s - torch.trace(s) / d * torch.eye(d, dtype=s.dtype)
+
+    for _ in range(steps):
+        opt.zero_grad()
+        s = log_k(raw)
+        grad = x_tilde @ torch.linalg.matrix_exp(s)  # (K x̃)ᵀ rows; K symmetric
+        c = (u * grad).sum(-1) / grad.norm(dim=-1)
+        loss = temperature * torch.nn.functional.softplus(c / temperature).mean() + isotropy * s.square().sum()
+        loss.backward()
+        opt.step()
+    with torch.no_grad():
+        k = scale * torch.linalg.matrix_exp(log_k(raw))
+    return 0.5 * (k + k.t())

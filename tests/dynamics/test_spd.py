@@ -118,3 +118,64 @@ def json_copy(obj):
     import json
 
     return json.loads(json.dumps(obj))
+
+
+def _rot(a: float) -> torch.Tensor:
+    return torch.tensor([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]], dtype=F64)
+
+
+def _climbing_demos(n_starts: int = 6, steps: int = 300):
+    """Positions (x* = 0) and velocities of ẋ = −M K₁ x from a ring of starts: a gradient flow of
+    φ₁ = ½xᵀK₁x in the metric M⁻¹ (K₁, M anisotropic, their axes 0.8 rad apart), so it descends φ₁
+    everywhere and climbs ½|x|² on part of its length. Also returns K₁."""
+    k1 = _rot(0.4) @ torch.diag(torch.tensor([0.2, 5.0], dtype=F64)) @ _rot(0.4).t()
+    a = _rot(-0.4) @ torch.diag(torch.tensor([5.0, 0.2], dtype=F64)) @ _rot(-0.4).t() @ k1
+    dt = 0.1 / float(torch.linalg.eigvals(a).real.max())
+    angles = torch.linspace(0, 2 * math.pi, n_starts + 1, dtype=F64)[:-1]
+    x = torch.stack([torch.cos(angles), torch.sin(angles)], -1)
+    xs, vs = [], []
+    for _ in range(steps):
+        v = -x @ a.t()
+        xs.append(x), vs.append(v)
+        x = x + dt * v
+    return torch.cat(xs), torch.cat(vs), k1
+
+
+def _climbing(x, v, k):
+    return float(((v * (x @ k)).sum(-1) > 0).double().mean())
+
+
+def test_descent_spd_finds_a_potential_the_demonstrations_descend():
+    """Demonstrations that climb ½|x|² (K = I) on part of their length and descend some φ₁: the
+    descent fit finds an SPD K (det K = scale^d) they descend almost everywhere; demonstrations of
+    a flat isotropic flow, which descend ½|x|² already, keep K ≈ I."""
+    from geods_cli.dynamics.spd import descent_spd
+
+    x, v, k1 = _climbing_demos()
+    assert _climbing(x, v, torch.eye(2, dtype=F64)) > 0.05 and _climbing(x, v, k1) == 0
+    k = descent_spd(x, v, scale=2.0)
+    torch.testing.assert_close(k, k.t(), atol=1e-12, rtol=0)
+    assert float(torch.linalg.eigvalsh(k).min()) > 0
+    assert abs(float(torch.linalg.det(k)) - 4.0) < 1e-9
+    assert _climbing(x, v, k) < 0.01
+    x1 = torch.cat([x[:6] * 0.99**i for i in range(300)])  # ẋ = −x from the same ring
+    torch.testing.assert_close(descent_spd(x1, -x1), torch.eye(2, dtype=F64), atol=0.02, rtol=0)
+
+
+def test_descent_start_sets_k_and_a_critical_d_and_leaves_psi():
+    from geods_cli.dynamics.spd import descent_spd, spd_sqrt
+    from geods_cli.tasks import _descent_start
+    from geods_cli.training import TrainData
+
+    x, v, _ = _climbing_demos()
+    cfg = typed(ModelConfig, {"kind": "second_order", "psi": {"hidden": [8]}, "stiffness": {"init_mode": "descent"}})
+    torch.manual_seed(0)
+    model = build_model(cfg, 2, torch.zeros(2)).double()
+    psi = [p.detach().clone() for p in model.embedding.parameters()]
+    _descent_start(model, TrainData(x, v, torch.zeros_like(v)), cfg)
+    torch.testing.assert_close(model.stiffness(), descent_spd(x, v), atol=1e-10, rtol=0)
+    torch.testing.assert_close(model.damping(), 2 * spd_sqrt(model.stiffness().detach()), atol=1e-10, rtol=0)
+    for p, q in zip(psi, model.embedding.parameters()):
+        torch.testing.assert_close(p, q, atol=0, rtol=0)
+    with pytest.raises(ConfigError, match="stiffness only"):
+        typed(TrainConfig, {"model": {"kind": "second_order", "damping": {"init_mode": "descent"}}})
