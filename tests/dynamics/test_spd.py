@@ -179,3 +179,34 @@ def test_descent_start_sets_k_and_a_critical_d_and_leaves_psi():
         torch.testing.assert_close(p, q, atol=0, rtol=0)
     with pytest.raises(ConfigError, match="stiffness only"):
         typed(TrainConfig, {"model": {"kind": "second_order", "damping": {"init_mode": "descent"}}})
+
+
+def test_training_with_the_descent_start_begins_from_descent_spd(tmp_path):
+    """``geods train model.stiffness.init_mode=descent`` (through run_train, on a CSV dataset of
+    demonstrations that climb ½|x̃|²): after one epoch at a negligible learning rate K is the
+    descent fit of the run's own training data, away from I."""
+    from geods_cli import runs
+    from geods_cli.data import stack
+    from geods_cli.dynamics.spd import descent_spd
+    from geods_cli.tables.experiment import compose_train
+    from geods_cli.tasks import run_train
+
+    k1 = _rot(0.4) @ torch.diag(torch.tensor([0.2, 5.0], dtype=F64)) @ _rot(0.4).t()
+    a = _rot(-0.4) @ torch.diag(torch.tensor([5.0, 0.2], dtype=F64)) @ _rot(-0.4).t() @ k1
+    t = torch.linspace(0, 200, 4001, dtype=F64)
+    folder = tmp_path / "climbing"
+    folder.mkdir()
+    for i, ang in enumerate(torch.linspace(0.3, 5.5, 6, dtype=F64)):
+        x0 = torch.stack([torch.cos(ang), torch.sin(ang)])
+        x = torch.stack([torch.linalg.matrix_exp(-a * ti) @ x0 for ti in t])
+        v = -x @ a.t()
+        rows = ["t,x1,x2,v1,v2"] + [f"{ti:.6f},{p[0]:.12g},{p[1]:.12g},{q[0]:.12g},{q[1]:.12g}" for ti, p, q in zip(t, x, v)]
+        (folder / f"demo{i}.csv").write_text("\n".join(rows) + "\n")
+    cfg = compose_train(["model=first_order", "model.stiffness.init_mode=descent", f"dataset={folder}",
+                         "data.n_points=200", "model.psi.hidden=[8]", "train.max_epochs=1", "train.lr=1e-12",
+                         f"run_dir={tmp_path / 'run'}"])
+    loaded = runs.load_run(run_train(cfg, progress=False))
+    x, v, _ = stack(loaded.train)
+    want = descent_spd(torch.as_tensor(x) - torch.as_tensor(loaded.attractor, dtype=F64), torch.as_tensor(v))
+    assert (want - torch.eye(2, dtype=F64)).abs().max() > 0.1  # the fit moved K: the check has teeth
+    torch.testing.assert_close(loaded.model.stiffness().detach(), want, atol=1e-6, rtol=0)
