@@ -154,6 +154,8 @@ def descent_spd(x_tilde: Tensor, v: Tensor, scale: float = 1.0, *, steps: int = 
     d = x_tilde.shape[-1]
     moving = (v.norm(dim=-1) > 1e-9 * float(v.norm(dim=-1).max().clamp_min(1e-300))) & (x_tilde.norm(dim=-1) > 0)
     x_tilde, v = x_tilde[moving], v[moving]
+    if len(v) == 0:  # nothing moves: nothing to descend
+        return scale * torch.eye(d, dtype=torch.float64)
     u = v / v.norm(dim=-1, keepdim=True)
     tril = torch.tril_indices(d, d)
     raw = torch.zeros(tril.shape[1], dtype=torch.float64, requires_grad=True)

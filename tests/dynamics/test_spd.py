@@ -160,6 +160,7 @@ def test_descent_spd_finds_a_potential_the_demonstrations_descend():
     assert _climbing(x, v, k) < 0.01
     x1 = torch.cat([x[:6] * 0.99**i for i in range(300)])  # ẋ = −x from the same ring
     torch.testing.assert_close(descent_spd(x1, -x1), torch.eye(2, dtype=F64), atol=0.02, rtol=0)
+    torch.testing.assert_close(descent_spd(x1, 0 * x1, scale=3.0), 3 * torch.eye(2, dtype=F64), atol=0, rtol=0)
 
 
 def test_descent_start_sets_k_and_a_critical_d_and_leaves_psi():
