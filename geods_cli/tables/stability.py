@@ -172,7 +172,7 @@ def stability_check(
     if hasattr(model, "to"):
         model = model.to(torch.float64).eval()
     system = model
-    if fast:
+    if fast and method != "exact":  # (the exact flow steps nothing)
         from geods_cli.dynamics.fast import batched
 
         system = batched(model) or model
