@@ -33,6 +33,12 @@ def _spd(dim: int, cfg, default: torch.Tensor | float, part: str = "stiffness") 
     return SPDMatrix(dim, cfg.structure, init, cfg.learnable)
 
 
+def critical_damping(stiffness: SPDMatrix, dtype: torch.dtype) -> torch.Tensor:
+    """D = 2√K, the critically damped start in flat space (unit mass)."""
+    with torch.no_grad():
+        return (2.0 * spd_sqrt(stiffness().double())).to(dtype)
+
+
 def _psi(cfg: ModelConfig, dim: int) -> PsiMLP:
     return PsiMLP(dim, hidden=tuple(cfg.psi.hidden), activation=cfg.psi.activation, init=cfg.psi.init)
 
@@ -43,9 +49,7 @@ def _first(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSyst
 
 def _second(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSystem:
     stiffness = _spd(dim, cfg.stiffness, 1.0)
-    with torch.no_grad():
-        critical = 2.0 * spd_sqrt(stiffness().double()).to(torch.get_default_dtype())
-    damping = _spd(dim, cfg.damping, critical, "damping")
+    damping = _spd(dim, cfg.damping, critical_damping(stiffness, torch.get_default_dtype()), "damping")
     return SecondOrderDS(_psi(cfg, dim), stiffness, damping, attractor, damping_mode=cfg.damping_mode)
 
 

@@ -78,7 +78,8 @@ def _descent_start(model, data: TrainData, mcfg) -> None:
     """``model.stiffness.init_mode=descent``: K starts where the training demonstrations descend its
     potential (:func:`geods_cli.dynamics.spd.descent_spd`, det K = init^d); a critically damped D
     (the default, ``damping.init`` null) follows it, D = 2√K."""
-    from geods_cli.dynamics.spd import SPDMatrix, descent_spd, spd_sqrt
+    from geods_cli.dynamics.spd import SPDMatrix, descent_spd
+    from geods_cli.models import _spd, critical_damping
 
     dtype = next(model.parameters()).dtype
     scale = 1.0 if mcfg.stiffness.init is None else float(mcfg.stiffness.init)
@@ -86,9 +87,8 @@ def _descent_start(model, data: TrainData, mcfg) -> None:
     fresh = SPDMatrix(model.dim, mcfg.stiffness.structure, k.to(dtype), mcfg.stiffness.learnable)
     model.stiffness.load_state_dict(fresh.state_dict())
     if getattr(model, "damping", None) is not None and mcfg.damping.init is None and mcfg.damping.init_mode == "fixed":
-        d = SPDMatrix(model.dim, mcfg.damping.structure, (2.0 * spd_sqrt(model.stiffness().detach().double())).to(dtype),
-                      mcfg.damping.learnable)
-        model.damping.load_state_dict(d.state_dict())
+        model.damping.load_state_dict(_spd(model.dim, mcfg.damping, critical_damping(model.stiffness, dtype),
+                                           "damping").state_dict())
     runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
                   [round(float(e), 4) for e in torch.linalg.eigvalsh(model.stiffness().detach().double())])
 
