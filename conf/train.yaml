@@ -16,6 +16,8 @@ data:
   n_points: 1000           # arc-length subsampling per demonstration (DESIGN §4)
   n_train: 4               # demonstrations used for training; the rest are the test set
   split_seed: null         # null: use `seed`
+  split_index: null        # k: train on the k-th of the C(n, n_train) train sets in lexicographic order (0..34 for
+                           # 4 of 7; seed then only seeds the model); null: the seeded random split
   dataset_seed: null       # seed of arm2_random (null: use `seed`)
   dt: null                 # sampling period for headerless CSV import
   settle_tail: 0.0         # share of each training demonstration's path, at its end, retimed to come to rest there

@@ -70,6 +70,7 @@ class DataConfig:
     n_points: int = 1000
     n_train: int = 4
     split_seed: Optional[int] = None
+    split_index: Optional[int] = None  # the k-th of the C(n, n_train) train sets (lexicographic) instead of the seeded split
     dataset_seed: Optional[int] = None
     dt: Optional[float] = None
     settle_tail: float = 0.0

@@ -57,7 +57,7 @@ def _prepare_data(cfg: TrainConfig):
     seed = cfg.dataset_seed if name == "arm2_random" else None
     ds = resolve_dataset(name, Path(cfg.data.root), seed=seed, **kw)
     ds = preprocess(ds, cfg.data.n_points)
-    train, test = split(ds, cfg.split_seed, cfg.data.n_train)
+    train, test = split(ds, cfg.split_seed, cfg.data.n_train, cfg.data.split_index)
     return train, test
 
 

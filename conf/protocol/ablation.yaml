@@ -13,6 +13,7 @@ methods:
   second_order: [model=second_order, model.stiffness.structure=spherical, model.stiffness.learnable=false,
                  model.damping.structure=spherical, model.damping.learnable=false]
 reps: 3
+splits: random            # random: rep r's split drawn from seed seed_offset + r; exhaustive: rep r = the r-th of all C(7, 4) = 35 train sets
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)

@@ -20,6 +20,7 @@ methods:
   second_order: [model=second_order, model.psi.init=near_zero]          # K and D full SPD learned (Theorem-1 damping G^-1 D xdot)
   second_order_euclidean: [model=second_order, model.damping_mode=euclidean, model.psi.init=near_zero]   # the authors' code: D xdot
 reps: 5
+splits: random            # random: rep r's split drawn from seed seed_offset + r; exhaustive: rep r = the r-th of all C(7, 4) = 35 train sets
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)

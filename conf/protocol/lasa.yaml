@@ -13,6 +13,7 @@ methods:
                            # training path retimed to come to rest (geods_cli.data.preprocess.settle_tail; seed 0:
                            # 2nd + dir. diss. 32 -> 14 failed grid starts, 26 -> 6 at 3000 s; README)
 reps: 3
+splits: random            # random: rep r's split drawn from seed seed_offset + r; exhaustive: rep r = the r-th of all C(7, 4) = 35 train sets
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)

@@ -9,6 +9,7 @@ methods:
   first_order: [model=first_order, "model.psi.hidden=[16,16]"]
   second_order: [model=second_order, "model.psi.hidden=[16,16]", data.settle_tail=0.05]
 reps: 1
+splits: random            # random: rep r's split drawn from seed seed_offset + r; exhaustive: rep r = the r-th of all C(7, 4) = 35 train sets
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)

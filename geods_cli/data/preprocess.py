@@ -4,7 +4,8 @@
 - :func:`center_on_end`: shift a demonstration so that its own last point is the origin and set
   its last velocity and acceleration to zero;
 - :func:`preprocess`: both, for every demonstration (the attractor becomes the origin);
-- :func:`split`: seeded random permutation of the demonstrations, ``n_train`` / rest;
+- :func:`split`: seeded random permutation of the demonstrations, ``n_train`` / rest, or the
+  ``index``-th of all ``C(n, n_train)`` train sets (every split of a dataset, enumerated);
 - :func:`settle_tail`: retime the end of a demonstration so that it comes to rest at its last point
   (training data only, ``data.settle_tail``);
 - :func:`stack`: concatenated training arrays.
@@ -16,6 +17,10 @@ metric uses it.
 """
 
 from __future__ import annotations
+
+from itertools import combinations, islice
+from math import comb
+from typing import Optional
 
 import numpy as np
 
@@ -136,11 +141,16 @@ def preprocess(ds: Dataset, n_points: int = N_POINTS) -> Dataset:
     )
 
 
-def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
-    """Random train/test split of the demonstrations.
+def split(ds: Dataset, seed: int, n_train: int = 4, index: Optional[int] = None) -> tuple[Dataset, Dataset]:
+    """Train/test split of the demonstrations: seeded random, or the ``index``-th of all.
 
     ``perm = numpy.random.default_rng(seed).permutation(len(ds))``; the first ``n_train``
-    demonstrations of ``perm`` train, the rest test, in permutation order.
+    demonstrations of ``perm`` train, the rest test, in permutation order. With ``index`` the
+    train set is instead the ``index``-th ``n_train``-subset of ``range(len(ds))`` in
+    lexicographic order (``itertools.combinations``; ``0 … C(n, n_train) − 1``, e.g. 35 for 4 of
+    7), the test set the others in ascending order, and ``seed`` plays no part: looping ``index``
+    over the range trains on every split once (``data.split_index``; the protocols'
+    ``splits: exhaustive``).
 
     Parameters
     ----------
@@ -149,17 +159,19 @@ def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
         Seed of the permutation (deterministic).
     n_train : int
         Number of training demonstrations (4 of 7 in the paper).
+    index : int, optional
+        Enumerated split instead of the random one.
 
     Returns
     -------
     train, test : Dataset
-        Named ``<name>`` each; ``meta["split"]`` holds ``seed``, ``role`` and the ``train`` and
-        ``test`` indices into ``ds.trajectories``.
+        Named ``<name>`` each; ``meta["split"]`` holds ``seed``, ``role``, ``index`` (None for the
+        random split) and the ``train`` and ``test`` indices into ``ds.trajectories``.
 
     Raises
     ------
     DataError
-        If ``n_train`` is not between 1 and ``len(ds) − 1``.
+        If ``n_train`` is not between 1 and ``len(ds) − 1``, or ``index`` not in ``0 … C(n, n_train) − 1``.
     """
     n = len(ds)
     if not 1 <= int(n_train) <= n - 1:
@@ -167,13 +179,24 @@ def split(ds: Dataset, seed: int, n_train: int = 4) -> tuple[Dataset, Dataset]:
             f"n_train={n_train} leaves no train or no test demonstration out of {n}; "
             f"choose 1 to {n - 1}"
         )
-    perm = np.random.default_rng(int(seed)).permutation(n)
-    train_idx = [int(i) for i in perm[: int(n_train)]]
-    test_idx = [int(i) for i in perm[int(n_train):]]
+    if index is None:
+        perm = np.random.default_rng(int(seed)).permutation(n)
+        train_idx = [int(i) for i in perm[: int(n_train)]]
+        test_idx = [int(i) for i in perm[int(n_train):]]
+    else:
+        count = comb(n, int(n_train))
+        if not 0 <= int(index) < count:
+            raise DataError(
+                f"data.split_index={index} is out of range: {n} demonstrations have {count} train sets of "
+                f"{n_train}; choose 0 to {count - 1}, or null for the seeded random split"
+            )
+        train_idx = list(next(islice(combinations(range(n), int(n_train)), int(index), None)))
+        test_idx = [i for i in range(n) if i not in train_idx]
 
     def part(idx: list[int], role: str) -> Dataset:
         meta = dict(ds.meta)
-        meta["split"] = {"seed": int(seed), "role": role, "train": train_idx, "test": test_idx}
+        meta["split"] = {"seed": int(seed), "role": role, "index": None if index is None else int(index),
+                         "train": train_idx, "test": test_idx}
         return Dataset(
             name=ds.name, dim=ds.dim, trajectories=[ds.trajectories[i] for i in idx],
             attractor=ds.attractor.copy(), units=ds.units, source=ds.source, meta=meta,

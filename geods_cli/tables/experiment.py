@@ -2,7 +2,9 @@
 
 Each cell's ``geods train`` config is composed from ``conf/train.yaml`` with the overrides
 ``common + row + method + [data.root=…]`` and then ``seed = split seed = seed_offset + rep``:
-exactly what ``geods train <overrides> seed=<rep>`` would run.
+exactly what ``geods train <overrides> seed=<rep>`` would run. With ``splits: exhaustive`` the
+split is instead the ``rep``-th of all train sets (``data.split_index=<rep>``; the seed still
+seeds the model), so ``reps: 35`` trains a row on each of its 4/3 splits once.
 """
 
 from __future__ import annotations
@@ -60,6 +62,8 @@ def experiment_jobs(exp: ExperimentConfig, jobs_root: Path, data_root: str, *, i
         for (row, method), cfg in base.items():
             seed = exp.seed_offset + rep
             tcfg = replace(cfg, seed=seed)
+            if exp.splits == "exhaustive":
+                tcfg = replace(tcfg, data=replace(tcfg.data, split_index=rep))
             spec = make_spec(
                 exp.name, row, method, rep, tcfg, evaluate=exp.evaluate, eval_dt=exp.eval_dt,
                 eval_horizon=exp.eval_horizon, test_mse=exp.test_mse, stability=stability, recovery=recovery,

@@ -90,6 +90,8 @@ def job_key(spec: dict) -> str:
         train.get("train", {}).pop(k, None)
     if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
         train.get("data", {}).pop("settle_tail", None)
+    if train.get("data", {}).get("split_index") is None:  # the seeded split (the default): keys unchanged
+        train.get("data", {}).pop("split_index", None)
     for part in ("stiffness", "damping"):  # the fixed start (the default): keys of older jobs unchanged
         spd = train.get("model", {}).get(part, {})
         if spd.get("init_mode") == "fixed":

@@ -129,7 +129,8 @@ class ExactConfig:
 
 @dataclass
 class ExperimentConfig:
-    """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``)."""
+    """One table's runs: rows × methods × ``reps`` (seed = split seed = ``seed_offset + rep``, or with
+    ``splits: exhaustive`` the ``rep``-th of every train set, ``data.split_index = rep``)."""
 
     name: str = ""
     description: str = ""
@@ -139,6 +140,9 @@ class ExperimentConfig:
     methods: dict[str, list[str]] = field(default_factory=dict)  # method label -> overrides
     reps: int = 5
     seed_offset: int = 0
+    # random: rep r draws its 4/3 split from seed seed_offset + r; exhaustive: rep r trains on the r-th of all
+    # C(n, n_train) train sets (data.split_index = r; reps up to 35 for 4 of 7), seed seed_offset + r for the model
+    splits: str = "random"
     only_rows: list[str] = field(default_factory=list)  # run a subset (empty: all); results stay reusable
     only_methods: list[str] = field(default_factory=list)
     common: list[str] = field(default_factory=list)  # overrides of every run (before row/method)
@@ -202,12 +206,15 @@ class ReproduceConfig:
 
 
 TABLES = ("evaluation", "training", "ablation", "lasa")
+SPLIT_MODES = ("random", "exhaustive")
 
 
 def check_experiment(exp: ExperimentConfig, where: str) -> None:
     """Reject an experiment that cannot produce a table, with a message naming the key."""
     if exp.reps < 1:
         raise ConfigError(f"{where}.reps must be >= 1, got {exp.reps}")
+    if exp.splits not in SPLIT_MODES:
+        raise ConfigError(f"{where}.splits must be one of {list(SPLIT_MODES)}, got {exp.splits!r}")
     if not exp.methods:
         raise ConfigError(f"{where}.methods is empty; give at least one method (label: [train overrides])")
     if not (exp.rows or exp.grid.layers or exp.lasa is not None):

@@ -59,7 +59,7 @@ def _data(cfg: TrainConfig, order: int):
 
     ds = resolve_dataset(cfg.dataset, Path(cfg.data.root))
     ds = preprocess(ds, cfg.data.n_points)
-    train, _ = split(ds, cfg.split_seed, cfg.data.n_train)
+    train, _ = split(ds, cfg.split_seed, cfg.data.n_train, cfg.data.split_index)
     x, v, a = stack(train)
     t = lambda z: None if z is None else torch.as_tensor(z, dtype=torch.float64)  # noqa: E731
     return TrainData(t(x), t(v), t(a) if order == 2 else None), train

@@ -100,6 +100,29 @@ def test_split_is_deterministic_4_3():
         split(ds, seed=0, n_train=7)
 
 
+def test_split_index_enumerates_every_train_set_once():
+    """``index`` 0 … C(7, 4) − 1 gives each 4-subset exactly once, lexicographically, whatever the seed."""
+    from itertools import combinations
+
+    ds = spiral_set()
+    sets = []
+    for k in range(35):
+        tr, te = split(ds, seed=k, index=k)
+        assert tr.meta["split"] == {**te.meta["split"], "role": "train"} and tr.meta["split"]["index"] == k
+        idx_train, idx_test = tr.meta["split"]["train"], te.meta["split"]["test"]
+        assert sorted(idx_train + idx_test) == list(range(7)) and idx_test == sorted(idx_test)
+        assert [t.name for t in tr.trajectories] == [f"s{i}" for i in idx_train]
+        assert [t.name for t in te.trajectories] == [f"s{i}" for i in idx_test]
+        sets.append(tuple(idx_train))
+    assert sets == list(combinations(range(7), 4))
+    assert split(ds, seed=3, index=12)[0].meta["split"]["train"] == split(ds, seed=99, index=12)[0].meta["split"]["train"]
+    assert split(ds, seed=0)[0].meta["split"]["index"] is None
+    assert len(split(ds, seed=0, n_train=2, index=20)[0]) == 2  # C(7, 2) = 21
+    for bad in (35, -1):
+        with pytest.raises(DataError, match=r"data.split_index=.* out of range: 7 demonstrations have 35 train sets of 4; choose 0 to 34"):
+            split(ds, seed=0, index=bad)
+
+
 def test_stack_shapes():
     ds = preprocess(spiral_set(n=3))
     X, V, A = stack(ds)

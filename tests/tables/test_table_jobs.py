@@ -117,6 +117,28 @@ def test_rows_grid_and_experiment_jobs(tmp_path, data_root):
     assert len({d for _, d in jobs}) == 4
 
 
+def test_exhaustive_splits_set_the_split_index(tmp_path, data_root):
+    """``splits: exhaustive``: rep r trains on the r-th train set (``data.split_index = r``), seeded
+    ``seed_offset + r``; the random protocol's keys do not carry the (null) index."""
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables.schema import check_experiment
+
+    kw = dict(name="ev", rows={"a": ["dataset=arm2_demo1"]}, methods={"m": TINY[:1]}, reps=3, common=TINY[1:],
+              evaluate=False)
+    rand = experiment_jobs(ExperimentConfig(**kw), tmp_path, str(data_root))
+    exh = experiment_jobs(ExperimentConfig(**kw, splits="exhaustive", seed_offset=10), tmp_path, str(data_root))
+    assert [s["train"]["data"]["split_index"] for s, _ in rand] == [None] * 3
+    assert [s["train"]["data"]["split_index"] for s, _ in exh] == [0, 1, 2]
+    assert [s["train"]["seed"] for s, _ in exh] == [10, 11, 12]
+    assert len({d for _, d in rand + exh}) == 6
+    spec = dict(rand[0][0])
+    without = {**spec, "train": {**spec["train"], "data": {k: v for k, v in spec["train"]["data"].items()
+                                                          if k != "split_index"}}}
+    assert job_key(without) == spec["key"]  # jobs of the seeded split keep the keys they had before the option
+    with pytest.raises(ConfigError, match=r"ev.splits must be one of \['random', 'exhaustive'\], got 'all'"):
+        check_experiment(ExperimentConfig(**kw, splits="all"), "ev")
+
+
 def test_reproduce_configs_compose(data_root):
     """Every experiment of both profiles composes into valid train configs (the full ones are
     only composed here; the quick ones run end to end in the slow test)."""
