@@ -84,7 +84,7 @@ def analyse(table: Path, method: str = "first_order") -> str:
         have = [k for k in seeds if k in rec]
         proto = np.mean([float(rec[k]["dtwd_paper_code"]) for k in have]) if have else float("nan")
         lines.append(
-            f"| {row} | {len(d)} | {d.mean():.2f} ± {d.std(ddof=1):.2f} | {np.median(d):.2f} | {d.min():.2f} – "
+            f"| {row} | {len(d)} | {d.mean():.2f} ± {d.std():.2f} | {np.median(d):.2f} | {d.min():.2f} – "
             f"{d.max():.2f} | {pub.text()} | {(d <= pub.mean).mean():.2f} | {(d <= upper).mean():.2f} | "
             f"{chance_below(d, upper, 3, rng):.3f} | {chance_below(d, upper, 5, rng):.3f} | "
             f"{proto:.2f} (splits {', '.join(map(str, seeds))}; {len(have)} of 5 here) |")

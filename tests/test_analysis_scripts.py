@@ -1,0 +1,87 @@
+"""The measurement scripts under docs/analysis/ (their arithmetic; the measurements are in docs/reproduction.md)."""
+
+from __future__ import annotations
+
+import csv
+import importlib.util
+from itertools import combinations
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from geods_cli.data import Dataset, Trajectory, split
+from geods_cli.tables.published import EVALUATION
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _load(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "docs" / "analysis" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+splits = _load("arm_split_distribution")
+
+
+def test_protocol_seeds_map_to_the_splits_geods_draws():
+    t = np.linspace(0.0, 1.0, 20)
+    line = lambda k: Trajectory(t=t, x=np.outer(1 - t, [k + 1.0, 1.0]), v=np.outer(-np.ones(20), [k + 1.0, 1.0]),  # noqa: E731
+                                a=None, name=f"d{k}")
+    ds = Dataset(name="lines", dim=2, trajectories=[line(k) for k in range(7)], attractor=np.zeros(2))
+    for seed in range(8):
+        train = tuple(sorted(split(ds, seed=seed)[0].meta["split"]["train"]))
+        k = splits.random_protocol_index(seed)
+        assert splits.SPLITS[k] == train
+        assert split(ds, seed=0, index=k)[0].meta["split"]["train"] == list(train)
+
+
+def test_chance_below_exact_and_monte_carlo():
+    rng = np.random.default_rng(1)
+    v = np.array([0.0, 1.0])
+    # mean of k fair coin flips <= 0.5: k = 3 -> P(at most 1 one) = 4/8, k = 5 -> P(at most 2) = 16/32
+    assert splits.chance_below(v, 0.5, 3, rng) == pytest.approx(0.5)
+    assert splits.chance_below(v, 0.5, 5, rng) == pytest.approx(0.5, abs=0.005)
+    assert splits.chance_below(v, 0.2, 3, rng) == pytest.approx(1 / 8)
+    assert splits.chance_below(np.array([2.0, 3.0, 7.0]), 1.0, 3, rng) == 0.0
+
+
+def _fake_table(tmp_path: Path, row: str, costs: dict[int, dict[int, float]]) -> Path:
+    """A table run whose jobs.csv and per-trajectory CSVs give split k's test demo j the cost costs[k][j]."""
+    table = tmp_path / "table"
+    table.mkdir()
+    records = []
+    for k, per in costs.items():
+        ev = tmp_path / f"job{k}" / "eval"
+        ev.mkdir(parents=True)
+        with (ev / "per_trajectory.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["trajectory", "dtwd_paper_code"])
+            for j, c in per.items():
+                w.writerow([f"demo2_{j + 1}", c])
+        records.append({"row": row, "method": "first_order", "rep": k, "status": "done",
+                        "dtwd_paper_code": np.mean(list(per.values())), "eval_run": str(ev)})
+    with (table / "jobs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(records[0]))
+        w.writeheader()
+        w.writerows(records)
+    return table
+
+
+def test_split_analysis_end_to_end(tmp_path):
+    """Demo 7 (index 6) costs 1.0 as a test trajectory, every other 0.1: the per-demo table finds it,
+    and the shares of splits within the published bound follow from which splits test it."""
+    costs = {k: {j: (1.0 if j == 6 else 0.1) for j in range(7) if j not in tr}
+             for k, tr in enumerate(combinations(range(7), 4))}
+    table = _fake_table(tmp_path, "b", costs)
+    text = splits.analyse(table)
+    d = np.array([np.mean(list(c.values())) for c in costs.values()])
+    pub = EVALUATION["b"]["dtwd"]["first_order"]
+    assert f"| b | 35 | {d.mean():.2f} ± {d.std():.2f} |" in text
+    assert f"| {(d <= pub.mean + pub.std).mean():.2f} |" in text
+    assert "| 7 | 1.00 (15) |" in text and "| 1 | 0.10 (15) |" in text
+    assert (table / "analysis" / "split_distribution.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="already holds a split analysis"):
+        splits.analyse(table)
