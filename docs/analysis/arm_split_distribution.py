@@ -126,12 +126,14 @@ def analyse(table: Path, method: str = "first_order") -> str:
         ax.axhspan(pub.mean - pub.std, pub.mean + pub.std, color="tab:orange", alpha=0.25, label="published ± std")
         ax.axhline(pub.mean, color="tab:orange")
         seeds = {random_protocol_index(s) for s in range(5)}
-        colours = ["tab:red" if k in seeds else "tab:blue" for k in reps]
-        ax.scatter(reps, d, c=colours, s=18)
+        mine = np.array([k in seeds for k in reps])
+        ax.scatter(np.array(reps)[~mine], d[~mine], c="tab:blue", s=18, label="one split")
+        ax.scatter(np.array(reps)[mine], d[mine], c="tab:red", s=18, label="the random protocol's (seeds 0–4)")
         ax.axhline(d.mean(), color="tab:blue", ls="--", label=f"mean over {len(d)} splits")
         ax.set(title=f"row {row}, {method}", xlabel="split index (lexicographic train set)", ylabel="DTWD (paper_code)")
-        ax.legend(fontsize=7)
-    fig.tight_layout()
+    handles, labels = axes[0][0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.07, 1, 1))
     fig.savefig(png, dpi=130)
     return text
 
