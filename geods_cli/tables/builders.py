@@ -170,11 +170,11 @@ def markdown_table(header: Sequence[str], body: Sequence[Sequence[str]]) -> str:
 
 
 _TEX = {"\\": r"\textbackslash{}", "_": r"\_", "%": r"\%", "&": r"\&", "±": r"$\pm$", "≈": r"$\approx$",
-        "—": "--", "µ": r"$\mu$", ">": r"$>$"}
+        "—": "--", "–": "--", "µ": r"$\mu$", ">": r"$>$"}
 
 
 def tex_escape(s: str) -> str:
-    """Escape a cell for a LaTeX tabular (underscores, %, &, ±, ≈, µ, >, em dash)."""
+    """Escape a cell for a LaTeX tabular (underscores, %, &, ±, ≈, µ, >, em and en dashes)."""
     return "".join(_TEX.get(c, c) for c in s)
 
 
@@ -200,7 +200,7 @@ LEGEND = ("†k: k repetitions diverged and were recovered by a retry with a low
 
 def evaluation_table(
     records: Sequence[Mapping], rows: Mapping[str, str] | None = None, methods: Sequence[str] = P.METHODS,
-    conventions: Sequence[str] = CONVENTIONS, name: str = "evaluation",
+    conventions: Sequence[str] = CONVENTIONS, name: str = "evaluation", protocol: str = "",
 ) -> Table:
     """The paper's "Evaluation results" table: RMSE, CS, DTWD per row and method, both conventions.
 
@@ -209,6 +209,8 @@ def evaluation_table(
     records : job records with ``row``, ``method``, ``status`` and ``<metric>_<convention>`` keys.
     rows : row label -> dataset (default the paper's a–f).
     methods : method labels, in column order.
+    protocol : what the repetitions are (e.g. :func:`geods_cli.tables.experiment.describe_repetitions`),
+        printed under the title and in the LaTeX captions; empty: "mean ± std over repetitions".
 
     Returns
     -------
@@ -220,7 +222,8 @@ def evaluation_table(
     rows = dict(P.ROWS if rows is None else rows)
     groups = _group(records, "row", "method")
     csv_rows: list[dict] = []
-    md_parts, tex_parts = [f"# Evaluation results\n"], []
+    md_parts, tex_parts = [f"# Evaluation results\n" + (f"\n{protocol}.\n" if protocol else "")], []
+    over = protocol or "mean ± std over repetitions"
     for conv in conventions:
         header = ["row", "dataset"] + [f"{m.upper()} {METHOD_LABEL.get(me, me)}" for m in P.METRICS for me in methods]
         md_body, tex_body = [], []
@@ -252,7 +255,7 @@ def evaluation_table(
                 "they are repeated here for reference only" if conv != P.PUBLISHED_CONVENTION else
                 "published values in brackets; ✓/✗: our DTWD mean within the published mean + 1 std")
         md_parts.append(f"## Convention `{conv}`\n\n{note}.\n\n" + _md(header, md_body))
-        tex_parts.append(_tex(header, tex_body, f"Evaluation results ({conv}); mean ± std over repetitions, published in brackets.",
+        tex_parts.append(_tex(header, tex_body, f"Evaluation results ({conv}); {over}, published in brackets.",
                               f"tab:evaluation_{conv}"))
     md_parts.append(LEGEND + "\n")
     return Table(name, "Evaluation results", EVAL_COLUMNS, csv_rows, "\n".join(md_parts), "\n".join(tex_parts))

@@ -90,3 +90,14 @@ def ensure_datasets(jobs: list[tuple[dict, Path]]) -> list[Path]:
         if not (folder / "dataset.yaml").is_file():
             made.append(generate_dataset(name, Path(root)))
     return made
+
+
+def describe_repetitions(exp: ExperimentConfig) -> str:
+    """One line saying what a table's mean ± std is over: random splits and their seeds, or every split."""
+    first, last = exp.seed_offset, exp.seed_offset + exp.reps - 1
+    seeds = f"seed {first}" if exp.reps == 1 else f"seeds {first}–{last}"
+    if exp.splits == "exhaustive":
+        return (f"mean ± std over {exp.reps} repetitions, repetition k trained on the k-th of all train/test splits "
+                f"(data.split_index = k, k = 0–{exp.reps - 1}; model {seeds})")
+    return f"mean ± std over {exp.reps} repetitions, each a random train/test split drawn from its seed ({seeds})"
+

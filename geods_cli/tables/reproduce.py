@@ -29,7 +29,7 @@ from geods_cli import runs
 from geods_cli.config import to_dict
 from geods_cli.errors import RunError
 from geods_cli.tables import builders as B
-from geods_cli.tables.experiment import compose_train, ensure_datasets, experiment_jobs
+from geods_cli.tables.experiment import compose_train, describe_repetitions, ensure_datasets, experiment_jobs
 from geods_cli.tables.schema import ReproduceConfig, check_reproduce
 from geods_cli.tables.sweep import launch
 
@@ -94,7 +94,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     summary: dict = {"profile": cfg.profile, "jobs": len(records), "jobs_failed": sum(r["status"] == "error" for r in records)}
     tables = []
     if "evaluation" in wanted:
-        t = B.evaluation_table(eval_records, rows=_row_datasets(eval_jobs), methods=_methods(cfg.evaluation))
+        t = B.evaluation_table(eval_records, rows=_row_datasets(eval_jobs), methods=_methods(cfg.evaluation),
+                               protocol=describe_repetitions(cfg.evaluation))
         tables.append(t)
         summary.update(_eval_checks(t.rows))
     if "training" in wanted:

@@ -139,6 +139,25 @@ def test_exhaustive_splits_set_the_split_index(tmp_path, data_root):
         check_experiment(ExperimentConfig(**kw, splits="all"), "ev")
 
 
+def test_the_evaluation_table_says_what_its_repetitions_are():
+    """The table's line under its title and its LaTeX caption: random splits and their seeds, or every split."""
+    from geods_cli.tables import builders as B
+    from geods_cli.tables.experiment import describe_repetitions
+
+    rand = describe_repetitions(ExperimentConfig(reps=5))
+    exh = describe_repetitions(ExperimentConfig(reps=35, splits="exhaustive", seed_offset=2))
+    assert rand == "mean ± std over 5 repetitions, each a random train/test split drawn from its seed (seeds 0–4)"
+    assert exh.startswith("mean ± std over 35 repetitions, repetition k trained on the k-th of all train/test splits")
+    assert "k = 0–34" in exh and "model seeds 2–36" in exh
+    assert describe_repetitions(ExperimentConfig(reps=1)).endswith("(seed 0)")
+    rec = {"row": "a", "method": "first_order", "rep": 0, "status": "done", "dtwd_paper_code": 0.1}
+    t = B.evaluation_table([rec], rows={"a": "arm2_demo1"}, methods=["first_order"], protocol=exh)
+    assert t.markdown.startswith("# Evaluation results\n\n" + exh + ".\n")
+    assert "mean $\\pm$ std over 35 repetitions" in t.latex and "k = 0--34" in t.latex and "–" not in t.latex
+    plain = B.evaluation_table([rec], rows={"a": "arm2_demo1"}, methods=["first_order"])
+    assert "mean $\\pm$ std over repetitions" in plain.latex and "repetitions" not in plain.markdown.split("##")[0]
+
+
 def test_reproduce_configs_compose(data_root):
     """Every experiment of both profiles composes into valid train configs (the full ones are
     only composed here; the quick ones run end to end in the slow test)."""
