@@ -199,6 +199,16 @@ def test_dimension_mismatch_rejected(workdir, tiny, data_root):
     _one_line_error(geods("train", "model=second_order", f"init_from={three}", *tiny), contains="dimension")
 
 
+def test_split_index_chooses_the_train_set(workdir, tiny):
+    """``data.split_index=34``: the last of the 35 train sets of 4 (demonstrations 4–7), the rest tested;
+    one past the end is refused in one line naming the range."""
+    run = _ok(geods("train", "model=first_order", "data.split_index=34", *tiny[:-2], "train.max_epochs=3"))
+    names = lambda part: sorted(p.stem for p in (run / "data" / part).glob("*.csv"))  # noqa: E731
+    assert names("train") == [f"demo1_{i}" for i in (4, 5, 6, 7)]
+    assert names("test") == [f"demo1_{i}" for i in (1, 2, 3)]
+    _one_line_error(geods("train", "model=first_order", "data.split_index=35", *tiny), contains="choose 0 to 34")
+
+
 def test_second_order_without_accelerations_rejected(workdir):
     paths = [_write_csv(workdir / f"d{i}.csv", _good_rows()) for i in range(3)]
     _one_line_error(geods("train", f"dataset={workdir}", "model=second_order", "data.n_train=2"), contains="acceleration")
