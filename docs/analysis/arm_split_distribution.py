@@ -130,7 +130,8 @@ def analyse(table: Path, method: str = "first_order") -> str:
         ax.scatter(np.array(reps)[~mine], d[~mine], c="tab:blue", s=18, label="one split")
         ax.scatter(np.array(reps)[mine], d[mine], c="tab:red", s=18, label="the random protocol's (seeds 0–4)")
         ax.axhline(d.mean(), color="tab:blue", ls="--", label=f"mean over {len(d)} splits")
-        ax.set(title=f"row {row}, {method}", xlabel="split index (lexicographic train set)", ylabel="DTWD (paper_code)")
+        ax.set(title=f"row {row}, {method}", xlabel="split index (lexicographic train set)", ylabel="DTWD (paper_code)",
+               yscale="log")  # a few splits cost 10-50x the median
     handles, labels = axes[0][0].get_legend_handles_labels()
     fig.legend(handles, labels, loc="lower center", ncol=len(labels), fontsize=8, frameon=False)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
