@@ -100,4 +100,3 @@ def describe_repetitions(exp: ExperimentConfig) -> str:
         return (f"mean ± std over {exp.reps} repetitions, repetition k trained on the k-th of all train/test splits "
                 f"(data.split_index = k, k = 0–{exp.reps - 1}; model {seeds})")
     return f"mean ± std over {exp.reps} repetitions, each a random train/test split drawn from its seed ({seeds})"
-
