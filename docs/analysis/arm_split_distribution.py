@@ -27,21 +27,21 @@ from __future__ import annotations
 
 import csv
 import sys
-from itertools import combinations
+from math import comb
 from pathlib import Path
 
 import numpy as np
 
-from geods_cli.tables.published import EVALUATION
+from geods_cli.data.preprocess import split_indices
+from geods_cli.tables.published import EVALUATION, published_method
 
 N_DEMOS, N_TRAIN = 7, 4
-SPLITS = list(combinations(range(N_DEMOS), N_TRAIN))
+SPLITS = [tuple(split_indices(N_DEMOS, 0, N_TRAIN, k)[0]) for k in range(comb(N_DEMOS, N_TRAIN))]
 
 
 def random_protocol_index(seed: int) -> int:
     """The exhaustive index of the train set the random protocol draws for ``seed``."""
-    train = tuple(sorted(int(i) for i in np.random.default_rng(seed).permutation(N_DEMOS)[:N_TRAIN]))
-    return SPLITS.index(train)
+    return SPLITS.index(tuple(sorted(split_indices(N_DEMOS, seed, N_TRAIN)[0])))
 
 
 def per_trajectory(eval_run: str) -> dict[int, float]:
@@ -68,6 +68,8 @@ def analyse(table: Path, method: str = "first_order") -> str:
     if not jobs:
         raise SystemExit(f"{table}/jobs.csv has no finished {method} job; run the exhaustive table first")
     rng = np.random.default_rng(0)
+    protocol = [random_protocol_index(s) for s in range(5)]
+    pubs = {row: EVALUATION[row]["dtwd"][published_method(method)] for row in rows}
     lines = [f"# {method}: DTWD (paper_code) over every 4/3 split", "", f"Table run: `{table}`", ""]
     lines += ["| row | splits | mean ± std | median | min – max | published | ≤ mean | ≤ mean + std "
               "| P(3-split mean ≤ mean + std) | P(5-split mean ≤ mean + std) | protocol's seeds 0–4 here |",
@@ -78,16 +80,15 @@ def analyse(table: Path, method: str = "first_order") -> str:
         reps = sorted(rec)
         d = np.array([float(rec[k]["dtwd_paper_code"]) for k in reps])
         per_row[row] = (reps, d)
-        pub = EVALUATION[row]["dtwd"]["first_order" if method.startswith("first") else "second_order"]
+        pub = pubs[row]
         upper = pub.mean + pub.std
-        seeds = [random_protocol_index(s) for s in range(5)]
-        have = [k for k in seeds if k in rec]
+        have = [k for k in protocol if k in rec]
         proto = np.mean([float(rec[k]["dtwd_paper_code"]) for k in have]) if have else float("nan")
         lines.append(
             f"| {row} | {len(d)} | {d.mean():.2f} ± {d.std():.2f} | {np.median(d):.2f} | {d.min():.2f} – "
             f"{d.max():.2f} | {pub.text()} | {(d <= pub.mean).mean():.2f} | {(d <= upper).mean():.2f} | "
             f"{chance_below(d, upper, 3, rng):.3f} | {chance_below(d, upper, 5, rng):.3f} | "
-            f"{proto:.2f} (splits {', '.join(map(str, seeds))}; {len(have)} of 5 here) |")
+            f"{proto:.2f} (splits {', '.join(map(str, protocol))}; {len(have)} of 5 here) |")
         # per demonstration: as a test trajectory, and in or out of the training set
         test_cost = {j: [] for j in range(N_DEMOS)}
         with_j = {j: [] for j in range(N_DEMOS)}
@@ -122,11 +123,10 @@ def analyse(table: Path, method: str = "first_order") -> str:
     fig, axes = plt.subplots(1, len(rows), figsize=(4.2 * len(rows), 3.6), squeeze=False)
     for ax, row in zip(axes[0], rows):
         reps, d = per_row[row]
-        pub = EVALUATION[row]["dtwd"]["first_order" if method.startswith("first") else "second_order"]
+        pub = pubs[row]
         ax.axhspan(pub.mean - pub.std, pub.mean + pub.std, color="tab:orange", alpha=0.25, label="published ± std")
         ax.axhline(pub.mean, color="tab:orange")
-        seeds = {random_protocol_index(s) for s in range(5)}
-        mine = np.array([k in seeds for k in reps])
+        mine = np.array([k in protocol for k in reps])
         ax.scatter(np.array(reps)[~mine], d[~mine], c="tab:blue", s=18, label="one split")
         ax.scatter(np.array(reps)[mine], d[mine], c="tab:red", s=18, label="the random protocol's (seeds 0–4)")
         ax.axhline(d.mean(), color="tab:blue", ls="--", label=f"mean over {len(d)} splits")

@@ -6,6 +6,7 @@
 - :func:`preprocess`: both, for every demonstration (the attractor becomes the origin);
 - :func:`split`: seeded random permutation of the demonstrations, ``n_train`` / rest, or the
   ``index``-th of all ``C(n, n_train)`` train sets (every split of a dataset, enumerated);
+- :func:`split_indices`: the indices alone (no dataset needed);
 - :func:`settle_tail`: retime the end of a demonstration so that it comes to rest at its last point
   (training data only, ``data.settle_tail``);
 - :func:`stack`: concatenated training arrays.
@@ -141,6 +142,21 @@ def preprocess(ds: Dataset, n_points: int = N_POINTS) -> Dataset:
     )
 
 
+def split_indices(n: int, seed: int, n_train: int = 4, index: Optional[int] = None) -> tuple[list[int], list[int]]:
+    """The train and test indices :func:`split` takes from ``n`` demonstrations (same arguments)."""
+    if index is None:
+        perm = np.random.default_rng(int(seed)).permutation(n)
+        return [int(i) for i in perm[: int(n_train)]], [int(i) for i in perm[int(n_train):]]
+    count = comb(n, int(n_train))
+    if not 0 <= int(index) < count:
+        raise DataError(
+            f"data.split_index={index} is out of range: {n} demonstrations have {count} train sets of "
+            f"{n_train}; choose 0 to {count - 1}, or null for the seeded random split"
+        )
+    train = list(next(islice(combinations(range(n), int(n_train)), int(index), None)))
+    return train, [i for i in range(n) if i not in train]
+
+
 def split(ds: Dataset, seed: int, n_train: int = 4, index: Optional[int] = None) -> tuple[Dataset, Dataset]:
     """Train/test split of the demonstrations: seeded random, or the ``index``-th of all.
 
@@ -179,19 +195,7 @@ def split(ds: Dataset, seed: int, n_train: int = 4, index: Optional[int] = None)
             f"n_train={n_train} leaves no train or no test demonstration out of {n}; "
             f"choose 1 to {n - 1}"
         )
-    if index is None:
-        perm = np.random.default_rng(int(seed)).permutation(n)
-        train_idx = [int(i) for i in perm[: int(n_train)]]
-        test_idx = [int(i) for i in perm[int(n_train):]]
-    else:
-        count = comb(n, int(n_train))
-        if not 0 <= int(index) < count:
-            raise DataError(
-                f"data.split_index={index} is out of range: {n} demonstrations have {count} train sets of "
-                f"{n_train}; choose 0 to {count - 1}, or null for the seeded random split"
-            )
-        train_idx = list(next(islice(combinations(range(n), int(n_train)), int(index), None)))
-        test_idx = [i for i in range(n) if i not in train_idx]
+    train_idx, test_idx = split_indices(n, seed, n_train, index)
 
     def part(idx: list[int], role: str) -> Dataset:
         meta = dict(ds.meta)
