@@ -5,13 +5,14 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PROFILE ?= full
 N_JOBS  ?= 2
+TEST_JOBS ?= 2
 export MPLBACKEND := Agg
 
 .PHONY: install run test test-slow bench obstacles reproduce-robot reproduce-tables benchmark-lasa clean-runs help
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
-	@echo "make test              fast test suite (a few minutes on 2 cores)"
+	@echo "make test              fast test suite, TEST_JOBS=2 pytest-xdist workers (about 5 min on 2 cores)"
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
@@ -32,7 +33,7 @@ run: install
 	$(BIN)/python -m geods_cli.main_job
 
 test: install
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist worksteal
 
 test-slow: install
 	$(BIN)/python -m pytest -q -m slow

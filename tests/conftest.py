@@ -8,6 +8,11 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `make test` runs one pytest-xdist worker per core: one torch thread each, not one per core each
+    import torch
+
+    torch.set_num_threads(1)
 
 TINY = ["data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=30", "train.checkpoint_every=10"]
 
