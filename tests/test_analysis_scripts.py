@@ -85,3 +85,59 @@ def test_split_analysis_end_to_end(tmp_path):
     assert (table / "analysis" / "split_distribution.png").stat().st_size > 0
     with pytest.raises(SystemExit, match="already holds a split analysis"):
         splits.analyse(table)
+
+
+combine = _load("lasa_combine")
+
+
+def _lasa_records(shapes, methods, seed):
+    """Job records as a geods lasa run has them (mm), with a grid check on every cell."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for s in shapes:
+        for m in methods:
+            out.append({"row": s, "method": m, "status": "done", "recovered": bool(rng.random() < 0.3),
+                        "diverged": False, "dtwd_paper_code": float(rng.uniform(10, 100)),
+                        "rmse_paper_code": float(rng.uniform(1, 5)), "cs_paper_code": float(rng.uniform(0, 0.1)),
+                        "stability_failed": int(rng.integers(0, 5)), "stability_starts": 100})
+    return out
+
+
+def _summary(rows):
+    return {(r["method"], r["metric"]): (r.get("mean"), r.get("stability_failed")) for r in rows if r["shape"] == "summary"}
+
+
+def test_lasa_combine_rebuilds_the_single_run_table(tmp_path):
+    """EF and ours in separate tables, two seeds each: the combined table has the wins, mean ranks,
+    per-cell means and grid counts of the one table built from every job record."""
+    from geods_cli.tables import builders as B
+
+    shapes, ef, ours = ["Angle", "Sine", "Worm"], ["euclideanizing_flow"], ["first_order", "second_order"]
+    recs = {seed: _lasa_records(shapes, ef + ours, seed) for seed in (0, 1)}
+    paths = []
+    for seed, rs in recs.items():
+        for name, ms in (("ef", ef), ("ours", ours)):
+            t = B.lasa_table([r for r in rs if r["method"] in ms], shapes, methods=ms, name="lasa")
+            folder = tmp_path / f"{name}{seed}"
+            B.write_table(t, folder)
+            paths.append(folder / "lasa.csv")
+    whole = B.lasa_table(recs[0] + recs[1], shapes, methods=ef + ours)
+    combined, sources = combine.combine(paths)
+    assert _summary(combined.rows) == _summary(whole.rows)
+    cells = lambda t: {(r["shape"], r["method"], r["metric"]): (round(r["mean"], 9), r["stability_failed"])  # noqa: E731
+                       for r in t.rows if r["shape"] != "summary"}
+    assert cells(combined) == cells(whole)
+    assert combined.markdown == whole.markdown  # the same cells, marks (†) and summary line, to the digit
+    assert [(len(ms), n) for _, ms, n in sources] == [(1, 3), (2, 3), (1, 3), (2, 3)]
+    # the command: a new folder with the tables and the sources, refusing to overwrite
+    out = combine.main([str(tmp_path / "both"), *map(str, paths), "--methods", "first_order,euclideanizing_flow"])
+    assert {p.name for p in out.iterdir()} == {"lasa.md", "lasa.tex", "lasa.csv", "sources.md"}
+    header = next(line for line in (out / "lasa.md").read_text().splitlines() if line.startswith("| shape"))
+    assert header.index("DTWD 1st") < header.index("DTWD EF") and "2nd" not in header
+    with pytest.raises(SystemExit, match="exists"):
+        combine.main([str(out), str(paths[0])])
+    with pytest.raises(SystemExit, match="not in any input"):
+        combine.main([str(tmp_path / "x"), str(paths[0]), "--methods", "second_order"])
+    (tmp_path / "bad.csv").write_text("row,method\nb,first_order\n")
+    with pytest.raises(SystemExit, match="not a LASA table"):
+        combine.main([str(tmp_path / "y"), str(tmp_path / "bad.csv")])
