@@ -141,3 +141,25 @@ def test_lasa_combine_rebuilds_the_single_run_table(tmp_path):
     (tmp_path / "bad.csv").write_text("row,method\nb,first_order\n")
     with pytest.raises(SystemExit, match="not a LASA table"):
         combine.main([str(tmp_path / "y"), str(tmp_path / "bad.csv")])
+
+
+tail = _load("arm_rollout_tail")
+
+
+def test_rollout_tail_share_and_entry_time():
+    """A rollout that creeps near x* for its last half against a demonstration that does not: the pairs
+    near x* carry the cost of the creep, and the entry time is where the rollout crosses the ball."""
+    demo = np.linspace([1.0, 0.0], [0.0, 0.0], 101)
+    rollout = np.concatenate([np.linspace([1.0, 0.0], [0.03, 0.0], 100), np.tile([[0.03, 0.01]], (100, 1))])
+    s = tail_share(rollout, demo, np.zeros(2), dt=0.1)
+    dist = np.linalg.norm(rollout - demo[-1], axis=-1)
+    assert s["pairs"] >= 200 and s["dtwd"] > 0
+    assert 0.5 < s["near_share"] <= 1.0          # the creep's 100 points at 0.032 from x* dominate
+    assert s["enters_ball_s"] == float("inf") and dist.min() > 0.02
+    s2 = tail_share(rollout, demo, np.zeros(2), dt=0.1, ball=0.035)
+    assert s2["enters_ball_s"] == pytest.approx(9.9)   # sample 99 (x = 0.030); sample 98 is at 0.0398
+    flat = tail_share(demo, demo, np.zeros(2), dt=0.1)
+    assert flat["dtwd"] == 0.0 and flat["near_share"] == 0.0
+
+
+tail_share = tail.tail_share
