@@ -7,8 +7,8 @@ defaults:
   - hydra: geods
   - _self_
   - modifier: none       # none | velocity | hybrid | dissipation | bump: presets applied over the keys below
-  - override hydra/job_logging: disabled
-  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
+  - override hydra/hydra_logging: none
 
 run_dir: null            # null: runs/obstacles/<timestamp>_<name>
 suite: null              # null: one scenario; all (or a list of names): the suite of geods_cli.obstacles.suite

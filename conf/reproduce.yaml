@@ -11,8 +11,8 @@ defaults:
   - protocol@training: training          # side-by-side seconds/epoch of the training table
   - profile: full                          # full | quick (switches every experiment above to its _quick twin)
   - hydra: geods
-  - override hydra/job_logging: disabled
-  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
+  - override hydra/hydra_logging: none
   - _self_
 
 tables: [evaluation, training, ablation]   # any of evaluation, training, ablation, lasa

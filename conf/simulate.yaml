@@ -2,8 +2,8 @@
 #   operational_space and qp_ik track a first-order run, qp_id a second-order run.
 defaults:
   - hydra: geods
-  - override hydra/job_logging: disabled
-  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
+  - override hydra/hydra_logging: none
   - _self_
 
 run: ???

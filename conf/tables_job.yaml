@@ -2,8 +2,8 @@
 #   python -m geods_cli.tables.sweep plan=runs/tables/<stamp>/plan.json index=3
 defaults:
   - hydra: geods
-  - override hydra/job_logging: disabled
-  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
+  - override hydra/hydra_logging: none
   - _self_
 
 plan: ???                  # plan.json written by geods reproduce / geods lasa

@@ -6,8 +6,8 @@ defaults:
   - hydra: geods
   - _self_
   - experiment: null       # e.g. experiment=franka_first_order: conf/experiment/<name>.yaml, "# @package _global_", applied last
-  - override hydra/job_logging: disabled
-  - override hydra/hydra_logging: disabled
+  - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
+  - override hydra/hydra_logging: none
 
 dataset: arm2_demo1        # a registered name (arm2_demo1, lasa/Angle, franka_demos, ...) or a folder/CSV path
 seed: 0                    # torch seed; also the split seed and the arm2_random seed unless set below

@@ -74,7 +74,12 @@ def create_run_dir(command: str, explicit: str | None = None, tag: str = "", roo
 
 
 def setup_logging(run_dir: Path) -> logging.Logger:
-    """Log to ``run_dir/log.txt`` (everything) and stderr (warnings)."""
+    """Log to ``run_dir/log.txt`` (everything) and stderr (warnings).
+
+    The logger is re-enabled first: a ``logging.config.dictConfig`` with
+    ``disable_existing_loggers`` (Hydra's ``disabled`` logging configs, some libraries) switches
+    it off for good, which used to leave every table job's ``log.txt`` empty."""
+    log.disabled = False
     log.setLevel(logging.INFO)
     for h in list(log.handlers):
         if getattr(h, "_geods", False):

@@ -9,7 +9,7 @@ import sys
 
 def main(argv: list[str]) -> int:
     os.environ.setdefault("MPLBACKEND", "Agg")
-    from geods_cli.cli import compose
+    from geods_cli.cli import SWEEP_HINT, compose
     from geods_cli.config import typed
     from geods_cli.errors import ConfigError, GeodsError, RunError
     from geods_cli.tables import COMMANDS
@@ -28,7 +28,7 @@ def main(argv: list[str]) -> int:
         print(f"geods {command}: error: {err}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"geods {command}: interrupted; rerun the same command to continue (finished jobs are reused)", file=sys.stderr)
+        print(f"geods {command}: interrupted{SWEEP_HINT}", file=sys.stderr)
         return 130
     print(run_dir)
     return 0

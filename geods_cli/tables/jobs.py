@@ -35,7 +35,7 @@ import torch
 
 from geods_cli import runs
 from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
-from geods_cli.errors import GeodsError, RunError, TrainingDiverged
+from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
 
 __all__ = [
     "RECORD",
@@ -330,13 +330,21 @@ def run_job(spec: dict, folder: Path) -> dict:
 
 
 def run_job_safe(spec: dict, folder: Path) -> dict:
-    """:func:`run_job` that never raises: a failure is written to ``error.txt`` and returned as
-    ``{"status": "error", ...}`` (the job is not complete and runs again next time)."""
+    """:func:`run_job` that raises only on Ctrl-C: a failure is written to ``error.txt`` and
+    returned as ``{"status": "error", ...}`` (the job is not complete and runs again next time).
+
+    A Ctrl-C stops the sweep, not just this job: a training converts it into
+    :class:`~geods_cli.errors.Interrupted` after saving its checkpoint, which is re-raised here as
+    ``KeyboardInterrupt`` (without it a sweep run in one process, ``sweep.n_jobs=1`` or the
+    ``basic``/``inline`` launchers, would record the job as failed and start the next one). The rerun
+    resumes that training from the checkpoint (:func:`_train_once`)."""
     folder = Path(folder)
     try:
         return run_job(spec, folder)
     except KeyboardInterrupt:
         raise
+    except Interrupted:
+        raise KeyboardInterrupt from None
     except Exception as err:  # noqa: BLE001 - one failed job must not stop a sweep
         folder.mkdir(parents=True, exist_ok=True)
         text = f"{type(err).__name__}: {err}\n\n{traceback.format_exc()}"
