@@ -24,9 +24,10 @@ import pytest
 
 pytestmark = pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="reads process groups from /proc")
 
-# long enough (≈ 1-2 s) that the signal lands in a training, checkpointed every 50 epochs
+# long enough (≈ 3-5 s) that the signal, sent at the first checkpoint (epoch 50), lands in the training even on a
+# loaded machine
 METHOD = ('evaluation.methods.first_order=["model=first_order","model.psi.hidden=[16,16]",'
-          '"train.max_epochs=800","train.checkpoint_every=50","train.tol=0"]')
+          '"train.max_epochs=2000","train.checkpoint_every=50","train.tol=0"]')
 
 
 def _records(jobs: Path) -> dict[Path, str]:
@@ -81,6 +82,7 @@ def test_ctrl_c_stops_the_sweep_and_the_rerun_continues_it(tmp_path, data_root, 
         assert proc.poll() is None, ("the sweep ended before the signal", proc.communicate())
         assert _records(jobs) and _in_training(jobs), "no job finished and another one training within 240 s"
         os.killpg(proc.pid, signal.SIGINT)
+        training = _in_training(jobs)
         out, err = proc.communicate(timeout=120)
     finally:
         if proc.poll() is None:
@@ -102,7 +104,8 @@ def test_ctrl_c_stops_the_sweep_and_the_rerun_continues_it(tmp_path, data_root, 
     done = _records(jobs)
     assert 1 <= len(done) < reps, len(done)
     interrupted = _in_training(jobs)
-    assert interrupted and not any((d / "error.txt").exists() for d in interrupted)  # stopped, not failed
+    assert set(interrupted) == set(training), "a training finished after the signal: the machine was too slow for this test"
+    assert not any((d / "error.txt").exists() for d in interrupted)  # stopped, not failed
     res = subprocess.run([*_sweep(tmp_path, data_root, n_jobs), f"out_dir={tmp_path / 'out2'}"], cwd=tmp_path, env=env,
                          capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr[-2000:]
@@ -111,9 +114,9 @@ def test_ctrl_c_stops_the_sweep_and_the_rerun_continues_it(tmp_path, data_root, 
     assert {k: after[k] for k in done} == done  # the finished jobs were reused, not run again
     for d in interrupted:  # ... and the interrupted trainings resumed from their checkpoints
         assert "resuming at epoch" in (d / "train" / "log.txt").read_text()
-        assert json.loads((d / "metrics.json").read_text())["epochs"] == 800
+        assert json.loads((d / "metrics.json").read_text())["epochs"] == 2000
     for d in after:  # every job's training logged to its own log.txt (Hydra's logging config used to silence it)
-        assert "INFO trained 800 epochs" in (d / "train" / "log.txt").read_text()
+        assert "INFO trained 2000 epochs" in (d / "train" / "log.txt").read_text()
     ran = [ln for ln in res.stderr.splitlines() if ln.startswith("[geods tables] job ")]
     assert len(ran) == reps - len(done), res.stderr[-2000:]
     assert json.loads((tmp_path / "out2" / "metrics.json").read_text())["jobs_failed"] == 0
