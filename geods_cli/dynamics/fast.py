@@ -171,7 +171,7 @@ class NumpyFlow:
                                L=L, c=det(net.output.bias), K=K, s_max=layer.s_max, n_b=n_b, n_a=n_a,
                                WT_t=torch.from_numpy(np.ascontiguousarray(W.T)), beta_t=torch.from_numpy(beta)))
         return cls(layers, det(flow.offset), det(flow.scale), det(flow.attractor), flow.variant,
-                   float(flow.speed), flow.latent_eps)
+                   float(flow.speed.detach()), flow.latent_eps)
 
     def transform(self, x: np.ndarray) -> np.ndarray:
         """Φ(x), (B, d) → (B, d)."""
