@@ -146,15 +146,15 @@ def _main(command: str, ctx: typer.Context, multirun: bool) -> None:
             print(err.run_dir)
         raise typer.Exit(130 if isinstance(err, Interrupted) else 1 if isinstance(err, TrainingDiverged) else 2)
     except KeyboardInterrupt:
-        print(f"geods {command}: interrupted{_RESUME_HINT.get(command, '')}", file=sys.stderr)
+        print(f"geods {command}: interrupted{SWEEP_HINT if command in SWEEP_COMMANDS else ''}", file=sys.stderr)
         raise typer.Exit(130)
     print(run_dir)
 
 
 SWEEP_HINT = "; rerun the same command to continue (finished jobs are reused, an interrupted training resumes from its last checkpoint)"
-_RESUME_HINT = {"reproduce": SWEEP_HINT, "lasa": SWEEP_HINT}
-"""What a Ctrl-C message adds for the commands whose work survives it (``geods train`` says
-``resume=<run>`` itself, through :class:`~geods_cli.errors.Interrupted`)."""
+SWEEP_COMMANDS = ("reproduce", "lasa")
+"""The commands whose Ctrl-C message adds :data:`SWEEP_HINT` (``geods train`` says ``resume=<run>``
+itself, through :class:`~geods_cli.errors.Interrupted`)."""
 
 MULTI = typer.Option(False, "--multirun", "-m", help="Sweep comma-separated overrides with Hydra's launcher.")
 
