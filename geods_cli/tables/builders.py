@@ -351,7 +351,9 @@ def _machine_text(machine: Mapping | None) -> str:
     if not machine:
         return ""
     parts = [machine.get("cpu", ""), f"{machine.get('cores', '?')} cores",
-             f"torch {machine.get('torch', '?')} ({machine.get('threads_per_job', '?')} thread(s) per job, "
+             f"torch {machine.get('torch', '?')} ("
+             + (f"{machine['torch_cpu_capability']} kernels, " if machine.get("torch_cpu_capability") else "")
+             + f"{machine.get('threads_per_job', '?')} thread(s) per job, "
              f"{machine.get('n_jobs', '?')} job(s) at once)"]
     if machine.get("load_average"):
         parts.append(f"load average at start {machine['load_average']}")

@@ -25,16 +25,42 @@ from geods_cli.training import DTYPES, TrainData, loss_fn, make_optimizer
 __all__ = ["describe_machine", "side_by_side", "time_steps"]
 
 
-def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = None) -> dict:
-    """CPU model, cores, memory, OS, Python/torch versions and the current load average."""
-    cpu = platform.processor() or platform.machine()
+#: The SIMD extensions that decide which CPU kernels torch and MKL run (``machine.json``'s ``cpu_simd``).
+SIMD_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile")
+
+
+def _cpuinfo() -> dict[str, str]:
+    """The first processor's fields of ``/proc/cpuinfo`` (empty where there is none)."""
+    info: dict[str, str] = {}
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
+            if not line.strip():
                 break
+            key, _, value = line.partition(":")
+            info[key.strip().lower()] = value.strip()
     except OSError:
         pass
+    return info
+
+
+def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = None) -> dict:
+    """CPU model, cores, memory, OS, Python/torch versions and the current load average.
+
+    Also what makes trainings differ between machines with the same code and seeds: the CPU's
+    vendor, family, model and stepping (a VM's model name often hides its generation), its SIMD
+    extensions and the kernel set torch picked (``torch.backends.cpu.get_cpu_capability()``).
+    Floating-point results of the same job are identical on one machine and differ in the last
+    bits between kernel sets, which 5000 Adam epochs can amplify (docs/reproduction.md, "The
+    machine, not the code").
+    """
+    info = _cpuinfo()
+    cpu = info.get("model name") or platform.processor() or platform.machine()
+    flags = set(info.get("flags", "").split())
+    arch = ", ".join(f"{k} {info[k]}" for k in ("vendor_id", "cpu family", "model", "stepping") if k in info)
+    try:
+        capability = torch.backends.cpu.get_cpu_capability()
+    except (AttributeError, RuntimeError):
+        capability = ""
     mem = None
     try:
         for line in Path("/proc/meminfo").read_text().splitlines():
@@ -48,7 +74,8 @@ def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = No
     except OSError:
         load = ""
     return {
-        "cpu": cpu, "cores": os.cpu_count(), "memory": mem, "os": f"{platform.system()} {platform.release()}",
+        "cpu": cpu, "cpu_id": arch, "cpu_simd": " ".join(f for f in SIMD_FLAGS if f in flags),
+        "torch_cpu_capability": capability, "cores": os.cpu_count(), "memory": mem, "os": f"{platform.system()} {platform.release()}",
         "python": platform.python_version(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
         "n_jobs": n_jobs, "threads_per_job": threads_per_job, "load_average": load, "host": platform.node(),
     }

@@ -164,3 +164,26 @@ def test_euclidean_damping_variant_is_compared_with_the_published_second_order()
     assert cell["within_published"] == "true"  # 0.5 <= 0.70 + 0.24
     assert "2nd (Eucl. damping)" in t.markdown
     assert P.published_method("first_order") == "first_order"
+
+
+def test_machine_description_names_the_cpu_kernels(monkeypatch, tmp_path):
+    """machine.json records what makes the same job's floats differ between machines: the CPU's
+    identity, its SIMD extensions and torch's kernel set; the training table's caption names the kernels."""
+    import torch
+
+    from geods_cli.tables import timing
+
+    fake = tmp_path / "cpuinfo"
+    fake.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\n"
+                    "model name\t: AMD EPYC\nstepping\t: 1\nflags\t\t: fpu sse4_2 avx avx2 fma sha_ni\n\n"
+                    "processor\t: 1\nflags\t\t: avx512f\n")
+    real_path = timing.Path
+    monkeypatch.setattr(timing, "Path", lambda p: fake if str(p) == "/proc/cpuinfo" else real_path(p))
+    m = timing.describe_machine(n_jobs=2, threads_per_job=1)
+    assert m["cpu"] == "AMD EPYC"
+    assert m["cpu_id"] == "vendor_id AuthenticAMD, cpu family 25, model 1, stepping 1"
+    assert m["cpu_simd"] == "sse4_2 avx avx2 fma"  # the first processor's flags only, in SIMD_FLAGS order
+    assert m["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    text = B._machine_text(m)
+    assert f"{m['torch_cpu_capability']} kernels" in text and "AMD EPYC" in text
+    assert "kernels" not in B._machine_text({k: v for k, v in m.items() if k != "torch_cpu_capability"})
