@@ -252,7 +252,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
                      in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
                      speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
                      eval_substeps: int = 1, n_jobs: int | None = None,
-                     energy_floor: float | None = None, descent_budget: float | None = None) -> list[dict]:
+                     energy_floor: float | None = None, descent_budget: float | None = None,
+                     compute: bool = True) -> list[dict]:
     """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
     both jobs finished (measured once, then read from the cache).
 
@@ -273,7 +274,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     ``speed_scale``; ``eval_substeps``: the evaluation's integrator steps per rollout
     sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
     with another count is reused). ``n_jobs`` measurements run at
-    once (joblib processes; None: one per core, 1: in this process).
+    once (joblib processes; None: one per core, 1: in this process). ``compute`` False: only the
+    cached measurements (the others are left out; :func:`geods_cli.tables.posthoc.measure_all`).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
     tasks: list[tuple[Path, tuple]] = []
@@ -305,8 +307,8 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     if descent_budget is not None:
         where += f", descent budget {descent_budget:g}"
     out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
-                                                   f"{directional:g}, toward {reference})")
-    return [_with_stiction(r) for r in out]
+                                                   f"{directional:g}, toward {reference})", compute=compute)
+    return [_with_stiction(r) for r in out if r is not None]
 
 
 def _with_stiction(record: dict) -> dict:
@@ -320,12 +322,15 @@ def _with_stiction(record: dict) -> dict:
 
 
 def floored_records(records: Sequence[dict], *, base: str, label: str, floor: float,
-                    n_jobs: int | None = None) -> list[dict]:
+                    n_jobs: int | None = None, compute: bool = True) -> list[dict]:
     """Records of the first-order ``base`` jobs with a speed floor ρ = ``floor``, one per finished
-    (row, rep) (measured once, then read from the cache); ``n_jobs`` as in :func:`deployed_records`."""
+    (row, rep) (measured once, then read from the cache); ``n_jobs`` and ``compute`` as in
+    :func:`deployed_records`."""
     tasks: list[tuple[Path, tuple]] = []
     for b in records:
         if b.get("status") == "done" and b["method"] == base:
             folder = Path(b["train_run"]).parent / f"deployed-{floor_key(b, floor)}"
             tasks.append((folder, (b, floor, label)))
-    return measure_all(tasks, _measure_floor, n_jobs, what=f"deploy ({base} with speed floor {floor:g})")
+    out = measure_all(tasks, _measure_floor, n_jobs, what=f"deploy ({base} with speed floor {floor:g})",
+                      compute=compute)
+    return [r for r in out if r is not None]

@@ -137,7 +137,8 @@ def _kind(dt: float | None, exact: bool = False) -> str:
 
 
 def followup_records(records: Sequence[dict], *, horizon: float | None = None, dt: float | None = None,
-                     exact: bool = False, methods: Sequence[str] = (), n_jobs: int | None = None) -> list[dict]:
+                     exact: bool = False, methods: Sequence[str] = (), n_jobs: int | None = None,
+                     compute: bool = True) -> list[dict]:
     """``records`` with the follow-up fields added to every finished record of ``methods``
     (empty: all) that ran a grid check; the others are returned unchanged.
 
@@ -146,6 +147,8 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
     (:data:`REFINED_FIELDS`).
     ``exact``: the failed starts through the model's exact flow, to ``horizon`` or the grid's own
     (:data:`EXACT_FIELDS`; models without one make the follow-up raise).
+    ``compute`` False: only the cached re-runs; a record whose re-run is not cached keeps its grid
+    count without the follow-up's fields.
     """
     if exact and dt is not None:
         raise ValueError("an exact-flow follow-up takes no step dt")
@@ -171,6 +174,7 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
         where.append(i)
     what = ("stability re-run in the exact flow" if exact else f"stability follow-up to {horizon:g} s" if dt is None
             else f"stability re-run at dt {dt:g} s")
-    for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what)):
-        out[i].update({k: v for k, v in extra.items() if k in keep})
+    for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what, compute=compute)):
+        if extra is not None:
+            out[i].update({k: v for k, v in extra.items() if k in keep})
     return out

@@ -17,7 +17,17 @@ from typing import Callable, Sequence
 
 from geods_cli import runs
 
-__all__ = ["cached", "measure_all"]
+__all__ = ["cached", "measure_all", "pending"]
+
+_PENDING: list[tuple[str, int, int]] = []  # (what, not measured, of) since the last pending() call
+
+
+def pending() -> list[tuple[str, int, int]]:
+    """The measurements a cache-only :func:`measure_all` left out since the last call, as
+    ``(what, left out, of)``; the list is cleared."""
+    out = list(_PENDING)
+    _PENDING.clear()
+    return out
 
 
 def cached(folder: Path) -> dict | None:
@@ -38,17 +48,23 @@ def _in_worker(measure: Callable, args: tuple, folder: str) -> dict:
 
 
 def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: int | None = None,
-                what: str = "measurements") -> list[dict]:
+                what: str = "measurements", compute: bool = True) -> list[dict | None]:
     """``measure(*args, folder) -> record`` for every ``(folder, args)`` whose folder holds no
     record yet; the others are read back. Returns the records in the order of ``tasks``.
 
     ``measure`` must be a module-level function (it is sent to worker processes); ``n_jobs``
-    processes at once (None or -1: one per core; 1: in this process).
+    processes at once (None or -1: one per core; 1: in this process). ``compute`` False (a table
+    built from the cache, ``sweep.run=false``): nothing is measured, and the tasks not cached yet
+    come back as None (the caller leaves them out; :func:`pending` counts them).
     """
     out = [cached(folder) for folder, _ in tasks]
     todo = [i for i, r in enumerate(out) if r is None]
     if not todo:
-        return out  # type: ignore[return-value]
+        return out
+    if not compute:
+        runs.log.info("%s: %d of %d not measured yet, left out (cache only)", what, len(todo), len(tasks))
+        _PENDING.append((what, len(todo), len(tasks)))
+        return out
     runs.log.info("%s: measuring %d of %d", what, len(todo), len(tasks))
     workers = min(len(todo), n_jobs if n_jobs and n_jobs > 0 else os.cpu_count() or 1)
     if workers <= 1:
@@ -59,4 +75,4 @@ def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: 
         results = Parallel(n_jobs=workers)(delayed(_in_worker)(measure, tasks[i][1], str(tasks[i][0])) for i in todo)
     for i, rec in zip(todo, results):
         out[i] = rec
-    return out  # type: ignore[return-value]
+    return out

@@ -121,7 +121,14 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         from geods_cli.tables.lasa import stability_note
 
         workers = cfg.sweep.n_jobs  # the post-sweep measurements use as many processes as the sweep
-        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa, workers), cfg.lasa, workers)
+        measure = bool(cfg.sweep.run)  # sweep.run=false: the post-sweep measurements from the cache only
+        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa, workers, measure), cfg.lasa, workers,
+                                 measure)
+        from geods_cli.tables.posthoc import pending
+
+        for what, left, of in pending():
+            print(f"[geods reproduce] sweep.run=false: {what}: {left} of {of} not measured yet, left out of the table "
+                  "(rerun without sweep.run=false to measure them)", file=sys.stderr)
         t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
@@ -167,8 +174,9 @@ def _methods(exp) -> list[str]:
     return out
 
 
-def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
-    """Records of the deployment columns (see :mod:`geods_cli.tables.deploy`); none when disabled."""
+def _deployed(records: list[dict], exp, n_jobs: int | None = None, compute: bool = True) -> list[dict]:
+    """Records of the deployment columns (see :mod:`geods_cli.tables.deploy`); none when disabled.
+    ``compute`` False: the cached measurements only."""
     from geods_cli.tables import deploy as DP
 
     out: list[dict] = []
@@ -176,7 +184,7 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
     columns = []
     if sf.enabled:
         columns.append((sf.label, lambda: DP.floored_records(records, base=sf.base, label=sf.label, floor=sf.floor,
-                                                             n_jobs=n_jobs)))
+                                                             n_jobs=n_jobs, compute=compute)))
     if d.enabled:
         columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
                                                              directional=d.directional, in_metric=d.in_metric, norm=d.norm,
@@ -185,7 +193,7 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
                                                              speed_scale=d.speed_scale,
                                                              gate_at_rest=d.gate_at_rest, gate_mode=d.gate_mode,
                                                              eval_substeps=d.eval_substeps,
-                                                             n_jobs=n_jobs)))
+                                                             n_jobs=n_jobs, compute=compute)))
     for label, measure in columns:
         try:
             out += measure()
@@ -195,10 +203,10 @@ def _deployed(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
     return out
 
 
-def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]:
+def _followup(records: list[dict], exp, n_jobs: int | None = None, compute: bool = True) -> list[dict]:
     """``records`` with the grid follow-ups' fields: the failed starts to a longer horizon
     (``followup``), with a finer step (``refine``) and through the model's exact flow (``exact``; see
-    :mod:`geods_cli.tables.followup`)."""
+    :mod:`geods_cli.tables.followup`); ``compute`` False: the cached re-runs only."""
     from geods_cli.tables.followup import followup_records
 
     f, rf = exp.followup, exp.refine
@@ -211,7 +219,7 @@ def _followup(records: list[dict], exp, n_jobs: int | None = None) -> list[dict]
         passes.append(("in the exact flow", dict(exact=True, methods=exp.exact.methods)))
     for what, kwargs in passes:
         try:
-            records = followup_records(records, n_jobs=n_jobs, **kwargs)
+            records = followup_records(records, n_jobs=n_jobs, compute=compute, **kwargs)
         except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
             runs.log.warning("stability follow-up %s failed: %s", what, err)
             print(f"[geods reproduce] the stability follow-up {what} failed ({err}); the table omits it",

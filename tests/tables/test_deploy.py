@@ -179,6 +179,25 @@ def test_pairs_need_both_finished_jobs(pair):
                             directional=20.0) == []
 
 
+def test_cache_only_leaves_unmeasured_deployments_out(pair):
+    """sweep.run=false builds a table from the cache: a deployment not measured yet is left out (and
+    counted), not measured; once measured, the cache-only call returns it."""
+    from geods_cli.tables.posthoc import pending
+
+    first, second = pair
+    kw = dict(base="second_order", reference="first_order", label="dd", directional=3.0)
+    before = set(Path(second["train_run"]).parent.glob("deployed-*"))
+    pending()
+    assert deployed_records(pair, compute=False, **kw) == []
+    assert set(Path(second["train_run"]).parent.glob("deployed-*")) == before, "nothing measured, no folder made"
+    assert [(left, of) for _, left, of in pending()] == [(1, 1)] and pending() == []
+    assert floored_records([first], base="first_order", label="sf", floor=0.37, compute=False) == []
+    assert [(left, of) for _, left, of in pending()] == [(1, 1)]
+    measured = deployed_records(pair, n_jobs=1, **kw)
+    again = deployed_records(pair, compute=False, **kw)
+    assert len(again) == 1 and again[0]["dtwd_paper_code"] == measured[0]["dtwd_paper_code"] and pending() == []
+
+
 def test_deploy_config_names_trained_methods():
     exp = ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                            deploy=DeployConfig(enabled=True))

@@ -13,7 +13,7 @@ from geods_cli import runs
 from geods_cli.errors import ConfigError
 from geods_cli.tables import builders as B
 from geods_cli.tables.deploy import deployed_records
-from geods_cli.tables.followup import followup_records
+from geods_cli.tables.followup import followup_key, followup_records
 from geods_cli.tables.experiment import compose_train
 from geods_cli.tables.jobs import job_dir, make_spec, run_job
 from geods_cli.tables.schema import (DeployConfig, ExactConfig, ExperimentConfig, FollowupConfig, RefineConfig,
@@ -62,6 +62,19 @@ def test_failed_starts_rerun_to_the_longer_horizon(pair):
     assert cache[0].stat().st_mtime_ns == stamp
     followup_records([first], horizon=30.0)
     assert len(list(Path(first["train_run"]).parent.glob("followup-*/metrics.json"))) == 2
+
+
+def test_cache_only_followup_keeps_the_grid_count(pair):
+    """sweep.run=false: a re-run not cached yet is not measured; the record keeps its grid count
+    without the follow-up's fields."""
+    from geods_cli.tables.posthoc import pending
+
+    first = pair[0]
+    pending()
+    rec = followup_records([first], horizon=47.0, compute=False)[0]
+    assert "stability_followup_failed" not in rec and rec["stability_failed"] == first["stability_failed"]
+    assert not list(Path(first["train_run"]).parent.glob(f"followup-{followup_key(first, 47.0, None, False)}*"))
+    assert [(left, of) for _, left, of in pending()] == [(1, 1)]
 
 
 def test_failed_starts_rerun_with_a_finer_step(pair):
