@@ -21,6 +21,8 @@ sweep:
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)
   extra: []                # more Hydra overrides for the launcher, e.g. [hydra.launcher.partition=cpu]
   run: true                # false: train nothing, build the tables from the jobs finished so far (the rest marked missing)
+  measure: true            # false: the LASA table's post-sweep measurements (deployed columns, grid re-runs) from the
+                           # cache only, the rest left out and counted (a quick table of a stopped sweep: with run=false)
 jobs_dir: runs/tables/jobs # one deterministic folder per (experiment, row, method, rep, settings hash)
 out_dir: null              # null: runs/tables/<timestamp>[_<name>]
 data_root: datasets        # generated datasets (arm2 sets, scaled LASA)

@@ -54,7 +54,7 @@ def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: 
 
     ``measure`` must be a module-level function (it is sent to worker processes); ``n_jobs``
     processes at once (None or -1: one per core; 1: in this process). ``compute`` False (a table
-    built from the cache, ``sweep.run=false``): nothing is measured, and the tasks not cached yet
+    built from the cache, ``sweep.measure=false``): nothing is measured, and the tasks not cached yet
     come back as None (the caller leaves them out; :func:`pending` counts them).
     """
     out = [cached(folder) for folder, _ in tasks]

@@ -121,14 +121,14 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         from geods_cli.tables.lasa import stability_note
 
         workers = cfg.sweep.n_jobs  # the post-sweep measurements use as many processes as the sweep
-        measure = bool(cfg.sweep.run)  # sweep.run=false: the post-sweep measurements from the cache only
+        measure = bool(cfg.sweep.measure)  # sweep.measure=false: the post-sweep measurements from the cache only
         lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa, workers, measure), cfg.lasa, workers,
                                  measure)
         from geods_cli.tables.posthoc import pending
 
         for what, left, of in pending():
-            print(f"[geods reproduce] sweep.run=false: {what}: {left} of {of} not measured yet, left out of the table "
-                  "(rerun without sweep.run=false to measure them)", file=sys.stderr)
+            print(f"[geods reproduce] sweep.measure=false: {what}: {left} of {of} not measured yet, left out of the "
+                  "table (rerun without sweep.measure=false to measure them)", file=sys.stderr)
         t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)

@@ -184,6 +184,9 @@ class SweepConfig:
     n_jobs: int = 2
     extra: list[str] = field(default_factory=list)  # further Hydra overrides, e.g. hydra.launcher.partition=cpu
     run: bool = True  # false: no training, the tables from the jobs finished so far (the others marked missing)
+    # false: the LASA table's post-sweep measurements (deployed columns, grid re-runs) read from the cache only, those
+    # not measured yet left out and counted; true measures them (also with run=false: new deployments of cached jobs)
+    measure: bool = True
 
 
 @dataclass

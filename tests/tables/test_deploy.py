@@ -180,7 +180,7 @@ def test_pairs_need_both_finished_jobs(pair):
 
 
 def test_cache_only_leaves_unmeasured_deployments_out(pair):
-    """sweep.run=false builds a table from the cache: a deployment not measured yet is left out (and
+    """sweep.measure=false builds the LASA table from the cache: a deployment not measured yet is left out (and
     counted), not measured; once measured, the cache-only call returns it."""
     from geods_cli.tables.posthoc import pending
 

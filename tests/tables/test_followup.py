@@ -65,7 +65,7 @@ def test_failed_starts_rerun_to_the_longer_horizon(pair):
 
 
 def test_cache_only_followup_keeps_the_grid_count(pair):
-    """sweep.run=false: a re-run not cached yet is not measured; the record keeps its grid count
+    """sweep.measure=false: a re-run not cached yet is not measured; the record keeps its grid count
     without the follow-up's fields."""
     from geods_cli.tables.posthoc import pending
 

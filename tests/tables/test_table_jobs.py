@@ -219,3 +219,18 @@ def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workd
     rows = list(csv.DictReader((out / "evaluation.csv").open()))
     assert rows and all(r["mean"] == "" and r["n"] == "0" and r["missing"] == "2" for r in rows)
     assert not list((tmp_path / "jobs").rglob("train"))
+
+
+def test_sweep_measure_is_a_config_key():
+    """sweep.measure=false (the LASA table's post-sweep measurements from the cache only) is a key of
+    the reproduce config, true by default; a misspelt key is refused."""
+    from geods_cli.cli import compose
+    from geods_cli.config import typed
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables import COMMANDS
+
+    schema, _ = COMMANDS["reproduce"]
+    assert typed(schema, compose("lasa", [])).sweep.measure is True
+    assert typed(schema, compose("lasa", ["sweep.measure=false", "sweep.run=false"])).sweep.measure is False
+    with pytest.raises(ConfigError, match="unknown config key 'sweep.measures'"):
+        typed(schema, compose("lasa", ["sweep.measures=false"]))
