@@ -75,7 +75,8 @@ def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = No
         load = ""
     return {
         "cpu": cpu, "cpu_id": arch, "cpu_simd": " ".join(f for f in SIMD_FLAGS if f in flags),
-        "torch_cpu_capability": capability, "cores": os.cpu_count(), "memory": mem, "os": f"{platform.system()} {platform.release()}",
+        "torch_cpu_capability": capability, "cores": os.cpu_count(), "memory": mem,
+        "os": f"{platform.system()} {platform.release()}",
         "python": platform.python_version(), "torch": torch.__version__, "torch_threads": torch.get_num_threads(),
         "n_jobs": n_jobs, "threads_per_job": threads_per_job, "load_average": load, "host": platform.node(),
     }
