@@ -62,6 +62,7 @@ class TrainSettings:
     grad_clip: Optional[float] = None
     threads: Optional[int] = None
     loss: str = "mse"
+    keep_best: bool = False  # return the lowest-training-loss iterate instead of the last (see training.py)
 
 
 @dataclass

@@ -132,7 +132,7 @@ def _history_csv(path: Path, history: History) -> None:
 def _state_dict(state: TrainState) -> dict:
     return {
         "format": 1, "model": state.model, "optimizer": state.optimizer, "scheduler": state.scheduler,
-        "epoch": state.epoch, "history": state.history, "rng": state.rng,
+        "epoch": state.epoch, "history": state.history, "rng": state.rng, "best": state.best,
     }
 
 
@@ -151,7 +151,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         hist = ck["history"]
         if hist.get("stop_reason") in ("converged", "max_epochs") and ck["epoch"] >= 1:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
-        state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"])
+        state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:
@@ -195,7 +195,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     n_epochs = len(history.loss)
     train_seconds = history.seconds[-1] if history.seconds else 0.0
     metrics = {
-        "final_loss": history.loss[-1] if history.loss else float("nan"),
+        "final_loss": history.final_loss,
         "epochs": n_epochs,
         "train_seconds": train_seconds,
         "seconds_per_epoch": train_seconds / max(n_epochs, 1),
@@ -210,6 +210,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "seed": cfg.seed,
         "wall_seconds": wall,
     }
+    if history.kept_epoch is not None:
+        metrics["kept_epoch"] = history.kept_epoch
     runs.write_metrics(run_dir, metrics)
     _history_csv(run_dir / runs.HISTORY, history)
     from geods_cli.plots import loss_curve

@@ -10,6 +10,13 @@ with Adam (weight decay λ = 1e-6, the paper's only regulariser) and ReduceLROnP
 every iteration; training stops after ``max_epochs`` iterations or when |Δloss| ≤ ``tol`` for
 ``tol_patience`` consecutive iterations (in float32 two equal losses of an oscillating run would
 otherwise stop it by chance).
+
+The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
+full-batch loss spikes now and then (×5–20 for a few tens of iterations), and the last iterate can
+land on one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
+iteration's loss is the full-batch loss of the parameters it was computed at, so this is the
+training objective's best point, not a validation choice). The optimisation itself is unchanged:
+the same iterates, bit for bit.
 """
 
 from __future__ import annotations
@@ -48,13 +55,26 @@ class History:
     lr: list[float] = field(default_factory=list)
     seconds: list[float] = field(default_factory=list)
     stop_reason: str = ""
+    kept_epoch: int | None = None  # keep_best: the iterate returned (0 = the start), None: the last one
+    kept_loss: float | None = None  # keep_best: its training loss
 
     def as_dict(self) -> dict:
-        return {"loss": self.loss, "lr": self.lr, "seconds": self.seconds, "stop_reason": self.stop_reason}
+        d = {"loss": self.loss, "lr": self.lr, "seconds": self.seconds, "stop_reason": self.stop_reason}
+        if self.kept_epoch is not None:
+            d.update(kept_epoch=self.kept_epoch, kept_loss=self.kept_loss)
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "History":
-        return cls(list(d["loss"]), list(d["lr"]), list(d["seconds"]), str(d.get("stop_reason", "")))
+        return cls(list(d["loss"]), list(d["lr"]), list(d["seconds"]), str(d.get("stop_reason", "")),
+                   d.get("kept_epoch"), d.get("kept_loss"))
+
+    @property
+    def final_loss(self) -> float:
+        """The training loss of the returned model: the kept iterate's, else the last computed one."""
+        if self.kept_loss is not None:
+            return self.kept_loss
+        return self.loss[-1] if self.loss else float("nan")
 
 
 @dataclass
@@ -67,6 +87,7 @@ class TrainState:
     epoch: int
     history: dict
     rng: Tensor
+    best: dict | None = None  # keep_best: {"loss", "epoch", "model"} of the lowest-loss iterate so far
 
 
 LOSSES = {"mse": torch.nn.functional.mse_loss, "smooth_l1": torch.nn.functional.smooth_l1_loss}
@@ -139,6 +160,7 @@ def fit(
         history.stop_reason = ""
         epoch = state.epoch
         torch.set_rng_state(state.rng)
+    best = _clone(state.best) if state is not None and state.best is not None else None
 
     def snapshot() -> TrainState:
         return TrainState(
@@ -148,6 +170,7 @@ def fit(
             epoch=epoch,
             history=history.as_dict(),
             rng=torch.get_rng_state(),
+            best=_clone(best) if best is not None else None,
         )
 
     good = snapshot()
@@ -171,6 +194,8 @@ def fit(
                     f"training diverged at epoch {epoch} (loss {value:.3g}); kept the last good state of epoch "
                     f"{good.epoch}; lower train.lr or set train.grad_clip"
                 )
+            if settings.keep_best and (best is None or value < best["loss"]):
+                best = {"loss": value, "epoch": epoch, "model": _params(model)}
             loss.backward()
             if settings.grad_clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
@@ -197,10 +222,27 @@ def fit(
         raise
     if not history.stop_reason:
         history.stop_reason = "max_epochs"
+    if settings.keep_best:
+        _keep_best(model, data, settings, best, epoch, history)
     if on_checkpoint:
         on_checkpoint(snapshot())
     model.eval()
     return history
+
+
+def _params(model: torch.nn.Module) -> dict:
+    return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def _keep_best(model, data: TrainData, settings: TrainSettings, best: dict | None, epoch: int, history: History) -> None:
+    """Load the lowest-loss iterate into ``model`` (the last one included, whose loss the loop did
+    not compute) and record which it was in ``history``."""
+    last = float(loss_fn(model, data, settings.loss).detach())
+    if best is not None and best["loss"] < last:
+        model.load_state_dict(best["model"])
+        history.kept_epoch, history.kept_loss = int(best["epoch"]), float(best["loss"])
+    else:
+        history.kept_epoch, history.kept_loss = epoch, last
 
 
 def _clone(obj):

@@ -163,3 +163,39 @@ def test_rollout_tail_share_and_entry_time():
 
 
 tail_share = tail.tail_share
+
+
+spikes = _load("loss_spikes")
+
+
+def test_loss_spikes_finds_a_run_that_ended_on_a_spike(tmp_path):
+    smooth = np.geomspace(1.0, 1e-3, 100)
+    spiky = smooth.copy()
+    spiky[-3:] = [5e-3, 4e-3, 3e-3]  # ends 3x above its minimum 1e-3 · (1e3)^(-96/99)
+    rec = spikes.spike_record(spiky)
+    assert rec["min_epoch"] == 97 and rec["epochs"] == 100
+    assert rec["ratio"] == pytest.approx(3e-3 / smooth[96]) and rec["tail_ratio"] == pytest.approx(smooth[50] / smooth[96])
+    assert spikes.spike_record(smooth)["ratio"] == 1.0
+    table = tmp_path / "table"
+    table.mkdir()
+    rows = []
+    for k, loss in enumerate((smooth, spiky)):
+        run = tmp_path / f"job{k}" / "train"
+        run.mkdir(parents=True)
+        with (run / "history.csv").open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(["epoch", "loss", "lr", "seconds"])
+            w.writerows([i + 1, v, 0.01, i] for i, v in enumerate(loss))
+        rows.append({"row": "b", "method": "first_order", "rep": k, "status": "done", "train_run": str(run),
+                     "dtwd_paper_code": 0.4})
+    rows.append({**rows[1], "method": "deployed"})  # shares job 1's training: counted once
+    with (table / "jobs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    text = spikes.analyse(table)
+    assert "| first_order | 2 | " in text and "deployed" not in text
+    assert text.count("| b | first_order | 1 |") == 1 and "| b | first_order | 0 |" not in text
+    assert (table / "analysis" / "loss_spikes.csv").read_text().count("\n") == 3
+    with pytest.raises(SystemExit, match="already holds"):
+        spikes.analyse(table)

@@ -100,3 +100,54 @@ def test_train_data_applies_settle_tail_to_the_training_set_only():
     assert tailed.v[-2].norm() < 0.2 * raw.v[-2].norm()
     assert (tailed.a[41:-1, 0] > 0).all()                        # braking: acceleration against the motion
     assert np.array_equal(ds.trajectories[0].v, tr.v)
+
+
+# A learning rate at which Adam's full-batch loss spikes, so that the last iterate is not the best.
+SPIKY = TrainSettings(max_epochs=80, lr=0.1, checkpoint_every=10, dtype="float64", weight_decay=0.0)
+
+
+def test_keep_best_returns_the_lowest_loss_iterate_of_the_same_run():
+    from dataclasses import replace
+
+    from geods_cli.training import loss_fn
+
+    data = _data(order=1)
+    last_model = _model("first_order")
+    last = fit(last_model, data, SPIKY)
+    kept_model = _model("first_order")
+    kept = fit(kept_model, data, replace(SPIKY, keep_best=True))
+    assert kept.loss == last.loss  # the optimisation is untouched, only the returned iterate differs
+    final_last = float(loss_fn(last_model, data).detach())
+    assert min(last.loss) < final_last  # the case this exists for: the run ends above its best
+    assert kept.kept_epoch == min(range(len(last.loss)), key=last.loss.__getitem__)
+    assert kept.kept_loss == min(last.loss) == kept.final_loss
+    assert float(loss_fn(kept_model, data).detach()) == pytest.approx(kept.kept_loss, rel=1e-12)
+    # the kept parameters are those of the same run stopped after kept_epoch updates
+    stopped = _model("first_order")
+    fit(stopped, data, replace(SPIKY, max_epochs=kept.kept_epoch))
+    for a, b in zip(stopped.state_dict().values(), kept_model.state_dict().values()):
+        torch.testing.assert_close(a, b, atol=0, rtol=0)
+    assert last.kept_epoch is None and last.final_loss == last.loss[-1]
+
+
+def test_keep_best_survives_interrupt_and_resume():
+    from dataclasses import replace
+
+    settings = replace(SPIKY, keep_best=True)
+    full_model = _model("first_order")
+    full = fit(full_model, _data(order=1), settings)
+    saved = {}
+
+    def on_epoch(epoch, loss, lr):
+        if epoch == full.kept_epoch + 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit(_model("first_order"), _data(order=1), settings, on_epoch=on_epoch,
+            on_checkpoint=lambda s: saved.update(state=s))
+    assert saved["state"].best["epoch"] == full.kept_epoch
+    resumed_model = _model("first_order", seed=99)
+    resumed = fit(resumed_model, _data(order=1), settings, state=saved["state"])
+    assert (resumed.kept_epoch, resumed.kept_loss) == (full.kept_epoch, full.kept_loss)
+    for a, b in zip(full_model.state_dict().values(), resumed_model.state_dict().values()):
+        torch.testing.assert_close(a, b, atol=0, rtol=0)

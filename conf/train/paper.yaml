@@ -12,3 +12,5 @@ checkpoint_every: 500
 divergence_factor: 1.0e6   # loss above factor x initial loss (or NaN) stops training
 grad_clip: null            # max gradient norm, null: off
 threads: null              # torch threads, null: torch default
+keep_best: false           # true: return the iterate with the lowest training loss, not the last one
+                           # (the authors' code returns the last; Adam's loss spikes can end on one)

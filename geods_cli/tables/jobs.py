@@ -90,6 +90,8 @@ def job_key(spec: dict) -> str:
         train.get("train", {}).pop(k, None)
     if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
         train.get("data", {}).pop("settle_tail", None)
+    if not train.get("train", {}).get("keep_best", True):  # the last iterate (the default): keys unchanged
+        train["train"].pop("keep_best")
     if train.get("data", {}).get("split_index") is None:  # the seeded split (the default): keys unchanged
         train.get("data", {}).pop("split_index", None)
     for part in ("stiffness", "damping"):  # the fixed start (the default): keys of older jobs unchanged
@@ -313,6 +315,8 @@ def run_job(spec: dict, folder: Path) -> dict:
               "n_train_points", "order", "dim"):
         record[k] = train_metrics.get(k)
     record["converged"] = train_metrics.get("stop_reason") == "converged"
+    if "kept_epoch" in train_metrics:  # train.keep_best: which iterate the model is
+        record["kept_epoch"] = train_metrics["kept_epoch"]
     if spec["evaluate"]:
         em = _evaluate(train_dir, folder / "eval", spec)
         for k, v in em.items():

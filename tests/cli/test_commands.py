@@ -113,6 +113,17 @@ def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch)
     _one_line_error(geods("train", f"resume={run_dir}"), contains="already finished")
 
 
+def test_keep_best_run_records_the_kept_iterate(workdir, tiny, trained):
+    kept = _ok(geods("train", "model=first_order", "train.keep_best=true", *tiny))
+    a = json.loads((trained / "metrics.json").read_text())
+    b = json.loads((kept / "metrics.json").read_text())
+    assert "kept_epoch" not in a and 0 <= b["kept_epoch"] <= b["epochs"] == a["epochs"]
+    assert b["final_loss"] <= a["final_loss"]  # the minimum over a superset of the iterates
+    from geods_cli.runs import load_run
+
+    assert load_run(kept).model.order == 1  # the checkpoint with the kept state loads safely
+
+
 def test_unknown_key_and_wrong_type(workdir, tiny):
     _one_line_error(geods("train", "nosuchkey=1", *tiny), contains="unknown config key")
     _one_line_error(geods("train", "seed=abc", *tiny), contains="seed")

@@ -49,6 +49,16 @@ def test_key_of_settle_tail_off_equals_the_key_without_the_field(tiny_cfg):
     assert on["key"] != a["key"]
 
 
+def test_key_of_keep_best_off_equals_the_key_without_the_field(tiny_cfg):
+    """train.keep_best (added later) off keeps every older job's key; on, it is a new job."""
+    a = _spec(tiny_cfg)
+    legacy = json.loads(json.dumps(a))
+    del legacy["train"]["train"]["keep_best"]
+    assert job_key(legacy) == a["key"]
+    on = _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, keep_best=True)))
+    assert on["key"] != a["key"]
+
+
 def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
     spec = _spec(tiny_cfg)
     folder = job_dir(tmp_path, spec)
