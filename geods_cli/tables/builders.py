@@ -9,11 +9,15 @@ Divergence is never averaged away. Per (row, method):
 * ``diverged`` — repetitions whose training diverged at least once (detected by ``fit`` or by a
   final loss above the initial one), whether or not a recovery attempt then succeeded;
 * ``excluded`` — repetitions that diverged on every attempt: left out of the mean;
-* ``missing`` — repetitions that did not finish (an error; rerun the command to retry them).
+* ``missing`` — repetitions that did not finish (an error; rerun the command to retry them);
+* ``regressed`` — finished repetitions whose model's training loss is more than
+  :data:`REGRESSION_FACTOR` × the lowest loss its run reached (``loss_regression`` of the record:
+  the loss jumped, in a blow-up too small for the divergence checks, and did not come back down;
+  ``train.keep_best`` returns the lowest-loss iterate instead). Kept in the mean.
 
 In Markdown/LaTeX a cell with divergences carries ``†k`` (k diverged, recovered) and ``‡k``
-(k diverged and excluded); a cell without any finished run reads "—". Means and standard
-deviations are over repetitions (population std, ``ddof=0``, like the metrics' own spread).
+(k diverged and excluded), one with regressed runs ``↑k``; a cell without any finished run reads
+"—". Means and standard deviations are over repetitions (population std, ``ddof=0``, like the metrics' own spread).
 """
 
 from __future__ import annotations
@@ -48,7 +52,8 @@ METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order
                 "second_order_euclidean": "2nd (Eucl. damping)", "euclideanizing_flow_rana": "EF (Rana)",
                 "second_order_dd": "2nd + dir. diss.", "first_order_sf": "1st + speed floor"}
 EVAL_COLUMNS = ["row", "method", "metric", "convention", "mean", "std", "published", "published_std",
-                "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset"]
+                "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset", "regressed"]
+REGRESSION_FACTOR = 10.0  # a model's training loss above this x its run's lowest: counted as regressed (↑k)
 
 
 @dataclass
@@ -118,6 +123,7 @@ class Cell:
     recovered: int = 0
     excluded: int = 0
     missing: int = 0
+    regressed: int = 0
 
     def text(self, latex: bool = False) -> str:
         body = "—" if self.mean is None else f"{fmt(self.mean)} ± {fmt(self.std)}"
@@ -128,6 +134,8 @@ class Cell:
             marks.append(("$^{\\dagger" + str(self.recovered) + "}$") if latex else f"†{self.recovered}")
         if self.excluded:
             marks.append(("$^{\\ddagger" + str(self.excluded) + "}$") if latex else f"‡{self.excluded}")
+        if self.regressed:
+            marks.append(("$^{\\uparrow" + str(self.regressed) + "}$") if latex else f"↑{self.regressed}")
         if self.missing:
             marks.append(f"({self.missing} missing)")
         return body + ("" if not marks else " " + " ".join(marks))
@@ -145,7 +153,14 @@ def cell(records: Sequence[Mapping], key: str) -> Cell:
         recovered=sum(bool(r.get("recovered")) for r in done),
         excluded=sum(r.get("status") == "diverged" for r in records),
         missing=sum(r.get("status") not in ("done", "diverged") for r in records),
+        regressed=sum(regressed(r) for r in done),
     )
+
+
+def regressed(record: Mapping) -> bool:
+    """The record's model ended more than :data:`REGRESSION_FACTOR` × above its run's lowest training loss."""
+    v = record.get("loss_regression")
+    return _finite(v) and float(v) > REGRESSION_FACTOR
 
 
 def _finite(v) -> bool:
@@ -192,7 +207,9 @@ def _tex(header: list[str], body: list[list[str]], caption: str, label: str, ali
 
 LEGEND = ("†k: k repetitions diverged and were recovered by a retry with a lower learning rate and "
           "clipped gradients (kept in the mean); ‡k: k repetitions diverged on every attempt (excluded "
-          "from the mean); —: no finished run.")
+          "from the mean); ↑k: k repetitions ended with a training loss more than 10 × the lowest their run "
+          "reached (a jump the divergence checks did not catch; the last iterate kept, in the mean); —: no "
+          "finished run.")
 
 
 # --------------------------------------------------------------------------- evaluation
@@ -243,7 +260,7 @@ def evaluation_table(
                         "published_std": None if pub is None else pub.std,
                         "published_convention": "" if pub is None else P.PUBLISHED_CONVENTION,
                         "n": c.n, "diverged": c.diverged, "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
-                        "within_published": "" if within is None else within, "dataset": dataset,
+                        "within_published": "" if within is None else within, "dataset": dataset, "regressed": c.regressed,
                     })
                     ptxt = "" if pub is None else f" [{pub.text()}]"
                     check = "" if within is None else (" ✓" if within else " ✗")
@@ -265,7 +282,7 @@ def evaluation_table(
 
 
 TRAIN_COLUMNS = ["method", "quantity", "mean", "std", "n", "diverged", "recovered", "excluded", "missing",
-                 "published", "published_std", "note"]
+                 "published", "published_std", "note", "regressed"]
 
 
 def training_table(
@@ -301,7 +318,7 @@ def training_table(
             csv_rows.append({"method": m, "quantity": key, "mean": c.mean, "std": c.std, "n": c.n, "diverged": c.diverged,
                              "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
                              "published": None if pub is None else pub.mean, "published_std": None if pub is None else pub.std,
-                             "note": "" if pub is None else P.TRAINING_MACHINE})
+                             "note": "" if pub is None else P.TRAINING_MACHINE, "regressed": c.regressed})
             ptxt = "" if pub is None else f" [{fmt(pub.mean)} ± {fmt(pub.std)}]"
             if key == "train_seconds":
                 ptxt = f" [{P.AUTHORS_RUN_SECONDS.get(P.published_method(m), '')} s, authors' runs]"
@@ -364,7 +381,7 @@ def _machine_text(machine: Mapping | None) -> str:
 
 
 ABL_COLUMNS = ["layers", "width", "metric", "mean", "std", "n", "diverged", "recovered", "excluded", "missing",
-               "published", "published_std", "unit"]
+               "published", "published_std", "unit", "regressed"]
 
 
 def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATION_LAYERS,
@@ -391,9 +408,10 @@ def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATIO
                 csv_rows.append({"layers": l, "width": w, "metric": key, "mean": c.mean, "std": c.std, "n": c.n,
                                  "diverged": c.diverged, "recovered": c.recovered, "excluded": c.excluded, "missing": c.missing,
                                  "published": None if pub is None else pub.mean * unit,
-                                 "published_std": None if pub is None else pub.std * unit, "unit": "MSE"})
+                                 "published_std": None if pub is None else pub.std * unit, "unit": "MSE",
+                                 "regressed": c.regressed})
                 scaled = Cell(None if c.mean is None else c.mean / unit, None if c.std is None else c.std / unit,
-                              c.n, c.diverged, c.recovered, c.excluded, c.missing)
+                              c.n, c.diverged, c.recovered, c.excluded, c.missing, c.regressed)
                 ptxt = "" if pub is None else f" [{pub.text(3)}]"
                 md_cells.append(scaled.text() + ptxt)
                 tex_cells.append(scaled.text(latex=True) + ("" if pub is None else f" {{\\scriptsize [{_tex_escape(pub.text(3))}]}}"))
@@ -413,7 +431,7 @@ LASA_METRICS = ("dtwd", "rmse", "cs")  # column order of the LASA table
 LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "diverged", "recovered", "excluded",
                 "missing", "stability_failed", "stability_starts", "stability_followup_failed", "stability_followup_horizon",
                 "stability_refined_failed", "stability_refined_dt", "stability_exact_failed", "stability_stuck_at_rest",
-                "dtwd_rank"]
+                "dtwd_rank", "regressed"]
 
 
 def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float] | None:
@@ -502,7 +520,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
                 c = cells[(metric, m)]
                 csv_rows.append({"shape": shape, "method": m, "metric": metric, "convention": convention, "mean": c.mean,
                                  "std": c.std, "n": c.n, "diverged": c.diverged, "recovered": c.recovered,
-                                 "excluded": c.excluded, "missing": c.missing,
+                                 "excluded": c.excluded, "missing": c.missing, "regressed": c.regressed,
                                  "stability_failed": stab[m][0] if stab[m][1] else None,
                                  "stability_starts": stab[m][1] if stab[m][1] else None,
                                  "stability_followup_failed": stab[m][3][0] if stab[m][3] else None,

@@ -168,6 +168,29 @@ def _first_loss(folder: Path) -> float:
         return float("nan")
 
 
+def loss_regression(train_dir: Path, final_loss) -> float | None:
+    """The returned model's training loss over the lowest loss of its run (``history.csv``): 1 when
+    the run ended at its best, ≫ 1 when the loss jumped and stayed up; None without a history."""
+    try:
+        with (Path(train_dir) / runs.HISTORY).open() as fh:
+            next(fh)
+            low = min(float(line.split(",")[1]) for line in fh)
+        final = float(final_loss)
+    except (OSError, StopIteration, ValueError, IndexError, TypeError):
+        return None
+    if not (math.isfinite(low) and math.isfinite(final)) or low <= 0:
+        return None
+    return final / low
+
+
+def with_loss_regression(record: dict) -> dict:
+    """``record`` with its ``loss_regression`` (computed from its training's history when an older
+    record lacks it; unchanged otherwise)."""
+    if record.get("status") == "done" and "loss_regression" not in record and record.get("train_run"):
+        record = {**record, "loss_regression": loss_regression(Path(record["train_run"]), record.get("final_loss"))}
+    return record
+
+
 def _train_once(cfg: TrainConfig, folder: Path) -> dict:
     """Train (or resume, or reuse) one attempt in ``folder``; returns its train metrics."""
     from geods_cli.tasks import run_train
@@ -317,6 +340,7 @@ def run_job(spec: dict, folder: Path) -> dict:
     record["converged"] = train_metrics.get("stop_reason") == "converged"
     if "kept_epoch" in train_metrics:  # train.keep_best: which iterate the model is
         record["kept_epoch"] = train_metrics["kept_epoch"]
+    record["loss_regression"] = loss_regression(train_dir, record["final_loss"])
     if spec["evaluate"]:
         em = _evaluate(train_dir, folder / "eval", spec)
         for k, v in em.items():

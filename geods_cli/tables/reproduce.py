@@ -30,6 +30,7 @@ from geods_cli.config import to_dict
 from geods_cli.errors import RunError
 from geods_cli.tables import builders as B
 from geods_cli.tables.experiment import compose_train, describe_repetitions, ensure_datasets, experiment_jobs
+from geods_cli.tables.jobs import with_loss_regression
 from geods_cli.tables.schema import ReproduceConfig, check_reproduce
 from geods_cli.tables.sweep import launch
 
@@ -129,7 +130,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         for what, left, of in pending():
             print(f"[geods reproduce] sweep.measure=false: {what}: {left} of {of} not measured yet, left out of the "
                   "table (rerun without sweep.measure=false to measure them)", file=sys.stderr)
-        t = B.lasa_table([to_mm(r) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
+        t = B.lasa_table([to_mm(with_loss_regression(r)) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
         summary.update(_lasa_checks(t.rows, _methods(cfg.lasa)))
@@ -148,10 +149,17 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     for r in records:
         if r.get("status") in ("done", "diverged") and r.get("diverged"):
             summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
+        if r.get("status") == "done" and B.regressed(r):
+            summary.setdefault("regressed_jobs", []).append(
+                f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: loss {r['loss_regression']:.3g} x its lowest")
     summary["seconds"] = time.perf_counter() - t0
     runs.write_metrics(out, {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in summary.items()})
     for t in tables:
         print(t.markdown)
+    if summary.get("regressed_jobs"):
+        print(f"[geods reproduce] {len(summary['regressed_jobs'])} trainings ended more than {B.REGRESSION_FACTOR:g} x above "
+              "the lowest loss of their run (↑ in the tables; train.keep_best=true keeps the lowest-loss iterate): "
+              + "; ".join(summary["regressed_jobs"]), file=sys.stderr)
     errors = collect_errors(records, out)
     if errors and not cfg.sweep.run:
         print(f"[geods reproduce] sweep.run=false: {len(errors)} of {len(records)} jobs not finished yet, marked "
@@ -245,6 +253,8 @@ def _eval_checks(rows: list[dict]) -> dict:
             out[f"{method}_dtwd_rows_compared"] = len(sel)
     out["diverged_runs"] = sum(int(r["diverged"]) for r in rows if r["metric"] == "dtwd" and r["convention"] == "paper_code")
     out["excluded_runs"] = sum(int(r["excluded"]) for r in rows if r["metric"] == "dtwd" and r["convention"] == "paper_code")
+    out["regressed_runs"] = sum(int(r.get("regressed") or 0) for r in rows
+                                if r["metric"] == "dtwd" and r["convention"] == "paper_code")
     return out
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli.errors import ConfigError
-from geods_cli.tables.jobs import is_complete, read_record, run_job_safe
+from geods_cli.tables.jobs import is_complete, read_record, run_job_safe, with_loss_regression
 from geods_cli.tables.schema import SweepConfig
 
 __all__ = ["write_plan", "launch", "pending"]
@@ -89,7 +89,7 @@ def launch(jobs: Sequence[tuple[dict, Path]], sweep: SweepConfig, plan_path: Pat
     for spec, folder in jobs:
         rec = read_record(folder)
         if rec is not None and rec.get("key") == spec["key"] and rec.get("status") in ("done", "diverged"):
-            results.append(rec)
+            results.append(with_loss_regression(rec))
         else:
             err = Path(folder) / "error.txt"
             msg = err.read_text().splitlines()[0] if err.is_file() else ("did not finish" if sweep.run else "not run")

@@ -87,6 +87,24 @@ def test_evaluation_markdown_and_latex_mark_divergence():
     assert "$^{\\dagger1}$" in tex and "$^{\\ddagger1}$" in tex and "$\\pm$" in tex
 
 
+def test_a_run_that_ended_far_above_its_lowest_loss_is_marked_and_kept_in_the_mean():
+    recs = [_rec("b", "euclideanizing_flow", 0, value=0.2, loss_regression=63.0),
+            _rec("b", "euclideanizing_flow", 1, value=0.4, loss_regression=9.9),  # below the factor: not marked
+            _rec("b", "first_order", 0, value=0.01)]  # an older record without the field: not marked
+    t = B.evaluation_table(recs, rows={"b": "arm2_demo2"})
+    get = {(r["method"], r["metric"], r["convention"]): r for r in _csv_rows(t)}
+    ef = get[("euclideanizing_flow", "dtwd", "paper_code")]
+    assert (ef["regressed"], ef["n"], ef["diverged"]) == ("1", "2", "0")
+    assert float(ef["mean"]) == pytest.approx(10 * 0.3)
+    assert get[("first_order", "dtwd", "paper_code")]["regressed"] == "0"
+    row_b = next(ln for ln in t.markdown.splitlines() if ln.startswith("| b |"))
+    assert row_b.count("↑1") == 3  # RMSE, CS and DTWD of EF
+    assert "$^{\\uparrow1}$" in t.latex and "↑k" in t.markdown
+    lasa = B.lasa_table([{**r, "row": "Angle"} for r in recs], ["Angle"], methods=["euclideanizing_flow", "first_order"])
+    assert "↑1" in lasa.markdown and {r["regressed"] for r in _csv_rows(lasa) if r["method"] == "euclideanizing_flow"
+                                       and r["shape"] == "Angle"} == {"1"}
+
+
 def test_missing_cell_reads_dash():
     t = B.evaluation_table([_rec("a", "first_order", 0)], rows={"a": "arm2_demo1"})
     assert "—" in t.markdown  # EF and 2nd order have no run

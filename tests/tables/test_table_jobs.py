@@ -59,6 +59,21 @@ def test_key_of_keep_best_off_equals_the_key_without_the_field(tiny_cfg):
     assert on["key"] != a["key"]
 
 
+def test_loss_regression_from_the_history_and_filled_in_for_older_records(tmp_path):
+    from geods_cli.tables.jobs import loss_regression, with_loss_regression
+
+    run = tmp_path / "train"
+    run.mkdir()
+    (run / "history.csv").write_text("epoch,loss,lr,seconds\n1,5.0,0.01,0\n2,0.05,0.01,1\n3,3.0,0.01,2\n")
+    assert loss_regression(run, 3.0) == pytest.approx(60.0)
+    assert loss_regression(run, 0.05) == pytest.approx(1.0)  # a kept best iterate
+    assert loss_regression(tmp_path / "nowhere", 3.0) is None and loss_regression(run, None) is None
+    old = {"status": "done", "train_run": str(run), "final_loss": 3.0}
+    assert with_loss_regression(old)["loss_regression"] == pytest.approx(60.0) and "loss_regression" not in old
+    assert with_loss_regression({**old, "loss_regression": 2.0})["loss_regression"] == 2.0
+    assert "loss_regression" not in with_loss_regression({"status": "diverged"})
+
+
 def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
     spec = _spec(tiny_cfg)
     folder = job_dir(tmp_path, spec)
@@ -86,6 +101,7 @@ def test_job_trains_once_then_reuses_and_recovers_from_divergence(tmp_path, tiny
     assert log[1]["lr"] == pytest.approx(0.1) and log[1]["grad_clip"] == 1.0
     assert (folder / "train" / "metrics.json").is_file() and (folder / "train-retry1" / "checkpoint.pt").is_file()
     assert rec["test_mse"] > 0 and rec["final_loss"] < rec["first_loss"]
+    assert rec["loss_regression"] >= 1.0  # the last iterate's loss over the lowest of the run
     stamp = (folder / "metrics.json").stat().st_mtime_ns
     assert run_job(spec, folder) == rec and (folder / "metrics.json").stat().st_mtime_ns == stamp
     # lost job record and lost train metrics (killed after the last checkpoint): trained again, same result
