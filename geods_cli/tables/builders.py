@@ -17,7 +17,8 @@ Divergence is never averaged away. Per (row, method):
 
 In Markdown/LaTeX a cell with divergences carries ``†k`` (k diverged, recovered) and ``‡k``
 (k diverged and excluded), one with regressed runs ``↑k``; a cell without any finished run reads
-"—". Means and standard deviations are over repetitions (population std, ``ddof=0``, like the metrics' own spread).
+"—". Means and standard deviations are over repetitions (population std, ``ddof=0``, like the
+metrics' own spread).
 """
 
 from __future__ import annotations
@@ -207,8 +208,8 @@ def _tex(header: list[str], body: list[list[str]], caption: str, label: str, ali
 
 LEGEND = ("†k: k repetitions diverged and were recovered by a retry with a lower learning rate and "
           "clipped gradients (kept in the mean); ‡k: k repetitions diverged on every attempt (excluded "
-          "from the mean); ↑k: k repetitions ended with a training loss more than 10 × the lowest their run "
-          "reached (a jump the divergence checks did not catch; the last iterate kept, in the mean); —: no "
+          f"from the mean); ↑k: k repetitions ended with a training loss more than {REGRESSION_FACTOR:g} × the lowest "
+          "their run reached (a jump the divergence checks did not catch; the last iterate kept, in the mean); —: no "
           "finished run.")
 
 
