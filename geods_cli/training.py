@@ -12,7 +12,8 @@ every iteration; training stops after ``max_epochs`` iterations or when |Δloss|
 otherwise stop it by chance).
 
 The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
-full-batch loss spikes now and then (×5–20 for a few tens of iterations), and the last iterate can
+full-batch loss spikes now and then (arm row b, rep 0: every ≈ 300 iterations, up to 3–21 × the
+lowest so far, back under 2 × within ≈ 25 iterations), and the last iterate can
 land on one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
 iteration's loss is the full-batch loss of the parameters it was computed at, so this is the
 training objective's best point, not a validation choice). The optimisation itself is unchanged:

@@ -185,7 +185,8 @@ def loss_regression(train_dir: Path, final_loss) -> float | None:
 
 def with_loss_regression(record: dict) -> dict:
     """``record`` with its ``loss_regression`` (computed from its training's history when an older
-    record lacks it; unchanged otherwise)."""
+    record lacks it; unchanged otherwise). Not written back: the cached record stays as it was
+    trained; the re-read costs ≈ 6 ms per record (LASA seed 2's 93: 0.5 s of a 10-s table)."""
     if record.get("status") == "done" and "loss_regression" not in record and record.get("train_run"):
         record = {**record, "loss_regression": loss_regression(Path(record["train_run"]), record.get("final_loss"))}
     return record
