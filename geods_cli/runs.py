@@ -124,6 +124,43 @@ def _git_commit() -> str:
         return "unknown"
 
 
+CPUINFO = Path("/proc/cpuinfo")
+
+
+def cpu_info() -> dict[str, str]:
+    """The first processor's fields of :data:`CPUINFO`, keys lower-cased (empty where there is none)."""
+    info: dict[str, str] = {}
+    try:
+        for line in CPUINFO.read_text().splitlines():
+            if not line.strip():
+                break
+            key, _, value = line.partition(":")
+            info[key.strip().lower()] = value.strip()
+    except OSError:
+        pass
+    return info
+
+
+def numerics() -> str:
+    """What decides a training's floating-point results on a CPU, as one string.
+
+    The same job gives bit-identical results wherever this string is the same (measured: AMD
+    family 25 model 1 and family 23 model 49 VMs, both AVX2, 30 first-order arm jobs identical to
+    the last digit), and differs in the last bits where it is not, which 5000 Adam epochs amplify
+    (docs/reproduction.md, "The machine, not the code"): torch's version, the kernel set it
+    dispatched to, the CPU vendor (MKL's code paths differ between vendors) and the thread count
+    (the order of parallel reductions). Job records carry it so that a table built from a cache
+    says when its jobs came from different numerics.
+    """
+    try:
+        capability = torch.backends.cpu.get_cpu_capability()
+    except (AttributeError, RuntimeError):
+        capability = "unknown"
+    vendor = cpu_info().get("vendor_id") or platform.machine()
+    threads = torch.get_num_threads()
+    return f"torch {torch.__version__}, {capability} kernels, {vendor}, {threads} thread{'s' if threads != 1 else ''}"
+
+
 def provenance(seed: int | None = None) -> dict:
     from importlib import metadata
 

@@ -209,6 +209,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "dim": int(train.dim),
         "seed": cfg.seed,
         "wall_seconds": wall,
+        "numerics": runs.numerics(),  # what decides the floating-point results (same string: same bits)
     }
     if history.kept_epoch is not None:
         metrics["kept_epoch"] = history.kept_epoch

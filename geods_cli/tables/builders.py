@@ -164,6 +164,38 @@ def regressed(record: Mapping) -> bool:
     return _finite(v) and float(v) > REGRESSION_FACTOR
 
 
+NOT_RECORDED = "not recorded"
+
+
+def numerics_counts(records: Sequence[Mapping]) -> dict[str, int]:
+    """How many of the finished trainings ran under each numerics (:func:`geods_cli.runs.numerics`).
+
+    Records written before job records carried it count as :data:`NOT_RECORDED`. Most frequent first
+    (:data:`NOT_RECORDED` last among equals).
+    """
+    counts: dict[str, int] = {}
+    for r in records:
+        if r.get("status") == "done":
+            key = r.get("numerics") or NOT_RECORDED
+            counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0] == NOT_RECORDED, kv[0])))
+
+
+def numerics_note(counts: Mapping[str, int]) -> str:
+    """One Markdown line saying under which numerics the table's trainings ran ("" if none finished).
+
+    The same job gives the same bits under the same numerics and differs in the last bits under
+    others, which training amplifies; a table whose cached jobs mix them says so.
+    """
+    if not counts:
+        return ""
+    parts = "; ".join(f"{k} ({v} job{'s' if v != 1 else ''})" for k, v in counts.items())
+    if len(counts) == 1:
+        return f"Trainings' numerics: {parts}."
+    return (f"Trainings' numerics: **{len(counts)} different** — {parts}: jobs cached under other numerics (another "
+            "machine's kernels or another thread count) reproduce their own numbers, not this machine's.")
+
+
 def _finite(v) -> bool:
     try:
         return math.isfinite(float(v))

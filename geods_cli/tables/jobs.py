@@ -336,7 +336,7 @@ def run_job(spec: dict, folder: Path) -> dict:
     record.update({"status": "done", "recovered": record["diverged"], "train_run": str(train_dir),
                    "first_loss": _first_loss(train_dir), "lr": attempts[-1]["lr"], "grad_clip": attempts[-1]["grad_clip"]})
     for k in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch", "stop_reason", "n_parameters",
-              "n_train_points", "order", "dim"):
+              "n_train_points", "order", "dim", "numerics"):
         record[k] = train_metrics.get(k)
     record["converged"] = train_metrics.get("stop_reason") == "converged"
     if "kept_epoch" in train_metrics:  # train.keep_best: which iterate the model is

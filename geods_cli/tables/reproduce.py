@@ -134,7 +134,12 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
                          stability_note=stability_note(cfg.lasa))
         tables.append(t)
         summary.update(_lasa_checks(t.rows, _methods(cfg.lasa)))
+    numerics = B.numerics_counts(records)
+    summary["job_numerics"] = json.dumps(numerics)
+    note = B.numerics_note(numerics)
     for t in tables:
+        if note:
+            t.markdown = t.markdown.rstrip("\n") + "\n\n" + note + "\n"
         B.write_table(t, out)
     if cfg.figures:
         _figures(tables, out)
@@ -160,6 +165,11 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         print(f"[geods reproduce] {len(summary['regressed_jobs'])} trainings ended more than {B.REGRESSION_FACTOR:g} x above "
               "the lowest loss of their run (↑ in the tables; train.keep_best=true keeps the lowest-loss iterate): "
               + "; ".join(summary["regressed_jobs"]), file=sys.stderr)
+    if len(numerics) > 1:
+        print(f"[geods reproduce] the tables' trainings ran under {len(numerics)} different numerics ("
+              + "; ".join(f"{v}: {k}" for k, v in numerics.items()) + "): cached jobs from another machine or thread "
+              "count give their own numbers, not this machine's (jobs_dir=<a new folder> retrains them here)",
+              file=sys.stderr)
     errors = collect_errors(records, out)
     if errors and not cfg.sweep.run:
         print(f"[geods reproduce] sweep.run=false: {len(errors)} of {len(records)} jobs not finished yet, marked "

@@ -20,6 +20,7 @@ import numpy as np
 import torch
 
 from geods_cli.config import TrainConfig
+from geods_cli.runs import cpu_info
 from geods_cli.training import DTYPES, TrainData, loss_fn, make_optimizer
 
 __all__ = ["describe_machine", "side_by_side", "time_steps"]
@@ -27,20 +28,6 @@ __all__ = ["describe_machine", "side_by_side", "time_steps"]
 
 #: The SIMD extensions that decide which CPU kernels torch and MKL run (``machine.json``'s ``cpu_simd``).
 SIMD_FLAGS = ("sse4_2", "avx", "avx2", "fma", "avx512f", "avx512_bf16", "avx512_vnni", "amx_tile")
-
-
-def _cpuinfo() -> dict[str, str]:
-    """The first processor's fields of ``/proc/cpuinfo`` (empty where there is none)."""
-    info: dict[str, str] = {}
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if not line.strip():
-                break
-            key, _, value = line.partition(":")
-            info[key.strip().lower()] = value.strip()
-    except OSError:
-        pass
-    return info
 
 
 def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = None) -> dict:
@@ -53,7 +40,7 @@ def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = No
     bits between kernel sets, which 5000 Adam epochs can amplify (docs/reproduction.md, "The
     machine, not the code").
     """
-    info = _cpuinfo()
+    info = cpu_info()
     cpu = info.get("model name") or platform.processor() or platform.machine()
     flags = set(info.get("flags", "").split())
     arch = ", ".join(f"{k} {info[k]}" for k in ("vendor_id", "cpu family", "model", "stepping") if k in info)

@@ -189,14 +189,14 @@ def test_machine_description_names_the_cpu_kernels(monkeypatch, tmp_path):
     identity, its SIMD extensions and torch's kernel set; the training table's caption names the kernels."""
     import torch
 
+    from geods_cli import runs
     from geods_cli.tables import timing
 
     fake = tmp_path / "cpuinfo"
     fake.write_text("processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 1\n"
                     "model name\t: AMD EPYC\nstepping\t: 1\nflags\t\t: fpu sse4_2 avx avx2 fma sha_ni\n\n"
                     "processor\t: 1\nflags\t\t: avx512f\n")
-    real_path = timing.Path
-    monkeypatch.setattr(timing, "Path", lambda p: fake if str(p) == "/proc/cpuinfo" else real_path(p))
+    monkeypatch.setattr(runs, "CPUINFO", fake)
     m = timing.describe_machine(n_jobs=2, threads_per_job=1)
     assert m["cpu"] == "AMD EPYC"
     assert m["cpu_id"] == "vendor_id AuthenticAMD, cpu family 25, model 1, stepping 1"
@@ -205,3 +205,40 @@ def test_machine_description_names_the_cpu_kernels(monkeypatch, tmp_path):
     text = B._machine_text(m)
     assert f"{m['torch_cpu_capability']} kernels" in text and "AMD EPYC" in text
     assert "kernels" not in B._machine_text({k: v for k, v in m.items() if k != "torch_cpu_capability"})
+
+
+def test_numerics_names_torch_its_kernels_the_cpu_vendor_and_the_threads(monkeypatch, tmp_path):
+    """The string a job record carries: what decides a training's bits (docs/reproduction.md)."""
+    import torch
+
+    from geods_cli import runs
+
+    fake = tmp_path / "cpuinfo"
+    fake.write_text("processor\t: 0\nvendor_id\t: GenuineIntel\n\n")
+    monkeypatch.setattr(runs, "CPUINFO", fake)
+    old = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        one = runs.numerics()
+        torch.set_num_threads(2)
+        two = runs.numerics()
+    finally:
+        torch.set_num_threads(old)
+    capability = torch.backends.cpu.get_cpu_capability()
+    assert one == f"torch {torch.__version__}, {capability} kernels, GenuineIntel, 1 thread"
+    assert two == f"torch {torch.__version__}, {capability} kernels, GenuineIntel, 2 threads"
+    monkeypatch.setattr(runs, "CPUINFO", tmp_path / "none")  # no /proc/cpuinfo: the architecture instead
+    assert runs.platform.machine() in runs.numerics()
+
+
+def test_numerics_note_says_when_a_tables_jobs_ran_under_different_numerics():
+    a, b = "torch 2.13.0+cpu, AVX2 kernels, AuthenticAMD, 1 thread", "torch 2.13.0+cpu, AVX512 kernels, GenuineIntel, 1 thread"
+    recs = [{"status": "done", "numerics": a}, {"status": "done", "numerics": a}, {"status": "done", "numerics": b},
+            {"status": "done"}, {"status": "diverged", "numerics": b}, {"status": "error"}]
+    counts = B.numerics_counts(recs)
+    assert counts == {a: 2, b: 1, B.NOT_RECORDED: 1} and list(counts)[0] == a  # finished jobs only, most frequent first
+    note = B.numerics_note(counts)
+    assert "**3 different**" in note and f"{a} (2 jobs)" in note and f"{B.NOT_RECORDED} (1 job)" in note
+    same = B.numerics_note(B.numerics_counts(recs[:2]))
+    assert same == f"Trainings' numerics: {a} (2 jobs)." and "different" not in same
+    assert B.numerics_note({}) == ""

@@ -102,6 +102,9 @@ def test_job_trains_once_then_reuses_and_recovers_from_divergence(tmp_path, tiny
     assert (folder / "train" / "metrics.json").is_file() and (folder / "train-retry1" / "checkpoint.pt").is_file()
     assert rec["test_mse"] > 0 and rec["final_loss"] < rec["first_loss"]
     assert rec["loss_regression"] >= 1.0  # the last iterate's loss over the lowest of the run
+    from geods_cli.runs import numerics
+
+    assert rec["numerics"] == numerics()  # trained in this process, under its threads
     stamp = (folder / "metrics.json").stat().st_mtime_ns
     assert run_job(spec, folder) == rec and (folder / "metrics.json").stat().st_mtime_ns == stamp
     # lost job record and lost train metrics (killed after the last checkpoint): trained again, same result
@@ -245,6 +248,49 @@ def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workd
     rows = list(csv.DictReader((out / "evaluation.csv").open()))
     assert rows and all(r["mean"] == "" and r["n"] == "0" and r["missing"] == "2" for r in rows)
     assert not list((tmp_path / "jobs").rglob("train"))
+
+
+def test_a_table_of_jobs_cached_under_different_numerics_says_so(tmp_path, data_root, workdir, capsys):
+    """Cached jobs keep their key across machines (their settings are the same) but not their bits: a table
+    whose trainings ran under different numerics (kernels, vendor, threads) says so in every table, in
+    metrics.json and on stderr; one whose trainings agree names theirs."""
+    from geods_cli.cli import compose
+    from geods_cli.config import typed
+    from geods_cli.tables import COMMANDS
+
+    schema, task = COMMANDS["reproduce"]
+    base = ["profile=quick", f"jobs_dir={tmp_path / 'jobs'}", f"data_root={data_root}", "tables=[evaluation]",
+            "evaluation.only_rows=[a]", "evaluation.only_methods=[first_order]", "sweep.run=false", "figures=false"]
+    cfg = typed(schema, compose("reproduce", [*base, f"out_dir={tmp_path / 't1'}"]))
+    jobs = experiment_jobs(cfg.evaluation, Path(cfg.jobs_dir), cfg.data_root)
+    assert len(jobs) == 2
+    here, there = "torch 2.13.0+cpu, AVX2 kernels, AuthenticAMD, 1 thread", "torch 2.13.0+cpu, AVX512 kernels, GenuineIntel, 1 thread"
+
+    def cache(numerics):
+        for (spec, folder), num in zip(jobs, numerics):
+            folder.mkdir(parents=True, exist_ok=True)
+            rec = {"format": 1, "status": "done", "key": spec["key"], "experiment": spec["experiment"], "row": "a",
+                   "method": "first_order", "rep": spec["rep"], "diverged": False, "recovered": False, "attempts": 1,
+                   "final_loss": 1e-4, "loss_regression": 1.0, "epochs": 10, "dtwd_paper_code": 0.1, "rmse_paper_code": 0.5}
+            if num:
+                rec["numerics"] = num
+            (folder / "metrics.json").write_text(json.dumps(rec))
+
+    cache([here, there])
+    out = task(cfg)
+    err = capsys.readouterr().err
+    md = (out / "evaluation.md").read_text()
+    assert f"**2 different** — {here} (1 job); {there} (1 job)" in md
+    assert "ran under 2 different numerics" in err and "jobs_dir=" in err
+    assert json.loads(json.loads((out / "metrics.json").read_text())["job_numerics"]) == {here: 1, there: 1}
+    cache([here, None])  # a record from before records carried it
+    out = task(typed(schema, compose("reproduce", [*base, f"out_dir={tmp_path / 't2'}"])))
+    assert f"{here} (1 job); not recorded (1 job)" in (out / "evaluation.md").read_text()
+    cache([here, here])
+    capsys.readouterr()
+    out = task(typed(schema, compose("reproduce", [*base, f"out_dir={tmp_path / 't3'}"])))
+    assert f"Trainings' numerics: {here} (2 jobs).\n" in (out / "evaluation.md").read_text()
+    assert "different numerics" not in capsys.readouterr().err
 
 
 def test_sweep_measure_is_a_config_key():
