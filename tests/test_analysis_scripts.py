@@ -199,3 +199,35 @@ def test_loss_spikes_finds_a_run_that_ended_on_a_spike(tmp_path):
     assert (table / "analysis" / "loss_spikes.csv").read_text().count("\n") == 3
     with pytest.raises(SystemExit, match="already holds"):
         spikes.analyse(table)
+
+
+jobs_cmp = _load("compare_jobs")
+
+
+def test_compare_jobs_matches_by_key_and_finds_the_differing_ones(tmp_path):
+    cols = ["key", "row", "method", "rep", "status", "final_loss", "dtwd_paper_code", "numerics"]
+    a = [["k1", "b", "first_order", 0, "done", "2.5e-05", "0.40", ""],
+         ["k2", "b", "first_order", 1, "done", "3.0e-05", "0.50", ""],
+         ["k3", "d", "first_order", 0, "done", "1.0e-04", "3.00", ""],
+         ["k1", "b", "first_order+sf", 0, "done", "2.5e-05", "0.30", ""]]  # a deployed column on k1's training
+    b = [["k1", "b", "first_order", 0, "done", "2.5e-05", "0.40", "torch X, AVX2 kernels, AuthenticAMD, 1 thread"],
+         ["k2", "b", "first_order", 1, "done", "3.0e-05", "0.55", "torch X, AVX2 kernels, AuthenticAMD, 1 thread"],
+         ["k4", "e", "first_order", 0, "done", "1.0e-04", "0.30", ""]]
+    paths = []
+    for name, rows in (("a", a), ("b", b)):
+        p = tmp_path / f"{name}.csv"
+        with p.open("w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(cols)
+            w.writerows(rows)
+        paths.append(p)
+    assert jobs_cmp.rel_diff("0.50", "0.55") == pytest.approx(0.05 / 0.55) and jobs_cmp.rel_diff("1", "1.0") == 0.0
+    text = jobs_cmp.compare(*paths)
+    assert "2 jobs in both; 1 only in A, 1 only in B." in text
+    assert f"| first_order | 2 | 1 | 0 | {0.05 / 0.55:.3g} |" in text  # k1 identical, k2's DTWD differs
+    assert "| b | first_order | 1 | 3.0e-05 | 3.0e-05 | 0.50 | 0.55 |" in text and "first_order+sf" not in text
+    assert "Numerics recorded in A: not recorded." in text and "recorded in B: torch X, AVX2" in text
+    other = tmp_path / "c.csv"
+    other.write_text("key,status\nzz,done\n")
+    with pytest.raises(SystemExit, match="share no job key"):
+        jobs_cmp.compare(paths[0], other)
