@@ -150,7 +150,8 @@ def numerics() -> str:
     (docs/reproduction.md, "The machine, not the code"): torch's version, the kernel set it
     dispatched to, the CPU vendor (MKL's code paths differ between vendors) and the thread count
     (the order of parallel reductions). Job records carry it so that a table built from a cache
-    says when its jobs came from different numerics.
+    says when its jobs came from different numerics. Written when a training ends: one resumed
+    (``resume=``) under other numerics than it started with records the resume's.
     """
     try:
         capability = torch.backends.cpu.get_cpu_capability()
