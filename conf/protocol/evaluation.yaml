@@ -31,8 +31,9 @@ eval_horizon: 20.0
 test_mse: false
 stability:
   enabled: false
-recovery:                  # on divergence (NaN, loss x1e6, or final loss above the initial one)
+recovery:                  # on divergence (NaN, loss x1e6, final loss above the initial one or 10 x the run's lowest)
   retries: 2               # restart with lr x 0.5^k and gradient norm clipped at 1.0
   lr_factor: 0.5
   grad_clip: 1.0
   soft_factor: 1.0
+  regression_factor: 10.0   # final loss > 10 x the run's lowest (a blow-up that stayed up) counts as diverged

@@ -26,3 +26,4 @@ recovery:
   lr_factor: 0.5
   grad_clip: 1.0
   soft_factor: 1.0
+  regression_factor: 10.0   # final loss > 10 x the run's lowest (a blow-up that stayed up) counts as diverged

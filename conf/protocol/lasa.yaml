@@ -36,6 +36,7 @@ recovery:
   lr_factor: 0.5
   grad_clip: 1.0
   soft_factor: 1.0
+  regression_factor: 10.0   # final loss > 10 x the run's lowest (a blow-up that stayed up) counts as diverged
 deploy:                    # a column without training: 2nd order + directional dissipation toward the 1st-order
   enabled: true            # model of the same split (the paper's deployment; geods_cli/tables/deploy.py)
   label: second_order_dd

@@ -34,6 +34,7 @@ from typing import Iterable, Mapping, Sequence
 import numpy as np
 
 from geods_cli.tables import published as P
+from geods_cli.tables.schema import REGRESSION_FACTOR  # noqa: F401 - re-exported: the ↑k mark's threshold
 
 __all__ = [
     "Table",
@@ -54,7 +55,6 @@ METHOD_LABEL = {"euclideanizing_flow": "EF", "first_order": "1st", "second_order
                 "second_order_dd": "2nd + dir. diss.", "first_order_sf": "1st + speed floor"}
 EVAL_COLUMNS = ["row", "method", "metric", "convention", "mean", "std", "published", "published_std",
                 "published_convention", "n", "diverged", "recovered", "excluded", "missing", "within_published", "dataset", "regressed"]
-REGRESSION_FACTOR = 10.0  # a model's training loss above this x its run's lowest: counted as regressed (↑k)
 
 
 @dataclass
@@ -238,11 +238,12 @@ def _tex(header: list[str], body: list[list[str]], caption: str, label: str, ali
     return "\n".join(lines) + "\n"
 
 
-LEGEND = ("†k: k repetitions diverged and were recovered by a retry with a lower learning rate and "
-          "clipped gradients (kept in the mean); ‡k: k repetitions diverged on every attempt (excluded "
+LEGEND = ("†k: k repetitions diverged (the loss exploded or became NaN, or ended above its start or more than "
+          f"{REGRESSION_FACTOR:g} × the lowest its run reached) and were recovered by a retry with a lower learning rate "
+          "and clipped gradients (kept in the mean); ‡k: k repetitions diverged on every attempt (excluded "
           f"from the mean); ↑k: k repetitions ended with a training loss more than {REGRESSION_FACTOR:g} × the lowest "
-          "their run reached (a jump the divergence checks did not catch; the last iterate kept, in the mean); —: no "
-          "finished run.")
+          "their run reached and were not retried (recovery.regression_factor off or larger; the last iterate kept, "
+          "in the mean); —: no finished run.")
 
 
 # --------------------------------------------------------------------------- evaluation

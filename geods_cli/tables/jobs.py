@@ -36,6 +36,7 @@ import torch
 from geods_cli import runs
 from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
 from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
+from geods_cli.tables.schema import REGRESSION_FACTOR
 
 __all__ = [
     "RECORD",
@@ -74,11 +75,17 @@ def make_spec(
         "evaluate": bool(evaluate), "eval": {"dt": float(eval_dt), "horizon": float(eval_horizon)},
         "test_mse": bool(test_mse),
         "stability": stability if stability and stability.get("enabled") else None,
-        "recovery": recovery or {"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": None},
+        "recovery": recovery or {"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": None,
+                                 "regression_factor": None},
         "info": info or {},
     }
     spec["key"] = job_key(spec)
     return spec
+
+
+def regression_factor(spec: dict) -> float | None:
+    """The spec's ``recovery.regression_factor`` (the default where an older spec lacks it; None: off)."""
+    return spec["recovery"].get("regression_factor", REGRESSION_FACTOR)
 
 
 def job_key(spec: dict) -> str:
@@ -98,12 +105,15 @@ def job_key(spec: dict) -> str:
         spd = train.get("model", {}).get(part, {})
         if spd.get("init_mode") == "fixed":
             spd.pop("init_mode")
+    recovery = dict(spec["recovery"])
+    if recovery.get("regression_factor", REGRESSION_FACTOR) == REGRESSION_FACTOR:  # the default: keys unchanged
+        recovery.pop("regression_factor", None)  # (a cached record that regressed is retried: is_complete)
     stability = spec["stability"]
     if stability and stability.get("method") is None:  # the default integrator: keys of older jobs unchanged
         stability = {k: v for k, v in stability.items() if k != "method"}
     relevant = {
         "format": spec.get("format", FORMAT), "train": train, "evaluate": spec["evaluate"], "eval": spec["eval"],
-        "test_mse": spec["test_mse"], "stability": stability, "recovery": spec["recovery"],
+        "test_mse": spec["test_mse"], "stability": stability, "recovery": recovery,
     }
     blob = json.dumps(relevant, sort_keys=True, default=str).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
@@ -137,12 +147,23 @@ def read_record(folder: Path) -> dict | None:
     return rec if isinstance(rec, dict) else None
 
 
-def is_complete(folder: Path, key: str | None = None) -> bool:
-    """True when ``folder`` holds a finished job record (of ``key``, when given)."""
+def is_complete(folder: Path, key: str | None = None, regression_factor: float | None = None) -> bool:
+    """True when ``folder`` holds a finished job record (of ``key``, when given).
+
+    With ``regression_factor``, a record whose model ended more than that × above its run's lowest
+    loss is not finished: it was written before blow-ups counted as divergence (same key, the
+    default factor), and running the job again retries it from its cached attempts.
+    """
     rec = read_record(folder)
     if rec is None or rec.get("status") not in FINAL_STATUSES:
         return False
-    return key is None or rec.get("key") == key
+    if key is not None and rec.get("key") != key:
+        return False
+    if regression_factor and rec.get("status") == "done":
+        ratio = with_loss_regression(rec).get("loss_regression")
+        if ratio is not None and math.isfinite(ratio) and ratio > regression_factor:
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------- training attempts
@@ -227,6 +248,10 @@ def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
     first = _first_loss(folder)
     if soft and math.isfinite(first) and float(loss) > soft * first:
         return f"final loss {float(loss):.3g} above {soft:g} x the initial loss {first:.3g}"
+    factor = recovery.get("regression_factor", REGRESSION_FACTOR)
+    ratio = loss_regression(folder, loss) if factor else None
+    if ratio is not None and ratio > factor:
+        return f"final loss {float(loss):.3g} is {ratio:.3g} x the lowest of the run (blew up and stayed up)"
     return ""
 
 
@@ -299,7 +324,7 @@ def run_job(spec: dict, folder: Path) -> dict:
     attempt diverged: such a job is excluded from every mean and counted in the tables).
     """
     folder = Path(folder)
-    if is_complete(folder, spec["key"]):
+    if is_complete(folder, spec["key"], regression_factor(spec)):
         return read_record(folder)  # type: ignore[return-value]
     folder.mkdir(parents=True, exist_ok=True)
     (folder / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True))

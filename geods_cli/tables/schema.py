@@ -18,9 +18,14 @@ LAUNCHERS_BUILTIN = ("inline",)
 """``inline``: run the jobs one after the other in this process, without Hydra (debugging)."""
 
 
+REGRESSION_FACTOR = 10.0
+"""A model whose training loss ends above this × the lowest its run reached blew up below the divergence checks."""
+
+
 @dataclass
 class RecoveryConfig:
-    """What to do when a training run diverges (NaN, explosion or a final loss above its start).
+    """What to do when a training run diverges (NaN, explosion, a final loss above its start, or a
+    final loss far above the lowest of its run).
 
     Attempt ``k`` (``k = 1 .. retries``) restarts from scratch with ``lr × lr_factor**k`` and the
     gradient norm clipped at ``grad_clip``; every attempt is kept and reported.
@@ -30,6 +35,9 @@ class RecoveryConfig:
     lr_factor: float = 0.5
     grad_clip: Optional[float] = 1.0
     soft_factor: Optional[float] = 1.0  # final loss > soft_factor × first loss counts as diverged (null: off)
+    # final loss > regression_factor × the lowest loss of the run counts as diverged (null: off, the blow-up is
+    # only marked ↑ in the tables): an Adam jump that stayed up, far below the 1e6 × explosion check
+    regression_factor: Optional[float] = REGRESSION_FACTOR
 
 
 @dataclass

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli.errors import ConfigError
-from geods_cli.tables.jobs import is_complete, read_record, run_job_safe, with_loss_regression
+from geods_cli.tables.jobs import is_complete, read_record, regression_factor, run_job_safe, with_loss_regression
 from geods_cli.tables.schema import SweepConfig
 
 __all__ = ["write_plan", "launch", "pending"]
@@ -41,7 +41,7 @@ def write_plan(path: Path, jobs: Sequence[tuple[dict, Path]]) -> Path:
 
 def pending(jobs: Sequence[tuple[dict, Path]]) -> list[int]:
     """Indices of the jobs without a finished record."""
-    return [i for i, (spec, folder) in enumerate(jobs) if not is_complete(folder, spec["key"])]
+    return [i for i, (spec, folder) in enumerate(jobs) if not is_complete(folder, spec["key"], regression_factor(spec))]
 
 
 def _job_from_plan(plan: str, index: int) -> dict:

@@ -59,6 +59,45 @@ def test_key_of_keep_best_off_equals_the_key_without_the_field(tiny_cfg):
     assert on["key"] != a["key"]
 
 
+def test_key_of_the_default_regression_factor_equals_the_key_without_the_field(tiny_cfg):
+    """recovery.regression_factor (added later) at its default keeps every older job's key (its cached
+    records that regressed are retried instead, below); another factor or off is a new job."""
+    from geods_cli.tables.schema import REGRESSION_FACTOR
+
+    a = make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False,
+                  recovery={**RECOVERY, "regression_factor": REGRESSION_FACTOR})
+    assert a["key"] == _spec(tiny_cfg)["key"]  # RECOVERY has no regression_factor: an older spec
+    keys = {make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False,
+                      recovery={**RECOVERY, "regression_factor": f})["key"] for f in (None, 100.0)}
+    assert len(keys | {a["key"]}) == 3
+
+
+def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, tiny_cfg, workdir):
+    """A record written before blow-ups counted as divergence (same key): its model ended 500 x above its
+    run's lowest loss. With the regression check it is not finished; running it reads attempt 0 from the
+    cache (not retrained), counts it as diverged and trains attempt 1 with the lower learning rate."""
+    recovery = {"retries": 1, "lr_factor": 0.5, "grad_clip": 1.0, "soft_factor": 1.0, "regression_factor": 10.0}
+    spec = make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False, recovery=recovery)
+    folder = job_dir(tmp_path, spec)
+    train = folder / "train"
+    train.mkdir(parents=True)
+    (train / "history.csv").write_text("epoch,loss,lr,seconds\n1,1.0,0.01,0\n2,0.001,0.01,1\n3,0.5,0.01,2\n")
+    (train / "metrics.json").write_text(json.dumps({"final_loss": 0.5, "epochs": 3, "diverged": False}))
+    old = {"status": "done", "key": spec["key"], "final_loss": 0.5, "train_run": str(train), "attempts": 1}
+    (folder / "metrics.json").write_text(json.dumps(old))  # no loss_regression: computed from the history
+    assert not is_complete(folder, spec["key"], 10.0) and is_complete(folder, spec["key"], None)
+    assert is_complete(folder, spec["key"], 1000.0)
+    assert pending([(spec, folder)]) == [0]
+    rec = run_job(spec, folder)
+    log = json.loads(rec["attempt_log"])
+    assert log[0]["diverged"] and "500 x the lowest of the run" in log[0]["reason"] and log[0]["epochs"] == 3
+    assert json.loads((train / "metrics.json").read_text())["epochs"] == 3  # attempt 0 not retrained
+    assert not log[1]["diverged"] and log[1]["lr"] == pytest.approx(0.5 * tiny_cfg.train.lr)
+    assert rec["status"] == "done" and rec["recovered"] and rec["attempts"] == 2
+    assert rec["train_run"].endswith("train-retry1") and rec["loss_regression"] <= 10.0
+    assert is_complete(folder, spec["key"], 10.0) and pending([(spec, folder)]) == []
+
+
 def test_loss_regression_from_the_history_and_filled_in_for_older_records(tmp_path):
     from geods_cli.tables.jobs import loss_regression, with_loss_regression
 
