@@ -258,13 +258,35 @@ def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
 # --------------------------------------------------------------------------- measurements
 
 
+def _evaluated_run(folder: Path) -> str | None:
+    """The training run an evaluation folder evaluated (its ``config.yaml``'s ``run``)."""
+    try:
+        return str(runs.read_yaml(Path(folder) / runs.CONFIG).get("run"))
+    except Exception:  # noqa: BLE001 - unreadable: evaluated again
+        return None
+
+
+#: What is measured from a job's model after its training, in the job folder: redone when the model is.
+_MEASURED_PREFIXES = ("deployed-", "followup-", "refined-", "exact-")
+
+
+def _drop_measurements(folder: Path) -> None:
+    """Remove what was measured from a finished job's model (its evaluation, grid rollouts, deployments and
+    follow-ups): the job is being redone with another model (a cached record whose model regressed)."""
+    for p in Path(folder).iterdir():
+        if p.name == "eval" or p.name.startswith(_MEASURED_PREFIXES):
+            shutil.rmtree(p)
+        elif p.name == STABILITY:
+            p.unlink()
+
+
 def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
     from geods_cli.tasks import run_evaluate
 
     done = read_record(folder)
-    if done is not None:
+    if done is not None and _evaluated_run(folder) == str(train_dir):
         return done
-    if folder.exists():
+    if folder.exists():  # unfinished, or the evaluation of another attempt's model
         shutil.rmtree(folder)
     cfg = EvaluateConfig(
         run=str(train_dir), run_dir=str(folder),
@@ -326,6 +348,9 @@ def run_job(spec: dict, folder: Path) -> dict:
     folder = Path(folder)
     if is_complete(folder, spec["key"], regression_factor(spec)):
         return read_record(folder)  # type: ignore[return-value]
+    old = read_record(folder)
+    if old is not None and old.get("key") == spec["key"] and old.get("status") in FINAL_STATUSES:
+        _drop_measurements(folder)  # a finished record redone (its model regressed): its measurements go with it
     folder.mkdir(parents=True, exist_ok=True)
     (folder / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True))
     (folder / ERROR).unlink(missing_ok=True)

@@ -85,6 +85,11 @@ def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, 
     (train / "metrics.json").write_text(json.dumps({"final_loss": 0.5, "epochs": 3, "diverged": False}))
     old = {"status": "done", "key": spec["key"], "final_loss": 0.5, "train_run": str(train), "attempts": 1}
     (folder / "metrics.json").write_text(json.dumps(old))  # no loss_regression: computed from the history
+    measured = [folder / "eval", folder / "deployed-0123abcd", folder / "followup-0123abcd", folder / "exact-0123abcd"]
+    for m in measured:  # measured from attempt 0's model: stale once the job is redone
+        m.mkdir()
+        (m / "metrics.json").write_text("{}")
+    (folder / "stability.npz").write_bytes(b"")
     assert not is_complete(folder, spec["key"], 10.0) and is_complete(folder, spec["key"], None)
     assert is_complete(folder, spec["key"], 1000.0)
     assert pending([(spec, folder)]) == [0]
@@ -92,6 +97,7 @@ def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, 
     log = json.loads(rec["attempt_log"])
     assert log[0]["diverged"] and "500 x the lowest of the run" in log[0]["reason"] and log[0]["epochs"] == 3
     assert json.loads((train / "metrics.json").read_text())["epochs"] == 3  # attempt 0 not retrained
+    assert not any(m.exists() for m in measured) and not (folder / "stability.npz").exists()
     assert not log[1]["diverged"] and log[1]["lr"] == pytest.approx(0.5 * tiny_cfg.train.lr)
     assert rec["status"] == "done" and rec["recovered"] and rec["attempts"] == 2
     assert rec["train_run"].endswith("train-retry1") and rec["loss_regression"] <= 10.0
@@ -111,6 +117,27 @@ def test_loss_regression_from_the_history_and_filled_in_for_older_records(tmp_pa
     assert with_loss_regression(old)["loss_regression"] == pytest.approx(60.0) and "loss_regression" not in old
     assert with_loss_regression({**old, "loss_regression": 2.0})["loss_regression"] == 2.0
     assert "loss_regression" not in with_loss_regression({"status": "diverged"})
+
+
+def test_an_evaluation_of_another_attempts_model_is_not_reused(tmp_path, monkeypatch):
+    from geods_cli.tables import jobs as J
+
+    folder = tmp_path / "eval"
+    folder.mkdir()
+    (folder / "metrics.json").write_text(json.dumps({"dtwd_paper_code": 4.8}))
+    (folder / "config.yaml").write_text("command: evaluate\nrun: job/train\n")
+    calls = []
+
+    def fake_evaluate(cfg):
+        calls.append(cfg.run)
+        Path(cfg.run_dir).mkdir(parents=True)
+        (Path(cfg.run_dir) / "metrics.json").write_text(json.dumps({"dtwd_paper_code": 0.5}))
+
+    monkeypatch.setattr("geods_cli.tasks.run_evaluate", fake_evaluate)
+    spec = {"eval": {"dt": 0.01, "horizon": 20.0}}
+    assert J._evaluate(Path("job/train"), folder, spec)["dtwd_paper_code"] == 4.8 and calls == []  # its own: reused
+    assert J._evaluate(Path("job/train-retry1"), folder, spec)["dtwd_paper_code"] == 0.5
+    assert calls == ["job/train-retry1"]
 
 
 def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
