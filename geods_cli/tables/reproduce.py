@@ -163,7 +163,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         print(t.markdown)
     if summary.get("regressed_jobs"):
         print(f"[geods reproduce] {len(summary['regressed_jobs'])} trainings ended more than {B.REGRESSION_FACTOR:g} x above "
-              "the lowest loss of their run (↑ in the tables; train.keep_best=true keeps the lowest-loss iterate): "
+              "the lowest loss of their run and were not retried (↑ in the tables; recovery.regression_factor="
+              f"{B.REGRESSION_FACTOR:g}, the default, retries them; train.keep_best=true keeps the lowest-loss iterate): "
               + "; ".join(summary["regressed_jobs"]), file=sys.stderr)
     if len(numerics) > 1:
         print(f"[geods reproduce] the tables' trainings ran under {len(numerics)} different numerics ("
