@@ -234,6 +234,9 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
         raise ConfigError(f"{where}.grid needs both layers and widths")
     if exp.recovery.retries < 0 or not 0 < exp.recovery.lr_factor <= 1:
         raise ConfigError(f"{where}.recovery: retries >= 0 and 0 < lr_factor <= 1 required")
+    if exp.recovery.regression_factor is not None and not exp.recovery.regression_factor > 1:
+        raise ConfigError(f"{where}.recovery.regression_factor must be > 1 (a model's final loss over its run's lowest, "
+                          f"which is >= 1) or null to turn the check off; got {exp.recovery.regression_factor}")
     if exp.stability.enabled and (exp.stability.grid < 1 or exp.stability.tol <= 0):
         raise ConfigError(f"{where}.stability: grid >= 1 and tol > 0 required")
     unknown = sorted(set(exp.only_methods) - set(exp.methods))

@@ -372,3 +372,18 @@ def test_sweep_measure_is_a_config_key():
     assert typed(schema, compose("lasa", ["sweep.measure=false", "sweep.run=false"])).sweep.measure is False
     with pytest.raises(ConfigError, match="unknown config key 'sweep.measures'"):
         typed(schema, compose("lasa", ["sweep.measures=false"]))
+
+
+def test_a_regression_factor_of_one_or_less_is_refused():
+    from geods_cli.cli import compose
+    from geods_cli.config import typed
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables import COMMANDS
+    from geods_cli.tables.schema import check_experiment
+
+    schema, _ = COMMANDS["reproduce"]
+    cfg = typed(schema, compose("reproduce", ["evaluation.recovery.regression_factor=null"]))
+    check_experiment(cfg.evaluation, "evaluation")  # off: fine
+    cfg = typed(schema, compose("reproduce", ["evaluation.recovery.regression_factor=0.5"]))
+    with pytest.raises(ConfigError, match="regression_factor must be > 1"):
+        check_experiment(cfg.evaluation, "evaluation")
