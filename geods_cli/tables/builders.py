@@ -158,10 +158,12 @@ def cell(records: Sequence[Mapping], key: str) -> Cell:
     )
 
 
-def regressed(record: Mapping) -> bool:
-    """The record's model ended more than :data:`REGRESSION_FACTOR` × above its run's lowest training loss."""
+def regressed(record: Mapping, factor: float | None = REGRESSION_FACTOR) -> bool:
+    """The record's model ended more than ``factor`` × above its run's lowest training loss (its
+    ``loss_regression``); never when ``factor`` is None (the check off). The one rule behind the ↑k mark
+    and the recovery's retry of such runs (:mod:`geods_cli.tables.jobs`)."""
     v = record.get("loss_regression")
-    return _finite(v) and float(v) > REGRESSION_FACTOR
+    return factor is not None and _finite(v) and float(v) > factor
 
 
 NOT_RECORDED = "not recorded"

@@ -36,6 +36,7 @@ import torch
 from geods_cli import runs
 from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
 from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
+from geods_cli.tables.builders import regressed
 from geods_cli.tables.schema import REGRESSION_FACTOR
 
 __all__ = [
@@ -159,11 +160,9 @@ def is_complete(folder: Path, key: str | None = None, regression_factor: float |
         return False
     if key is not None and rec.get("key") != key:
         return False
-    if regression_factor and rec.get("status") == "done":
-        ratio = with_loss_regression(rec).get("loss_regression")
-        if ratio is not None and math.isfinite(ratio) and ratio > regression_factor:
-            return False
-    return True
+    if not regression_factor or rec.get("status") != "done":  # (no history read when the check is off)
+        return True
+    return not regressed(with_loss_regression(rec), regression_factor)
 
 
 # --------------------------------------------------------------------------- training attempts
@@ -248,9 +247,8 @@ def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
     first = _first_loss(folder)
     if soft and math.isfinite(first) and float(loss) > soft * first:
         return f"final loss {float(loss):.3g} above {soft:g} x the initial loss {first:.3g}"
-    factor = recovery.get("regression_factor", REGRESSION_FACTOR)
-    ratio = loss_regression(folder, loss) if factor else None
-    if ratio is not None and ratio > factor:
+    ratio = loss_regression(folder, loss)
+    if regressed({"loss_regression": ratio}, recovery.get("regression_factor", REGRESSION_FACTOR)):
         return f"final loss {float(loss):.3g} is {ratio:.3g} x the lowest of the run (blew up and stayed up)"
     return ""
 

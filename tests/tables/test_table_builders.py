@@ -242,3 +242,9 @@ def test_numerics_note_says_when_a_tables_jobs_ran_under_different_numerics():
     same = B.numerics_note(B.numerics_counts(recs[:2]))
     assert same == f"Trainings' numerics: {a} (2 jobs)." and "different" not in same
     assert B.numerics_note({}) == ""
+
+
+def test_regressed_is_the_one_rule_for_the_mark_and_the_retry():
+    r = {"loss_regression": 50.0}
+    assert B.regressed(r) and B.regressed(r, 20.0) and not B.regressed(r, 100.0)
+    assert not B.regressed(r, None) and not B.regressed({"loss_regression": None}) and not B.regressed({})
