@@ -150,8 +150,8 @@ def numerics() -> str:
     (docs/reproduction.md, "The machine, not the code"): torch's version, the kernel set it
     dispatched to, the CPU vendor (MKL's code paths differ between vendors) and the thread count
     (the order of parallel reductions). Job records carry it so that a table built from a cache
-    says when its jobs came from different numerics. Written when a training ends: one resumed
-    (``resume=``) under other numerics than it started with records the resume's.
+    says when its jobs came from different numerics. A training resumed (``resume=``) under other
+    numerics than it started with records every part (:func:`numerics_of`).
     """
     try:
         capability = torch.backends.cpu.get_cpu_capability()
@@ -160,6 +160,30 @@ def numerics() -> str:
     vendor = cpu_info().get("vendor_id") or platform.machine()
     threads = torch.get_num_threads()
     return f"torch {torch.__version__}, {capability} kernels, {vendor}, {threads} thread{'s' if threads != 1 else ''}"
+
+
+def add_numerics(segments: list, epoch: int) -> list:
+    """``segments`` ([first epoch, :func:`numerics`] pairs, oldest first) with this process's numerics
+    appended from ``epoch`` on, unless the last part already ran under them (a new list)."""
+    here = numerics()
+    segments = [list(s) for s in segments]
+    if not segments or segments[-1][1] != here:
+        segments.append([int(epoch), here])
+    return segments
+
+
+def numerics_of(segments: list, epochs: int) -> str:
+    """One string for a training that ran under the numerics of ``segments`` (see :func:`add_numerics`).
+
+    The same string as :func:`numerics` when every part ran under the same ones; otherwise each part
+    with its epochs, e.g. ``"torch …, 1 thread (epochs 1-3000) + torch …, 2 threads (epochs 3001-5000)"``,
+    so that a table counts such a training apart from both.
+    """
+    names = {s[1] for s in segments}
+    if len(names) <= 1:
+        return next(iter(names), "not recorded")
+    ends = [s[0] for s in segments[1:]] + [int(epochs)]
+    return " + ".join(f"{name} (epochs {start + 1}-{end})" for (start, name), end in zip(segments, ends))
 
 
 def provenance(seed: int | None = None) -> dict:

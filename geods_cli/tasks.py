@@ -152,12 +152,15 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         if hist.get("stop_reason") in ("converged", "max_epochs") and ck["epoch"] >= 1:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
+        # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
+        parts = runs.add_numerics(ck.get("numerics") or [[0, "not recorded"]], state.epoch)
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:
         train, test = _prepare_data(cfg)
         tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("train", to_dict(cfg), cfg.run_dir, tag, cfg.seed)
+        parts = runs.add_numerics([], 0)
         save_dataset(train, run_dir / runs.DATA / "train")
         save_dataset(test, run_dir / runs.DATA / "test")
 
@@ -175,7 +178,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         settings = _rana_settings(model, settings, data)
 
     def checkpoint(s: TrainState) -> None:
-        runs.save_checkpoint(run_dir, _state_dict(s))
+        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts})
 
     t0 = time.perf_counter()
     try:
@@ -209,7 +212,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "dim": int(train.dim),
         "seed": cfg.seed,
         "wall_seconds": wall,
-        "numerics": runs.numerics(),  # what decides the floating-point results (same string: same bits)
+        "numerics": runs.numerics_of(parts, n_epochs),  # what decides the floating-point results (same string: same bits)
     }
     if history.kept_epoch is not None:
         metrics["kept_epoch"] = history.kept_epoch

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
+from geods_cli import runs
 from geods_cli.cli import app
 
 runner = CliRunner()
@@ -111,6 +112,43 @@ def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch)
     b = json.loads((resumed / "metrics.json").read_text())
     assert a["final_loss"] == b["final_loss"] and a["epochs"] == b["epochs"]
     _one_line_error(geods("train", f"resume={run_dir}"), contains="already finished")
+    assert a["numerics"] == b["numerics"] == runs.numerics()  # resumed under the same numerics: one part
+
+
+def test_a_training_resumed_under_other_numerics_records_both_parts(workdir, tiny, monkeypatch):
+    """Interrupted at epoch 17 and resumed under other numerics (another machine's, faked): the run's
+    metrics name both parts with their epochs, so a table counts it apart from either."""
+    import geods_cli.training as training
+
+    real_fit = training.fit
+
+    def interrupted_fit(*args, **kw):
+        def on_epoch(epoch, loss, lr):
+            if epoch == 17:
+                raise KeyboardInterrupt
+
+        kw["on_epoch"] = on_epoch
+        return real_fit(*args, **kw)
+
+    monkeypatch.setattr("geods_cli.tasks.fit", interrupted_fit)
+    err = _one_line_error(geods("train", "model=first_order", *tiny), code=130, contains="resume=")
+    run_dir = Path(err.split("resume=")[1].strip())
+    here = runs.numerics()
+    monkeypatch.setattr("geods_cli.tasks.fit", real_fit)
+    monkeypatch.setattr(runs, "numerics", lambda: "torch 0.0, OTHER kernels, SomeVendor, 3 threads")
+    resumed = _ok(geods("train", f"resume={run_dir}"))
+    m = json.loads((resumed / "metrics.json").read_text())
+    assert m["numerics"] == (f"{here} (epochs 1-17) + torch 0.0, OTHER kernels, SomeVendor, 3 threads "
+                             f"(epochs 18-{m['epochs']})")
+
+
+def test_numerics_of_a_run_in_parts():
+    assert runs.numerics_of([], 10) == "not recorded"
+    assert runs.numerics_of([[0, "A"]], 10) == "A"
+    assert runs.numerics_of([[0, "A"], [4, "B"], [7, "A"]], 10) == "A (epochs 1-4) + B (epochs 5-7) + A (epochs 8-10)"
+    same = runs.add_numerics([[0, runs.numerics()]], 5)
+    assert same == [[0, runs.numerics()]]  # the same numerics again: no new part
+    assert runs.add_numerics([[0, "old"]], 5) == [[0, "old"], [5, runs.numerics()]]
 
 
 def test_keep_best_run_records_the_kept_iterate(workdir, tiny, trained):
