@@ -141,6 +141,9 @@ def cpu_info() -> dict[str, str]:
     return info
 
 
+NUMERICS_NOT_RECORDED = "not recorded"  # a training or job record from before numerics were kept
+
+
 def numerics() -> str:
     """What decides a training's floating-point results on a CPU, as one string.
 
@@ -181,7 +184,7 @@ def numerics_of(segments: list, epochs: int) -> str:
     """
     names = {s[1] for s in segments}
     if len(names) <= 1:
-        return next(iter(names), "not recorded")
+        return next(iter(names), NUMERICS_NOT_RECORDED)
     ends = [s[0] for s in segments[1:]] + [int(epochs)]
     return " + ".join(f"{name} (epochs {start + 1}-{end})" for (start, name), end in zip(segments, ends))
 

@@ -153,7 +153,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
-        parts = runs.add_numerics(ck.get("numerics") or [[0, "not recorded"]], state.epoch)
+        parts = runs.add_numerics(ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]], state.epoch)
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:

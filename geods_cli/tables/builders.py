@@ -33,6 +33,7 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from geods_cli.runs import NUMERICS_NOT_RECORDED
 from geods_cli.tables import published as P
 from geods_cli.tables.schema import REGRESSION_FACTOR  # noqa: F401 - re-exported: the ↑k mark's threshold
 
@@ -166,7 +167,7 @@ def regressed(record: Mapping, factor: float | None = REGRESSION_FACTOR) -> bool
     return factor is not None and _finite(v) and float(v) > factor
 
 
-NOT_RECORDED = "not recorded"
+NOT_RECORDED = NUMERICS_NOT_RECORDED
 
 
 def numerics_counts(records: Sequence[Mapping]) -> dict[str, int]:

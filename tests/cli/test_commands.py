@@ -143,7 +143,7 @@ def test_a_training_resumed_under_other_numerics_records_both_parts(workdir, tin
 
 
 def test_numerics_of_a_run_in_parts():
-    assert runs.numerics_of([], 10) == "not recorded"
+    assert runs.numerics_of([], 10) == runs.NUMERICS_NOT_RECORDED
     assert runs.numerics_of([[0, "A"]], 10) == "A"
     assert runs.numerics_of([[0, "A"], [4, "B"], [7, "A"]], 10) == "A (epochs 1-4) + B (epochs 5-7) + A (epochs 8-10)"
     same = runs.add_numerics([[0, runs.numerics()]], 5)
