@@ -18,7 +18,7 @@ import torch
 from geods_cli import runs
 from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, to_dict, typed
 from geods_cli.errors import ConfigError, DataError, Interrupted, RunError, TrainingDiverged
-from geods_cli.training import DTYPES, History, TrainData, TrainState, fit
+from geods_cli.training import DTYPES, History, TrainData, TrainState, fit, use_threads
 
 # --------------------------------------------------------------------------- generate
 
@@ -153,6 +153,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
+        use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
         parts = runs.add_numerics(ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]], state.epoch)
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
@@ -160,6 +161,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         train, test = _prepare_data(cfg)
         tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("train", to_dict(cfg), cfg.run_dir, tag, cfg.seed)
+        use_threads(cfg.train)
         parts = runs.add_numerics([], 0)
         save_dataset(train, run_dir / runs.DATA / "train")
         save_dataset(test, run_dir / runs.DATA / "test")

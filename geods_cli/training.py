@@ -91,6 +91,12 @@ class TrainState:
     best: dict | None = None  # keep_best: {"loss", "epoch", "model"} of the lowest-loss iterate so far
 
 
+def use_threads(settings: TrainSettings) -> None:
+    """Set torch's thread count to ``settings.threads`` (0 or None: leave it); :func:`fit` does it first."""
+    if settings.threads:
+        torch.set_num_threads(settings.threads)
+
+
 LOSSES = {"mse": torch.nn.functional.mse_loss, "smooth_l1": torch.nn.functional.smooth_l1_loss}
 
 
@@ -145,8 +151,7 @@ def fit(
         holds the last good parameters and ``on_checkpoint`` has received them.
     """
     dtype = DTYPES[settings.dtype]
-    if settings.threads:
-        torch.set_num_threads(settings.threads)
+    use_threads(settings)
     model.to(dtype)
     model.train()
     data = data.to(dtype)

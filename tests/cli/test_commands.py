@@ -142,6 +142,19 @@ def test_a_training_resumed_under_other_numerics_records_both_parts(workdir, tin
                              f"(epochs 18-{m['epochs']})")
 
 
+def test_numerics_name_the_thread_count_the_training_ran_with(workdir, tiny):
+    """``train.threads=2`` in a process at 1 thread: the recorded numerics are those fit trained under."""
+    import torch
+
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(1)
+        run = _ok(geods("train", "model=first_order", "train.threads=2", *tiny))
+    finally:
+        torch.set_num_threads(before)
+    assert json.loads((run / "metrics.json").read_text())["numerics"].endswith(", 2 threads")
+
+
 def test_numerics_of_a_run_in_parts():
     assert runs.numerics_of([], 10) == runs.NUMERICS_NOT_RECORDED
     assert runs.numerics_of([[0, "A"]], 10) == "A"
