@@ -153,19 +153,19 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
-        use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
-        parts = runs.add_numerics(ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]], state.epoch)
+        parts = ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]]
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:
         train, test = _prepare_data(cfg)
         tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("train", to_dict(cfg), cfg.run_dir, tag, cfg.seed)
-        use_threads(cfg.train)
-        parts = runs.add_numerics([], 0)
+        parts = []
         save_dataset(train, run_dir / runs.DATA / "train")
         save_dataset(test, run_dir / runs.DATA / "test")
 
+    use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
+    parts = runs.add_numerics(parts, state.epoch if state else 0)
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
     if cfg.init_from and state is None:

@@ -167,21 +167,18 @@ def regressed(record: Mapping, factor: float | None = REGRESSION_FACTOR) -> bool
     return factor is not None and _finite(v) and float(v) > factor
 
 
-NOT_RECORDED = NUMERICS_NOT_RECORDED
-
-
 def numerics_counts(records: Sequence[Mapping]) -> dict[str, int]:
     """How many of the finished trainings ran under each numerics (:func:`geods_cli.runs.numerics`).
 
-    Records written before job records carried it count as :data:`NOT_RECORDED`. Most frequent first
-    (:data:`NOT_RECORDED` last among equals).
+    Records written before job records carried it count as :data:`~geods_cli.runs.NUMERICS_NOT_RECORDED`. Most frequent first
+    (:data:`~geods_cli.runs.NUMERICS_NOT_RECORDED` last among equals).
     """
     counts: dict[str, int] = {}
     for r in records:
         if r.get("status") == "done":
-            key = r.get("numerics") or NOT_RECORDED
+            key = r.get("numerics") or NUMERICS_NOT_RECORDED
             counts[key] = counts.get(key, 0) + 1
-    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0] == NOT_RECORDED, kv[0])))
+    return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0] == NUMERICS_NOT_RECORDED, kv[0])))
 
 
 def numerics_note(counts: Mapping[str, int]) -> str:

@@ -8,6 +8,7 @@ import io
 
 import pytest
 
+from geods_cli.runs import NUMERICS_NOT_RECORDED
 from geods_cli.tables import builders as B
 from geods_cli.tables import published as P
 
@@ -236,9 +237,9 @@ def test_numerics_note_says_when_a_tables_jobs_ran_under_different_numerics():
     recs = [{"status": "done", "numerics": a}, {"status": "done", "numerics": a}, {"status": "done", "numerics": b},
             {"status": "done"}, {"status": "diverged", "numerics": b}, {"status": "error"}]
     counts = B.numerics_counts(recs)
-    assert counts == {a: 2, b: 1, B.NOT_RECORDED: 1} and list(counts)[0] == a  # finished jobs only, most frequent first
+    assert counts == {a: 2, b: 1, NUMERICS_NOT_RECORDED: 1} and list(counts)[0] == a  # finished jobs only, most frequent first
     note = B.numerics_note(counts)
-    assert "**3 different**" in note and f"{a} (2 jobs)" in note and f"{B.NOT_RECORDED} (1 job)" in note
+    assert "**3 different**" in note and f"{a} (2 jobs)" in note and f"{NUMERICS_NOT_RECORDED} (1 job)" in note
     same = B.numerics_note(B.numerics_counts(recs[:2]))
     assert same == f"Trainings' numerics: {a} (2 jobs)." and "different" not in same
     assert B.numerics_note({}) == ""
