@@ -15,6 +15,7 @@ import platform
 import statistics
 import time
 
+import numpy as np
 import torch
 
 from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix, rollout
@@ -134,6 +135,23 @@ def bench_flow_rollout(batch: int = 100, steps: int = 1000) -> tuple[float, floa
     return out[0], out[1]
 
 
+def bench_cos(shape=(100, 200), repeats: int = 2000) -> tuple[float, float]:
+    """Nanoseconds per element of float64 cos through torch and through numpy on a (100, 200) array:
+    the EF grid check's feature size (100 starts x 200 Fourier features, a cos and a sin per layer
+    and step), and the part of its time that differs most between machines."""
+    z = torch.randn(*shape, dtype=torch.float64)
+    zn = z.numpy()
+    out = []
+    for fn in (lambda: torch.cos(z), lambda: np.cos(zn)):
+        for _ in range(50):
+            fn()
+        t = time.perf_counter()
+        for _ in range(repeats):
+            fn()
+        out.append(1e9 * (time.perf_counter() - t) / repeats / z.numel())
+    return out[0], out[1]
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=20)
@@ -153,6 +171,9 @@ def main(argv=None) -> None:
     sec, fast = bench_flow_rollout()
     print(f"rollout EF (10 x 200), 100 starts x 1000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 1000:.0f} us/step, "
           f"numpy flow {fast:.2f} s = {1e6 * fast / 1000:.0f} us/step, {sec / fast:.1f}x")
+    c_torch, c_numpy = bench_cos()
+    print(f"cos, float64 (100, 200): torch {c_torch:.2f} ns/element, numpy {c_numpy:.2f} ns/element, "
+          f"{c_numpy / c_torch:.1f}x (an EF grid step takes 2 x 10 layers of these)")
     if not args.no_robot:
         try:
             from geods_cli.robot.bench import bench_controllers
