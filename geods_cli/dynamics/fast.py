@@ -138,8 +138,9 @@ class NumpyFlow:
     numpy on (B, d) batches: the same closed forms (coupling chain forward with each layer's
     :math:`C` and :math:`e^{s}`, then the inverse-Jacobian solves in reverse order), with
     :math:`\Phi(x^*)` computed once instead of at every query. The (B, F) Fourier features go
-    through torch (its vectorised cos and sin are ≈ 9× numpy's); the small products, the squashing
-    and the solves are numpy (a few µs per op against torch's ≈ 10).
+    through torch (its vectorised cos and sin are 3–9× faster than numpy's, depending on the machine:
+    ``make bench``); the small products, the squashing and the solves are numpy (a few µs per op
+    against torch's ≈ 10).
     ``tests/dynamics/test_fast.py`` proves equality with the torch model (1e-10 in float64).
     """
 
@@ -192,7 +193,7 @@ class NumpyFlow:
         for l in self.layers:
             a, b, nb = l["a"], l["b"], l["n_b"]
             z = torch.addmm(l["beta_t"], torch.from_numpy(y[:, a]), l["WT_t"])  # (B, F)
-            out = torch.cos(z).numpy() @ l["L"].T + l["c"]  # torch's vectorised cos/sin: ≈ 9× numpy's
+            out = torch.cos(z).numpy() @ l["L"].T + l["c"]  # torch's vectorised cos/sin: 3–9× numpy's
             dr = (torch.sin(z).numpy() @ l["K"].T).reshape(B, 2 * nb, l["n_a"])
             th = np.tanh(out[:, :nb] / l["s_max"])
             exp_s = np.exp(l["s_max"] * th)
