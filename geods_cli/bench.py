@@ -135,21 +135,16 @@ def bench_flow_rollout(batch: int = 100, steps: int = 1000) -> tuple[float, floa
     return out[0], out[1]
 
 
-def bench_cos(shape=(100, 200), repeats: int = 2000) -> tuple[float, float]:
+def bench_cos(shape=(100, 200), repeats: int = 100, inner: int = 20) -> tuple[float, float]:
     """Nanoseconds per element of float64 cos through torch and through numpy on a (100, 200) array:
     the EF grid check's feature size (100 starts x 200 Fourier features, a cos and a sin per layer
     and step), and the part of its time that differs most between machines."""
     z = torch.randn(*shape, dtype=torch.float64)
     zn = z.numpy()
-    out = []
-    for fn in (lambda: torch.cos(z), lambda: np.cos(zn)):
-        for _ in range(50):
-            fn()
-        t = time.perf_counter()
-        for _ in range(repeats):
-            fn()
-        out.append(1e9 * (time.perf_counter() - t) / repeats / z.numel())
-    return out[0], out[1]
+    batch = lambda fn: lambda: [fn() for _ in range(inner)]  # noqa: E731  (timer noise ≪ one sample)
+    ms_torch, ms_numpy = _interleaved_ms(batch(lambda: torch.cos(z)), batch(lambda: np.cos(zn)), repeats, warmup=5)
+    per_element = 1e6 / inner / z.numel()  # ms per sample → ns per element
+    return ms_torch * per_element, ms_numpy * per_element
 
 
 def main(argv=None) -> None:
