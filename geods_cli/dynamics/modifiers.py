@@ -142,16 +142,16 @@ def bump(system: DynamicalSystem, data: Tensor, radius: float, neighbours: int =
     return with_embedding(system, BumpedEmbedding(base.embedding, data, radius, neighbours))
 
 
-def manifold_of(system: DynamicalSystem) -> ManifoldDS | GeodesicDS | "HybridDS":
+def manifold_of(system: DynamicalSystem) -> ManifoldDS | GeodesicDS:
     """The innermost system that owns an embedding (unwraps :class:`Modifier` wrappers)."""
     while isinstance(system, Modifier):
         system = system.base
-    if not isinstance(system, (ManifoldDS, GeodesicDS, HybridDS)):
+    if not isinstance(system, (ManifoldDS, GeodesicDS)):
         raise TypeError(f"a {type(system).__name__} has no embedding to modify")
     return system
 
 
-class HybridDS(DynamicalSystem):
+class HybridDS(ManifoldDS):
     """Hybrid geodesic/harmonic motion for concave obstacles (paper, eq. hybrid_dynamics).
 
         ẍ = −Ξ(x, ẋ)ẋ − S(x, ẋ) G⁻¹(K(x − x*) + Dẋ)                   (riemannian damping)
@@ -161,7 +161,8 @@ class HybridDS(DynamicalSystem):
     S ≈ 0 (pure geodesic: no potential, no damping, the speed is kept) near an obstacle while
     the motion approaches it, S ≈ 1 (the damped harmonic oscillator) elsewhere and once it moves
     away. η_max is the largest kernel weight, so ℓ counts "fully felt kernels" and does not
-    depend on the deformation height. Ξ and G are those of the full deformed embedding.
+    depend on the deformation height. Ξ and G are those of the full deformed embedding (the
+    metric helpers inherited from :class:`ManifoldDS` see it with every velocity gate open).
 
     The switch reads the deformation ψ̄(x, ẋ) (the paper's S(ψ̄(x, ẋ))); its gates s_i^S are the
     deformation's own velocity gates unless ``switch_cos_ref`` gives the switch a narrower
@@ -204,7 +205,7 @@ class HybridDS(DynamicalSystem):
     def __init__(self, embedding: Embedding, deformation: RadialKernels | VelocityGatedKernels, stiffness, damping,
                  attractor=None, switch_tau: float = 50.0, switch_level: float = 0.1,
                  damping_mode: str = "riemannian", switch_cos_ref: float | None = None):
-        super().__init__(embedding.dim, attractor)
+        super().__init__(embedding, stiffness, attractor)
         if damping_mode not in DAMPING_MODES:
             raise ValueError(f"unknown damping_mode {damping_mode!r}; choose one of {DAMPING_MODES}")
         kernels = deformation.kernels if isinstance(deformation, VelocityGatedKernels) else deformation
@@ -212,8 +213,7 @@ class HybridDS(DynamicalSystem):
             raise TypeError("the hybrid deformation must be (velocity-gated) RadialKernels")
         if switch_cos_ref is not None and not isinstance(deformation, VelocityGatedKernels):
             raise ValueError("switch_cos_ref needs a velocity-gated deformation")
-        self.embedding, self.deformation = embedding, deformation
-        self.stiffness, self.damping = stiffness, damping
+        self.deformation, self.damping = deformation, damping
         self.switch_tau, self.switch_level = float(switch_tau), float(switch_level)
         self.damping_mode = damping_mode
         self.switch_cos_ref = None if switch_cos_ref is None else float(switch_cos_ref)
@@ -244,18 +244,6 @@ class HybridDS(DynamicalSystem):
         else:
             harmonic = gm.solve_metric(jet.grad, kx) + dv
         return -geo - self.switch(x, v).unsqueeze(-1) * harmonic
-
-    def metric(self, x: Tensor) -> Tensor:
-        """G(x) with every gate open, shape (B, d, d)."""
-        return gm.metric(self.embedding.jet(x).grad)
-
-    def solve_metric(self, x: Tensor, w: Tensor) -> Tensor:
-        """G(x)⁻¹w with every gate open, shape (B, d)."""
-        return gm.solve_metric(self.embedding.jet(x).grad, w)
-
-    def metric_norm(self, x: Tensor, v: Tensor) -> Tensor:
-        """|v|_G(x) with every gate open; v (..., B, d) → (..., B, 1)."""
-        return gm.metric_norm(self.embedding.jet(x).grad, v)
 
     def rebuilt(self, embedding: Embedding) -> "HybridDS":
         """The same switch and gains on another embedding (which must still contain the deformation)."""
