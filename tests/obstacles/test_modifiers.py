@@ -100,6 +100,13 @@ def test_hybrid_matches_oracle(mode):
         harm = torch.linalg.solve(gmat, kx + dv) if mode == "riemannian" else torch.linalg.solve(gmat, kx) + dv
         ref = -oracle.christoffel_acceleration(emb, xb, vb) - sw[b] * harm
         torch.testing.assert_close(out[b : b + 1], ref, atol=1e-10, rtol=0)
+    # the metric helpers (inherited from ManifoldDS) see the deformed graph with every gate open
+    gmat = oracle.metric(SumEmbedding(psi, ChartKernels(ker.centres, ker.profile, ker.weights)), x)
+    torch.testing.assert_close(hyb.metric(x), gmat, atol=1e-10, rtol=0)
+    torch.testing.assert_close(hyb.solve_metric(x, v), torch.linalg.solve(gmat, v.unsqueeze(-1))[..., 0], atol=1e-10, rtol=0)
+    e = x - att
+    energy = 0.5 * torch.einsum("bi,bij,bj->b", v, gmat, v) + 0.5 * torch.einsum("bi,ij,bj->b", e, k(), e)
+    torch.testing.assert_close(hyb.energy(x, v), energy, atol=1e-10, rtol=0)
 
 
 def test_hybrid_switch_is_geodesic_near_and_harmonic_away():
