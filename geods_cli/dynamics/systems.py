@@ -77,7 +77,9 @@ class ManifoldDS(DynamicalSystem):
         return 0.5 * ((e @ self.stiffness()) * e).sum(-1)
 
     def energy(self, x: Tensor, v: Tensor) -> Tensor:
-        """V = ½|v|²_G(x) + φ(x), the second-order system's Lyapunov function, shape (B,)."""
+        """V = ½|v|²_G(x) + φ(x), shape (B,): the second-order system's Lyapunov function; for the
+        inheriting :class:`~geods_cli.dynamics.modifiers.HybridDS` only an energy (its geodesic phase,
+        S ≈ 0, does not dissipate it)."""
         return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
 
 
