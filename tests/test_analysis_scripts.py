@@ -231,3 +231,17 @@ def test_compare_jobs_matches_by_key_and_finds_the_differing_ones(tmp_path):
     other.write_text("key,status\nzz,done\n")
     with pytest.raises(SystemExit, match="share no job key"):
         jobs_cmp.compare(paths[0], other)
+
+
+def test_deploy_probe_reads_none_and_refuses_unfinished_or_missing_jobs(tmp_path):
+    probe = _load("deploy_probe")
+    assert probe._value("none") is None and probe._value("NULL") is None and probe._value("0.5") == 0.5
+    base, ref = tmp_path / "second", tmp_path / "first"
+    base.mkdir()
+    ref.mkdir()
+    with pytest.raises(SystemExit, match="has no metrics.json"):
+        probe.main(["Snake", str(base), str(ref)])
+    (base / "metrics.json").write_text('{"status": "done"}')
+    (ref / "metrics.json").write_text('{"status": "failed"}')
+    with pytest.raises(SystemExit, match="must be finished"):
+        probe.main(["Snake", str(base), str(ref), "--descent-budget", "none"])

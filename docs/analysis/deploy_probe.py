@@ -29,8 +29,11 @@ def _value(text: str) -> float | None:
     return None if text.lower() in ("none", "null") else float(text)
 
 
-def main() -> None:
-    deploy = yaml.safe_load(Path("conf/protocol/lasa.yaml").read_text())["deploy"]
+PROTOCOL = Path(__file__).resolve().parents[2] / "conf" / "protocol" / "lasa.yaml"
+
+
+def main(argv: list[str] | None = None) -> None:
+    deploy = yaml.safe_load(PROTOCOL.read_text())["deploy"]
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("shape")
     p.add_argument("base_job", type=Path, help="the second-order job folder (holds metrics.json)")
@@ -39,19 +42,24 @@ def main() -> None:
     p.add_argument("--energy-cap", type=_value, default=deploy["energy_cap"])
     p.add_argument("--speed-scale", type=_value, default=deploy["speed_scale"])
     p.add_argument("--directional", type=float, default=deploy["directional"])
-    args = p.parse_args()
+    args = p.parse_args(argv)
 
     from geods_cli.tables.deploy import _measure
 
+    for job in (args.base_job, args.reference_job):
+        if not (job / "metrics.json").is_file():
+            raise SystemExit(f"error: {job} has no metrics.json; pass a job folder under runs/tables/jobs/lasa/{args.shape}/")
     base, reference = (json.loads((job / "metrics.json").read_text()) for job in (args.base_job, args.reference_job))
     if base.get("status") != "done" or reference.get("status") != "done":
         raise SystemExit(f"error: both jobs must be finished; rerun the sweep for {args.shape} first")
     folder = Path("runs/probes") / f"{args.shape}-{time.strftime('%Y-%m-%d_%H-%M-%S')}"
     if folder.exists():
         raise SystemExit(f"error: {folder} exists; wait a second and rerun")
-    record = _measure(base, reference, args.directional, deploy["in_metric"], deploy["norm"], deploy["label"],
-                      args.energy_cap, args.speed_scale, deploy["gate_at_rest"], deploy["gate_mode"],
-                      deploy["eval_substeps"], None, deploy["energy_floor"], args.descent_budget, folder)
+    record = _measure(base, reference, directional=args.directional, in_metric=deploy["in_metric"], norm=deploy["norm"],
+                      label=deploy["label"], energy_cap=args.energy_cap, speed_scale=args.speed_scale,
+                      gate_at_rest=deploy["gate_at_rest"], gate_mode=deploy["gate_mode"],
+                      eval_substeps=deploy["eval_substeps"], grid_from=None, energy_floor=deploy["energy_floor"],
+                      descent_budget=args.descent_budget, folder=folder)
     shown = {k: v for k, v in record.items()
              if k.startswith(("stability_", "dtwd_paper_code", "rmse_paper_code", "directional"))}
     print(json.dumps(shown, indent=1, default=str))
