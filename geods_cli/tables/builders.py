@@ -509,7 +509,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
 
     Metric values are expected in mm (the LASA task scales them back from the training units).
     The summary line counts, per method, the shapes it wins on DTWD (lowest mean; ties shared)
-    and its mean DTWD rank (1 = best; a method without a finished run ranks last).
+    and its mean DTWD rank (1 = best; a method without a finished run on a shape ranks last there). A method
+    with no finished run on any shape (a deployment not measured yet) has neither: "—" in the table, None in the CSV.
     """
     groups = _group(records, "row", "method")
     csv_rows: list[dict] = []
@@ -517,14 +518,16 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
              [f"RMSE {METHOD_LABEL.get(m, m)}" for m in methods] + [f"CS {METHOD_LABEL.get(m, m)}" for m in methods] + \
              [f"unstable {METHOD_LABEL.get(m, m)}" for m in methods]
     md_body, tex_body = [], []
-    wins = {m: 0.0 for m in methods}
+    wins: dict[str, float | None] = {m: 0.0 for m in methods}
     ranks: dict[str, list[float]] = {m: [] for m in methods}
+    measured = {m: False for m in methods}
     unstable_total = {m: [0, 0] for m in methods}
     checked: dict[tuple[str, str], list] = {}  # (shape, method) -> finished records with a grid check
     for shape in shapes:
         cells = {(metric, m): cell(groups.get((shape, m), []), f"{metric}_{convention}") for metric in P.METRICS for m in methods}
         dt = {m: cells[("dtwd", m)].mean for m in methods}
         finite = [m for m in methods if dt[m] is not None]
+        measured.update({m: True for m in finite})
         shape_rank: dict[str, float] = {}
         if finite:
             best = min(dt[m] for m in finite)
@@ -574,17 +577,19 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
         md_body.append(md_cells)
         tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
                         + [_unstable_cell(*stab[m], latex=True) for m in methods])
-    mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] else None) for m in methods}
+    mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] and measured[m] else None) for m in methods}
+    wins = {m: (wins[m] if measured[m] else None) for m in methods}
+    summary = {m: (f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" if measured[m] else "—") for m in methods}
     every = {m: [r for shape in shapes for r in checked[(shape, m)]] for m in methods}
     later_total = {m: _followup(every[m]) for m in methods}
     refined_total = {m: _followup(every[m], "refined") for m in methods}
     exact_total = {m: _followup(every[m], "exact") for m in methods}
     stuck_total = {m: _stuck(every[m]) for m in methods}
-    summary_md = ["**summary**"] + [f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" for m in methods] + \
+    summary_md = ["**summary**"] + [summary[m] for m in methods] + \
                  [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m],
                                                              stuck_total[m], exact_total[m]) for m in methods]
     md_body.append(summary_md)
-    tex_body.append(["summary"] + [f"wins {wins[m]:g}, rank {fmt(mean_rank[m])}" for m in methods] + [""] * (2 * len(methods))
+    tex_body.append(["summary"] + [summary[m].replace("mean rank", "rank") for m in methods] + [""] * (2 * len(methods))
                     + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], stuck_total[m],
                                       exact_total[m], latex=True) for m in methods])
     for m in methods:
@@ -610,8 +615,8 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
           + (f" {stability_note}" if stability_note else "") + "\n\n" + _md(header, md_body) + "\n" + LEGEND + "\n")
     tex = _tex(header, tex_body, f"LASA benchmark ({convention}); mean ± std over seeds.", "tab:lasa")
     t = Table(name, "LASA benchmark", LASA_COLUMNS, csv_rows, md, tex)
-    t.notes = [f"{METHOD_LABEL.get(m, m)}: {wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, "
-               f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts"
+    t.notes = [f"{METHOD_LABEL.get(m, m)}: " + (f"{wins[m]:g} wins, mean rank {fmt(mean_rank[m])}, " if measured[m] else "not measured, ")
+               + f"{unstable_total[m][0]}/{unstable_total[m][1]} unstable starts"
                + (f" ({later_total[m][0]} at {later_total[m][1]:g} s)" if later_total[m] else "")
                + (f" ({refined_total[m][0]} at dt {refined_total[m][1]:g} s)" if refined_total[m] else "")
                + (f" ({exact_total[m][0]} in the exact flow)" if exact_total[m] else "")

@@ -167,6 +167,24 @@ def test_lasa_table_wins_and_ranks():
     assert len(lines) == 1 + 3 + 1 and all(len(ln.split("|")) == len(lines[0].split("|")) for ln in lines)
 
 
+def test_lasa_table_column_never_measured_has_no_wins_or_rank():
+    """A column with no finished cell on any shape (e.g. a deployment not measured yet) is "—" in the
+    summary and None in the CSV, not "wins 0, mean rank <last>": it was not beaten, it is missing."""
+    recs = []
+    for shape, vals in (("Angle", (3.0, 1.0)), ("Sshape", (1.0, 2.0))):
+        for m, v in zip(P.METHODS[:2], vals):
+            recs.append({"row": shape, "method": m, "rep": 0, "status": "done", "dtwd_paper_code": v, "rmse_paper_code": v,
+                         "cs_paper_code": 0.1, "stability_failed": 0, "stability_starts": 100})
+    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=list(P.METHODS))
+    summ = {(r["method"], r["metric"]): r for r in _csv_rows(t) if r["shape"] == "summary"}
+    absent = P.METHODS[2]
+    assert summ[(absent, "dtwd_wins")]["mean"] == "" and summ[(absent, "dtwd_mean_rank")]["mean"] == ""
+    assert float(summ[(P.METHODS[0], "dtwd_wins")]["mean"]) == pytest.approx(1.0)
+    assert float(summ[(P.METHODS[0], "dtwd_mean_rank")]["mean"]) == pytest.approx(1.5)
+    line = next(ln for ln in t.markdown.splitlines() if ln.startswith("| **summary**"))
+    assert line.split("|")[2 + 2].strip() == "—" and "wins 1, mean rank 1.5" in line
+
+
 def test_write_table_three_files(tmp_path):
     t = B.evaluation_table(_records())
     paths = B.write_table(t, tmp_path / "out")
