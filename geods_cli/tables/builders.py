@@ -577,19 +577,23 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
         md_body.append(md_cells)
         tex_body.append([_tex_escape(shape)] + [cells[(metric, m)].text(latex=True) for metric in LASA_METRICS for m in methods]
                         + [_unstable_cell(*stab[m], latex=True) for m in methods])
-    mean_rank = {m: (float(np.mean(ranks[m])) if ranks[m] and measured[m] else None) for m in methods}
+    # measured[m] implies ranks[m] is non-empty; a column never measured has neither wins nor a rank
+    mean_rank = {m: (float(np.mean(ranks[m])) if measured[m] else None) for m in methods}
     wins = {m: (wins[m] if measured[m] else None) for m in methods}
-    summary = {m: (f"wins {wins[m]:g}, mean rank {fmt(mean_rank[m])}" if measured[m] else "—") for m in methods}
+
+    def summary(m: str, rank_label: str = "mean rank") -> str:
+        return f"wins {wins[m]:g}, {rank_label} {fmt(mean_rank[m])}" if measured[m] else "—"
+
     every = {m: [r for shape in shapes for r in checked[(shape, m)]] for m in methods}
     later_total = {m: _followup(every[m]) for m in methods}
     refined_total = {m: _followup(every[m], "refined") for m in methods}
     exact_total = {m: _followup(every[m], "exact") for m in methods}
     stuck_total = {m: _stuck(every[m]) for m in methods}
-    summary_md = ["**summary**"] + [summary[m] for m in methods] + \
+    summary_md = ["**summary**"] + [summary(m) for m in methods] + \
                  [""] * (2 * len(methods)) + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m],
                                                              stuck_total[m], exact_total[m]) for m in methods]
     md_body.append(summary_md)
-    tex_body.append(["summary"] + [summary[m].replace("mean rank", "rank") for m in methods] + [""] * (2 * len(methods))
+    tex_body.append(["summary"] + [summary(m, "rank") for m in methods] + [""] * (2 * len(methods))
                     + [_unstable_cell(*unstable_total[m], 0, later_total[m], refined_total[m], stuck_total[m],
                                       exact_total[m], latex=True) for m in methods])
     for m in methods:
