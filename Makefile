@@ -6,6 +6,8 @@ STAMP  := $(VENV)/.installed-$(shell cat pyproject.toml | cksum | cut -d' ' -f1)
 PROFILE ?= full
 N_JOBS  ?= 2
 TEST_JOBS ?= 2
+# The full profile rewrites the results pages docs/results/<table>.md; DOCS= (empty) writes none.
+DOCS    ?= $(if $(filter full,$(PROFILE)),docs/results,)
 export MPLBACKEND := Agg
 
 .PHONY: install run test test-slow bench obstacles reproduce-robot reproduce-tables benchmark-lasa clean-runs help
@@ -43,17 +45,17 @@ bench: install
 
 obstacles: install
 	@R=$$($(BIN)/geods train dataset=arm2_demo1 model=first_order name=obstacles | tail -n 1) && \
-	  $(BIN)/geods obstacles suite=all arm2_run=$$R
+	  $(BIN)/geods obstacles suite=all arm2_run=$$R $(if $(DOCS),docs_dir=$(DOCS))
 
 reproduce-robot: install
-	$(BIN)/python -m geods_cli.robot.table --scenarios nominal push obstacle
+	$(BIN)/python -m geods_cli.tables.robot --scenarios nominal push obstacle $(if $(DOCS),--docs $(DOCS))
 
 reproduce-tables: install
-	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
+	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 	@if [ "$(PROFILE)" = "full" ]; then $(MAKE) --no-print-directory reproduce-robot; fi
 
 benchmark-lasa: install
-	$(BIN)/geods lasa profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(ARGS)
+	$(BIN)/geods lasa profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 
 clean-runs:
 	@echo "runs/ holds your results; remove it by hand if you really mean it"

@@ -13,6 +13,7 @@ defaults:
 run_dir: null            # null: runs/obstacles/<timestamp>_<name>
 suite: null              # null: one scenario; all (or a list of names): the suite of geods_cli.obstacles.suite
 arm2_run: null           # trained arm2_demo1 run for the suite's learned-field rows
+docs_dir: null           # with suite: rewrite the results page <docs_dir>/obstacles.md (make obstacles: docs/results)
 
 name: scenario
 seed: 0

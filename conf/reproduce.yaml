@@ -1,5 +1,5 @@
 # geods reproduce — the paper's tables under runs/tables/<timestamp>/ (Markdown, LaTeX, CSV, figures).
-#   geods reproduce                          # full profile (hours on 2 cores, see the README)
+#   geods reproduce                          # full profile (the paper's budgets; its cost: see the README)
 #   geods reproduce profile=quick            # the same pipeline on tiny budgets (minutes)
 #   geods reproduce tables=[evaluation] evaluation.reps=3 sweep.n_jobs=4
 #   geods reproduce sweep.launcher=slurm     # conf/hydra/launcher/slurm.yaml (pip install hydra-submitit-launcher)
@@ -17,7 +17,7 @@ defaults:
 
 tables: [evaluation, training, ablation]   # any of evaluation, training, ablation, lasa
 sweep:
-  launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | inline (no Hydra)
+  launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | submitit_local | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)
   extra: []                # more Hydra overrides for the launcher, e.g. [hydra.launcher.partition=cpu]
   run: true                # false: train nothing, build the tables from the jobs finished so far (the rest marked missing)
@@ -28,4 +28,5 @@ out_dir: null              # null: runs/tables/<timestamp>[_<name>]
 data_root: datasets        # generated datasets (arm2 sets, scaled LASA)
 figures: true
 figure_rep: 0              # LASA: repetition drawn in the streamline figures
+docs_dir: null             # a folder (make reproduce-tables: docs/results): rewrite each table's results page there
 name: ""

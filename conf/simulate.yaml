@@ -12,7 +12,7 @@ scenario: nominal          # nominal | push (external force impulse mid-motion) 
 protocol: geods            # geods: settings tuned for the simulated arm | paper: the authors' settings
 demos: test                # test: the run's 3 test demonstrations | all: all 7
 deformation:               # scenario=obstacle: Gaussian bump at the obstacle, psi_hat = psi + weight * k
-  weight: 0.3              # 1.0: 18 cm clearance on the Franka runs, 0.3: 12 cm, 0.1: 2-3 cm
+  weight: 0.3              # eta, the bump's height (larger: more clearance, more torque)
   epsilon: 0.5
   margin: 0.05
 directional:               # qp_id: the second-order DS steered toward a first-order run's field (the authors' QP-ID)
@@ -22,7 +22,7 @@ directional:               # qp_id: the second-order DS steered toward a first-o
 pull:                      # operational_space, qp_ik: f(x) - weight exp(-tau |x|^2) x near the attractor (stable)
   weight: 1.0              # 1/s; 0: the plain first-order DS
   tau: 50.0                # 1/m^2 (fades over ~15-30 cm)
-sim:                       # SimulateSettings fields (geods_cli/robot/simulate.py); null: the protocol's value
+sim:                       # SimulateSettings fields (geods_cli/robot/settings.py); null: the protocol's value
   timeout: null            # s allowed for the learned phase (geods 30, paper 40)
   approach_timeout: null   # s allowed for the approach (10)
   start: null              # demo (recorded joints) | home | middle (of the joint ranges; paper)

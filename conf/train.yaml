@@ -13,7 +13,7 @@ dataset: arm2_demo1        # a registered name (arm2_demo1, lasa/Angle, franka_d
 seed: 0                    # torch seed; also the split seed and the arm2_random seed unless set below
 data:
   root: datasets           # where named datasets are generated/loaded
-  n_points: 1000           # arc-length subsampling per demonstration (DESIGN §4)
+  n_points: 1000           # arc-length subsampling per demonstration (docs/design.md §4)
   n_train: 4               # demonstrations used for training; the rest are the test set
   split_seed: null         # null: use `seed`
   split_index: null        # k: train on the k-th of the C(n, n_train) train sets in lexicographic order (0..34 for

@@ -147,11 +147,46 @@ def bench_cos(shape=(100, 200), repeats: int = 100, inner: int = 20) -> tuple[fl
     return ms_torch * per_element, ms_numpy * per_element
 
 
+def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
+    """Single-state latency (p50, p99 in µs) of a 2×64 ψ policy, order 1 and 2: torch eager, the numpy
+    path (:class:`~geods_cli.dynamics.fast.NumpyDS`) and the files of ``geods export`` (ONNX through
+    onnxruntime, TorchScript through ``torch.jit.load``), each called with one state at a time."""
+    import tempfile
+    from pathlib import Path
+
+    from geods_cli.dynamics.fast import NumpyDS
+    from geods_cli.export import FILES, PolicyModule, _write_file, load_policy, single_state_latency
+
+    rows = []
+    for order in (1, 2):
+        torch.manual_seed(0)
+        psi = PsiMLP(2, (64, 64))
+        m = FirstOrderDS(psi, SPDMatrix(2)) if order == 1 else SecondOrderDS(psi, SPDMatrix(2), SPDMatrix(2))
+        module = PolicyModule(m)
+
+        def eager(*arrays):
+            with torch.no_grad():
+                return module(*(torch.from_numpy(a) for a in arrays)).numpy()
+
+        ds = NumpyDS.from_model(m.double())
+        numpy_path = (lambda x: ds(x[0])) if order == 1 else (lambda x, v: ds(x[0], v[0]))
+        rows.append((f"order {order}", "torch eager", single_state_latency(eager, 2, order, calls)))
+        rows.append((f"order {order}", "numpy (NumpyDS)", single_state_latency(numpy_path, 2, order, calls)))
+        names = ["x"] if order == 1 else ["x", "v"]
+        with tempfile.TemporaryDirectory() as tmp:
+            for fmt in ("onnx", "torchscript"):
+                path = Path(tmp) / FILES[fmt]
+                _write_file(module, fmt, path, names, "y")
+                rows.append((f"order {order}", f"{fmt} file", single_state_latency(load_policy(path), 2, order, calls)))
+    return rows
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     p.add_argument("--no-robot", action="store_true", help="skip the robot control-tick breakdown")
+    p.add_argument("--no-export", action="store_true", help="skip the exported-policy latencies")
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -169,6 +204,10 @@ def main(argv=None) -> None:
     c_torch, c_numpy = bench_cos()
     print(f"cos, float64 (100, 200): torch {c_torch:.2f} ns/element, numpy {c_numpy:.2f} ns/element, "
           f"{c_numpy / c_torch:.1f}x (an EF grid step takes 2 x 10 layers of these)")
+    if not args.no_export:
+        print(f"{'single-state policy query':38s} {'path':>18s} {'p50 us':>9s} {'p99 us':>9s}")
+        for what, path, lat in bench_policy():
+            print(f"{what:38s} {path:>18s} {lat['p50_us']:9.1f} {lat['p99_us']:9.1f}")
     if not args.no_robot:
         try:
             from geods_cli.robot.bench import bench_controllers

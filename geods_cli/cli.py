@@ -12,14 +12,15 @@ from __future__ import annotations
 
 import os
 import sys
-from pathlib import Path
-from typing import Callable, Optional
+from typing import Optional
 
 import typer
 
-from geods_cli.errors import ConfigError, GeodsError, Interrupted, TrainingDiverged
+from geods_cli.commands import COMMANDS, HELP, run_command
+from geods_cli.compose import CONF_DIR, compose
+from geods_cli.errors import GeodsError, Interrupted, TrainingDiverged
+from geods_cli.tables import SWEEP_HINT
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 CONTEXT = {"allow_extra_args": True, "ignore_unknown_options": True, "help_option_names": ["-h", "--help"]}
 
 app = typer.Typer(
@@ -28,84 +29,8 @@ app = typer.Typer(
     help="Learn stable motion policies as dynamical systems on a learned manifold (Fichera & Billard 2024).",
 )
 
-
-def _one_line(err: Exception) -> str:
-    lines = [ln.strip() for ln in str(err).strip().splitlines() if ln.strip()]
-    return "; ".join(lines[:2]) if lines else type(err).__name__
-
-
-def compose(command: str, overrides: list[str]):
-    """The resolved config of ``command`` with ``overrides`` (a DictConfig)."""
-    from hydra import compose as hydra_compose
-    from hydra import initialize_config_dir
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
-    try:
-        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3", job_name=command):
-            return hydra_compose(config_name=command, overrides=list(overrides))
-    except (HydraException, OmegaConfBaseException) as err:
-        msg = _one_line(err)
-        if "not in struct" in msg or "Could not override" in msg:
-            key = msg.split("'")[1] if "'" in msg else msg
-            raise ConfigError(
-                f"unknown config key '{key}' for geods {command}; see conf/{command}.yaml "
-                "(add keys with +key=value only if you know why)"
-            ) from None
-        raise ConfigError(f"bad arguments for geods {command}: {msg}") from None
-
-
-def _tasks() -> dict[str, tuple[type, Callable]]:
-    from geods_cli import config as C
-    from geods_cli import tasks as T
-
-    table = {
-        "generate": (C.GenerateConfig, T.run_generate),
-        "train": (C.TrainConfig, T.run_train),
-        "evaluate": (C.EvaluateConfig, T.run_evaluate),
-    }
-    table.update(_optional_tasks())
-    return table
-
-
-OPTIONAL_HELP = {
-    "obstacles": "Obstacle-avoidance scenarios by manifold deformation (see conf/obstacles.yaml).",
-    "simulate": "Simulated Franka Panda tracking a learned DS: run=<train run dir> controller=… (see conf/simulate.yaml).",
-}
-
-
-def _optional_tasks() -> dict:
-    """Commands whose task modules live in other packages (obstacles, simulate, tables)."""
-    out = {}
-    try:
-        from geods_cli.obstacles.task import SCHEMA as OS, run_obstacles_task
-
-        out["obstacles"] = (OS, run_obstacles_task)
-    except ImportError:
-        pass
-    try:
-        from geods_cli.robot.task import SCHEMA as RS, run_simulate_task
-
-        out["simulate"] = (RS, run_simulate_task)
-    except ImportError:
-        pass
-    try:  # `geods reproduce` and `geods lasa` run their own Hydra multirun inside (no -m)
-        from geods_cli.tables import COMMANDS as TABLE_COMMANDS, HELP as TABLE_HELP
-
-        out.update(TABLE_COMMANDS)
-        OPTIONAL_HELP.update(TABLE_HELP)
-    except ImportError:
-        pass
-    return out
-
-
-def run_command(command: str, overrides: list[str]) -> Path:
-    """Compose, validate and run one command (no multirun); returns the run directory."""
-    from geods_cli.config import typed
-
-    schema, task = _tasks()[command]
-    cfg = typed(schema, compose(command, overrides))
-    return task(cfg)
+OWN_COMMANDS = ("generate", "train", "evaluate")
+"""The registry's commands documented here (the others get their help from :data:`geods_cli.commands.HELP`)."""
 
 
 def _multirun(command: str, overrides: list[str]) -> None:
@@ -114,7 +39,7 @@ def _multirun(command: str, overrides: list[str]) -> None:
 
     from geods_cli.config import typed
 
-    schema, task = _tasks()[command]
+    schema, task = COMMANDS[command]
 
     @hydra.main(config_path=str(CONF_DIR), config_name=command, version_base="1.3")
     def job(cfg) -> str:
@@ -151,7 +76,6 @@ def _main(command: str, ctx: typer.Context, multirun: bool) -> None:
     print(run_dir)
 
 
-SWEEP_HINT = "; rerun the same command to continue (finished jobs are reused, an interrupted training resumes from its last checkpoint)"
 SWEEP_COMMANDS = ("reproduce", "lasa")
 """The commands whose Ctrl-C message adds :data:`SWEEP_HINT` (``geods train`` says ``resume=<run>``
 itself, through :class:`~geods_cli.errors.Interrupted`)."""
@@ -198,16 +122,19 @@ def show_config(ctx: typer.Context, command: str = typer.Argument(..., help="gen
         raise typer.Exit(2)
 
 
-def _register_optional() -> None:
-    for name in _optional_tasks():
+def _register_others() -> None:
+    for name in COMMANDS:
+        if name in OWN_COMMANDS:
+            continue
+
         def cmd(ctx: typer.Context, multirun: bool = MULTI, _name: str = name) -> None:
             _main(_name, ctx, multirun)
 
-        cmd.__doc__ = OPTIONAL_HELP.get(name, name)
+        cmd.__doc__ = HELP.get(name, name)
         app.command(name=name, context_settings=CONTEXT)(cmd)
 
 
-_register_optional()
+_register_others()
 
 
 def main(argv: Optional[list[str]] = None) -> None:

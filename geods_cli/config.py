@@ -1,86 +1,131 @@
 """Typed configuration: the only place where Hydra/OmegaConf objects become Python objects.
 
-Each command's resolved config is validated against a dataclass schema here (unknown keys and
-wrong types become one-line :class:`~geods_cli.errors.ConfigError` messages); below this module
-no code sees a ``DictConfig``.
+Every command's settings are plain stdlib dataclasses whose field types carry the rules:
+``typing.Literal`` for a choice, the range aliases below (:data:`Positive`, :data:`PositiveInt`,
+:data:`OpenUnit`, ...) for a number. :func:`typed` turns a composed config (DictConfig or
+dict) into an instance of such a schema and checks every key before any work starts: an unknown
+key, a wrong type, a value out of range or not among the choices becomes one
+:class:`~geods_cli.errors.ConfigError` line naming the key (dotted path), the value and what is
+valid, e.g. ``train.lr = -1 is out of range (must be > 0)``. Rules between fields are small
+explicit checks in the schema's ``__post_init__`` or in the command. Below this module no code
+sees a ``DictConfig``.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import types
+import typing
 from dataclasses import asdict, dataclass, field
-from typing import Any, Optional
+from typing import Annotated, Any, Literal, Optional, Union
 
-from omegaconf import DictConfig, OmegaConf
+from annotated_types import Ge, Gt, Interval, Le, Lt
+from omegaconf import DictConfig, ListConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from geods_cli.errors import ConfigError
 
+# ------------------------------------------------------------------------------ field types
+
+Positive = Annotated[float, Gt(0)]
+"""A number > 0 (a step, a horizon, a radius, a learning rate)."""
+NonNegative = Annotated[float, Ge(0)]
+"""A number ≥ 0 (a gain or weight where 0 turns the term off)."""
+PositiveInt = Annotated[int, Ge(1)]
+"""A whole number ≥ 1 (a count, a width, an iteration budget)."""
+NonNegativeInt = Annotated[int, Ge(0)]
+"""A whole number ≥ 0 (a seed, an index, a count where 0 means none)."""
+OpenUnit = Annotated[float, Interval(gt=0, lt=1)]
+"""A number strictly between 0 and 1 (a kernel value at its radius, a decay factor)."""
+AboveOne = Annotated[float, Gt(1)]
+"""A ratio > 1 (a factor over a reference that it must exceed)."""
+Cosine = Annotated[float, Interval(ge=-1, le=1)]
+"""A cosine, in [−1, 1]."""
+Degrees = Annotated[float, Interval(ge=0, le=180)]
+"""An angle between two directions, in degrees, in [0, 180]."""
+
+MISSING = "???"
+"""OmegaConf's mark of a mandatory value not given (``run: ???``)."""
+
+# ------------------------------------------------------------------------------ geods generate / train / evaluate
+
+ModelKind = Literal["first_order", "second_order", "euclideanizing_flow"]
+SPDStructure = Literal["spherical", "diagonal", "full", "eigen"]
+SPD_STRUCTURES = typing.get_args(SPDStructure)
+
 
 @dataclass
 class PsiConfig:
-    hidden: list[int] = field(default_factory=lambda: [64, 64])
-    activation: str = "tanh"
-    init: str = "default"
+    hidden: list[PositiveInt] = field(default_factory=lambda: [64, 64])
+    activation: Literal["tanh", "softplus", "sigmoid", "sin"] = "tanh"
+    init: Literal["default", "near_zero"] = "default"
 
 
 @dataclass
 class SPDConfig:
-    structure: str = "full"        # spherical | diagonal | full | eigen
-    init: Optional[float] = 1.0    # the start init·I (null: the model's default)
-    init_mode: str = "fixed"       # fixed: init·I | random: the authors' draw, eigenvalues init·e^u, u ~ U(0, 1) |
-                                   # descent (K only): where the demonstrations descend ½x̃ᵀKx̃, det K = init^d
+    structure: SPDStructure = "full"
+    init: Optional[Positive] = 1.0    # the start init·I (null: the model's default)
+    init_mode: Literal["fixed", "random", "descent"] = "fixed"
+    # fixed: init·I | random: the authors' draw, eigenvalues init·e^u, u ~ U(0, 1) |
+    # descent (K only): where the demonstrations descend ½x̃ᵀKx̃, det K = init^d
     learnable: bool = True
 
 
 @dataclass
 class ModelConfig:
-    kind: str = "second_order"
+    kind: ModelKind = "second_order"
     psi: PsiConfig = field(default_factory=PsiConfig)
     stiffness: SPDConfig = field(default_factory=SPDConfig)
     damping: SPDConfig = field(default_factory=lambda: SPDConfig(init=None))
-    damping_mode: str = "riemannian"
+    damping_mode: Literal["riemannian", "euclidean"] = "riemannian"
     # Euclideanizing-flow baseline (model=euclideanizing_flow); ignored by the manifold models
-    variant: str = "paper"
-    n_layers: int = 10
-    n_features: int = 200
-    lengthscale: float = 1.5
+    variant: Literal["paper", "rana"] = "paper"
+    n_layers: PositiveInt = 10
+    n_features: PositiveInt = 200
+    lengthscale: Positive = 1.5
+
+    def __post_init__(self) -> None:
+        if self.damping.init_mode == "descent":
+            raise ConfigError("model.damping.init_mode=descent is for the stiffness only (D follows K: 2√K); "
+                              "use fixed or random")
 
 
 @dataclass
 class TrainSettings:
-    lr: float = 1e-2
-    weight_decay: float = 1e-6
-    max_epochs: int = 5000
-    tol: float = 1e-10
-    tol_patience: int = 5
-    plateau_factor: float = 0.5
-    plateau_patience: int = 200
-    plateau_threshold: float = 1e-3
-    dtype: str = "float32"
-    checkpoint_every: int = 500
-    divergence_factor: float = 1e6
-    grad_clip: Optional[float] = None
-    threads: Optional[int] = None
-    loss: str = "mse"
+    lr: Positive = 1e-2
+    weight_decay: NonNegative = 1e-6
+    max_epochs: PositiveInt = 5000
+    tol: NonNegative = 1e-10
+    tol_patience: PositiveInt = 5
+    plateau_factor: OpenUnit = 0.5
+    plateau_patience: NonNegativeInt = 200
+    plateau_threshold: NonNegative = 1e-3
+    dtype: Literal["float32", "float64"] = "float32"
+    checkpoint_every: NonNegativeInt = 500  # 0: only at the end
+    divergence_factor: AboveOne = 1e6
+    grad_clip: Optional[Positive] = None
+    threads: Optional[NonNegativeInt] = None  # 0 or null: leave torch's thread count
+    loss: Literal["mse", "smooth_l1"] = "mse"
     keep_best: bool = False  # return the lowest-training-loss iterate instead of the last (see training.py)
 
 
 @dataclass
 class DataConfig:
     root: str = "datasets"
-    n_points: int = 1000
-    n_train: int = 4
-    split_seed: Optional[int] = None
-    split_index: Optional[int] = None  # the k-th of the C(n, n_train) train sets (lexicographic) instead of the seeded split
-    dataset_seed: Optional[int] = None
-    dt: Optional[float] = None
-    settle_tail: float = 0.0
+    n_points: PositiveInt = 1000
+    n_train: PositiveInt = 4
+    split_seed: Optional[NonNegativeInt] = None
+    split_index: Optional[NonNegativeInt] = None  # the k-th of the C(n, n_train) train sets (lexicographic) instead of the seeded split
+    dataset_seed: Optional[NonNegativeInt] = None
+    dt: Optional[Positive] = None
+    settle_tail: Annotated[float, Interval(ge=0, lt=1)] = 0.0  # share of the path length retimed to rest (0: off)
 
 
 @dataclass
 class TrainConfig:
     dataset: str = "arm2_demo1"
-    seed: int = 0
+    seed: NonNegativeInt = 0
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainSettings = field(default_factory=TrainSettings)
@@ -100,18 +145,18 @@ class TrainConfig:
 
 @dataclass
 class EvalSettings:
-    convention: str = "paper_code"
-    dt: float = 0.01
-    horizon: float = 20.0
-    substeps: int = 1  # integrator steps per rollout sample (dt / substeps each; the path is still sampled every dt)
+    convention: Literal["paper_code", "paper_text"] = "paper_code"
+    dt: Positive = 0.01
+    horizon: Positive = 20.0
+    substeps: PositiveInt = 1  # integrator steps per rollout sample (dt / substeps each; the path is still sampled every dt)
     figures: bool = True
-    grid: int = 25
-    speed_floor: Optional[float] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
+    grid: PositiveInt = 25
+    speed_floor: Optional[Positive] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
 
 
 @dataclass
 class EvaluateConfig:
-    run: str = "???"
+    run: str = MISSING
     eval: EvalSettings = field(default_factory=EvalSettings)
     run_dir: Optional[str] = None
     name: str = ""
@@ -120,65 +165,181 @@ class EvaluateConfig:
 @dataclass
 class GenerateConfig:
     dataset: str = "arm2_reference"
-    seed: int = 0
+    seed: NonNegativeInt = 0
     root: str = "datasets"
     overwrite: bool = False
 
 
-CONVENTIONS = ("paper_code", "paper_text")
-MODEL_KINDS = ("first_order", "second_order", "euclideanizing_flow")
-SPD_STRUCTURES = ("spherical", "diagonal", "full", "eigen")
-SPD_INIT_MODES = ("fixed", "random", "descent")
+# ------------------------------------------------------------------------------ the mechanism
 
 
-def _one_line(err: Exception) -> str:
-    msg = str(err).strip().splitlines()
-    head = msg[0] if msg else type(err).__name__
-    key = next((ln.split(":", 1)[1].strip() for ln in msg if ln.strip().startswith("full_key:")), "")
-    return f"{head} (key: {key})" if key and key not in head else head
+def typed(schema: type, cfg: DictConfig | dict, prefix: str = "") -> Any:
+    """Validate ``cfg`` against the dataclass ``schema`` and return an instance of it.
 
-
-def typed(schema: type, cfg: DictConfig | dict) -> Any:
-    """Validate ``cfg`` against dataclass ``schema`` and return an instance of it.
+    Missing keys take the schema's defaults; numbers are converted to the declared type
+    (``1`` → ``1.0`` for a float, a list → a tuple where a tuple is declared). ``prefix`` is
+    put before every key named in a message (``sim`` for the ``sim.*`` settings of simulate).
 
     Raises
     ------
     ConfigError
-        For an unknown key, a wrong type or a missing mandatory value, in one line.
+        One line naming the first bad key: unknown, of a wrong type, out of its range, not one of
+        its choices, or mandatory (``???``) and not given.
     """
+    from pydantic import ValidationError
+
+    data = _plain(cfg)
     try:
-        base = OmegaConf.structured(schema)
-        merged = OmegaConf.merge(base, cfg)
-        obj = OmegaConf.to_object(merged)
-    except OmegaConfBaseException as err:
-        raise ConfigError(f"invalid configuration: {_one_line(err)}; see conf/ for the valid keys and types") from None
-    _check_choices(obj)
+        (obj,) = _adapter(schema).validate_python((data,))
+    except ValidationError as err:
+        raise ConfigError(_message(schema, err.errors()[0], prefix)) from None
+    _check_given(obj, prefix)
     return obj
-
-
-def _check_choices(obj: Any) -> None:
-    if isinstance(obj, (TrainConfig,)):
-        if obj.model.kind not in MODEL_KINDS:
-            raise ConfigError(f"unknown model.kind {obj.model.kind!r}; choose one of {MODEL_KINDS}")
-        if obj.train.dtype not in ("float32", "float64"):
-            raise ConfigError(f"train.dtype must be float32 or float64, got {obj.train.dtype!r}")
-        for part in ("stiffness", "damping"):
-            spd = getattr(obj.model, part)
-            if spd.structure not in SPD_STRUCTURES:
-                raise ConfigError(f"unknown model.{part}.structure {spd.structure!r}; choose one of {SPD_STRUCTURES}")
-            if spd.init_mode not in SPD_INIT_MODES:
-                raise ConfigError(f"unknown model.{part}.init_mode {spd.init_mode!r}; choose one of {SPD_INIT_MODES}")
-            if part == "damping" and spd.init_mode == "descent":
-                raise ConfigError("model.damping.init_mode=descent is for the stiffness only (D follows K: 2√K); "
-                                  "use fixed or random")
-            if spd.init is not None and not spd.init > 0:
-                raise ConfigError(f"model.{part}.init must be > 0 (or null), got {spd.init}")
-        if obj.train.max_epochs < 0:
-            raise ConfigError("train.max_epochs must be >= 0")
-    if isinstance(obj, EvaluateConfig) and obj.eval.convention not in CONVENTIONS:
-        raise ConfigError(f"unknown eval.convention {obj.eval.convention!r}; choose one of {CONVENTIONS}")
 
 
 def to_dict(obj: Any) -> dict:
     """A typed config back to a plain dict (for config.yaml)."""
     return asdict(obj)
+
+
+@functools.lru_cache(maxsize=None)
+def _adapter(schema: type):
+    """pydantic's validator of ``schema``. The schema sits in a one-element tuple so that the
+    settings below apply to it and to every dataclass nested in it (stdlib dataclasses take the
+    configuration of what contains them): unknown keys refused, numbers accepted for strings."""
+    from pydantic import ConfigDict, TypeAdapter
+
+    return TypeAdapter(tuple[schema], config=ConfigDict(extra="forbid", coerce_numbers_to_str=True))
+
+
+def _plain(cfg: Any) -> Any:
+    if isinstance(cfg, (DictConfig, ListConfig)):
+        try:
+            return OmegaConf.to_container(cfg, resolve=True)
+        except OmegaConfBaseException as err:
+            head = (str(err).strip().splitlines() or [type(err).__name__])[0]
+            raise ConfigError(f"invalid configuration: {head}; see conf/ for the valid keys and types") from None
+    return cfg
+
+
+def _check_given(obj: Any, prefix: str) -> None:
+    """Refuse a mandatory string field left at ``???``."""
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        key = _join(prefix, f.name)
+        if value == MISSING:
+            raise ConfigError(f"{key} is not set; pass {key}=<value>")
+        if dataclasses.is_dataclass(value):
+            _check_given(value, key)
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix and key and not key.startswith("[") else prefix + key
+
+
+@functools.lru_cache(maxsize=None)
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls, include_extras=True)
+
+
+def _members(tp: Any) -> tuple:
+    """The members of a union (``X | None`` → ``(X, NoneType)``), else ``(tp,)``."""
+    return typing.get_args(tp) if typing.get_origin(tp) in (Union, types.UnionType) else (tp,)
+
+
+def _strip(tp: Any) -> Any:
+    """``tp`` without ``Annotated`` and without ``None`` in an ``Optional``."""
+    if typing.get_origin(tp) is Annotated:
+        tp = typing.get_args(tp)[0]
+    members = [m for m in _members(tp) if m is not type(None)]
+    return _strip(members[0]) if len(members) == 1 and len(_members(tp)) > 1 else tp
+
+
+def _locate(schema: type, loc: tuple) -> tuple[str, Any, Optional[type]]:
+    """Follow an error location through ``schema``: the dotted key, the annotation found there
+    (None past the schema: an unknown key) and the dataclass that holds the last key."""
+    key, tp, holder = "", schema, None
+    for part in loc:
+        inner = _strip(tp)
+        origin = typing.get_origin(inner)
+        if dataclasses.is_dataclass(inner):
+            holder, tp = inner, _hints(inner).get(part)
+            key = _join(key, str(part))
+            if tp is None:
+                break
+        elif origin in (list, tuple) and isinstance(part, int):
+            args = [a for a in typing.get_args(inner) if a is not Ellipsis]
+            tp = args[part] if len(args) > 1 else args[0]
+            key += f"[{part}]"
+        elif origin is dict:
+            tp = typing.get_args(inner)[1]
+            key = _join(key, str(part))
+        else:  # a union's member tags (or anything else): the key is reached
+            break
+    return key, tp, holder
+
+
+def _bounds(tp: Any) -> dict[str, float]:
+    """The range declared on ``tp`` (``Annotated`` metadata), as ``{'gt'|'ge'|'lt'|'le': bound}``."""
+    for member in _members(tp):
+        if typing.get_origin(member) is Annotated:
+            out = {}
+            for meta in typing.get_args(member)[1:]:
+                if isinstance(meta, (Gt, Ge, Lt, Le, Interval)):
+                    out.update({k: getattr(meta, k) for k in ("gt", "ge", "lt", "le")
+                                if getattr(meta, k, None) is not None})
+            if out:
+                return out
+    return {}
+
+
+def _range_text(bounds: dict[str, float]) -> str:
+    """``{'ge': 0, 'lt': 1}`` → ``in [0, 1)``; ``{'gt': 0}`` → ``> 0``."""
+    lo = f"[{bounds['ge']:g}" if "ge" in bounds else f"({bounds['gt']:g}" if "gt" in bounds else ""
+    hi = f"{bounds['le']:g}]" if "le" in bounds else f"{bounds['lt']:g})" if "lt" in bounds else ""
+    if lo and hi:
+        return f"in {lo}, {hi}"
+    op = {"gt": ">", "ge": ">=", "lt": "<", "le": "<="}
+    return " and ".join(f"{op[k]} {v:g}" for k, v in bounds.items())
+
+
+def _describe(tp: Any) -> str:
+    """What a value of annotation ``tp`` must be, in words."""
+    if typing.get_origin(tp) is Annotated:
+        tp = typing.get_args(tp)[0]
+    if len(_members(tp)) > 1:
+        return " or ".join(_describe(m) for m in _members(tp))
+    if typing.get_origin(tp) is Literal:
+        choices = typing.get_args(tp)
+        return repr(choices[0]) if len(choices) == 1 else "one of " + ", ".join(map(str, choices))
+    origin = typing.get_origin(tp) or tp
+    names = {type(None): "null", bool: "true or false", int: "an integer", float: "a number", str: "a string",
+             list: "a list", tuple: "a list", dict: "a mapping"}
+    return "a mapping" if dataclasses.is_dataclass(tp) else names.get(origin, getattr(tp, "__name__", str(tp)))
+
+
+RANGE_ERRORS = ("greater_than", "greater_than_equal", "less_than", "less_than_equal")
+
+
+def _message(schema: type, error: dict, prefix: str) -> str:
+    """One line for pydantic's first error: the key, the value and what is valid."""
+    key, tp, holder = _locate(schema, tuple(error["loc"])[1:])
+    key = _join(prefix, key) or "the configuration"
+    value = error.get("input")
+    if tp is None or error["type"] in ("unexpected_keyword_argument", "extra_forbidden"):
+        known = ", ".join(f.name for f in dataclasses.fields(holder)) if holder else ""
+        parent = key.rpartition(".")[0]
+        return f"unknown key {key}; the keys of {parent} are {known}" if parent else f"unknown key {key}; the keys are {known}"
+    bounds = _bounds(tp)
+    if error["type"] in RANGE_ERRORS and bounds:
+        return f"{key} = {value!r} is out of range (must be {_range_text(bounds)})"
+    if typing.get_origin(_strip(tp)) is Literal:
+        choices = ", ".join(map(str, typing.get_args(_strip(tp))))
+        return f"{key} = {value!r} is not one of {choices}" + (" (or null)" if type(None) in _members(tp) else "")
+    if error["type"] in ("missing", "missing_argument"):
+        if key.endswith("]"):  # an item of a fixed-length list
+            return f"{key.rpartition('[')[0]} has too few values ({key} is missing)"
+        return f"{key} is not set; pass {key}=<value>"
+    if error["type"].endswith(("_type", "_parsing")) or error["type"] in ("int_from_float", "literal_error"):
+        return f"{key} = {value!r} is not {_describe(tp)}"
+    return f"{key} = {value!r} is refused: {error['msg']}"  # e.g. a list of the wrong length

@@ -1,4 +1,4 @@
-"""Evaluate a trained system on test demonstrations (DESIGN.md §4): numbers, no files."""
+"""Evaluate a trained system on test demonstrations (docs/design.md §4): numbers, no files."""
 
 from __future__ import annotations
 

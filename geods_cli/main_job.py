@@ -15,10 +15,10 @@ from pathlib import Path
 import numpy as np
 
 from geods_cli import runs
-from geods_cli.cli import run_command
+from geods_cli.commands import run_command
 from geods_cli.errors import GeodsError
+from geods_cli.report import write_tables
 from geods_cli.tables import published
-from geods_cli.tasks import write_tables
 
 def main(argv: list[str]) -> Path:
     dataset = next((a.split("=", 1)[1] for a in argv if a.startswith("dataset=")), "arm2_demo1")

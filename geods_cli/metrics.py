@@ -1,4 +1,4 @@
-"""Evaluation metrics: trajectories in, numbers out (DESIGN.md §4).
+"""Evaluation metrics: trajectories in, numbers out (docs/design.md §4).
 
 Two conventions:
 

@@ -1,4 +1,4 @@
-"""The run directory: the only code that knows its layout (DESIGN.md §7).
+"""The run directory: the only code that knows its layout (docs/design.md §7).
 
 ::
 
@@ -78,7 +78,7 @@ def setup_logging(run_dir: Path) -> logging.Logger:
 
     The logger is re-enabled first: a ``logging.config.dictConfig`` with
     ``disable_existing_loggers`` (Hydra's ``disabled`` logging configs, some libraries) switches
-    it off for good, which used to leave every table job's ``log.txt`` empty."""
+    it off for good, which would leave every table job's ``log.txt`` empty."""
     log.disabled = False
     log.setLevel(logging.INFO)
     for h in list(log.handlers):
@@ -147,14 +147,13 @@ NUMERICS_NOT_RECORDED = "not recorded"  # a training or job record from before n
 def numerics() -> str:
     """What decides a training's floating-point results on a CPU, as one string.
 
-    The same job gives bit-identical results wherever this string is the same (measured: AMD
-    family 25 model 1 and family 23 model 49 VMs, both AVX2, 30 first-order arm jobs identical to
-    the last digit), and differs in the last bits where it is not, which 5000 Adam epochs amplify
-    (docs/reproduction.md, "The machine, not the code"): torch's version, the kernel set it
-    dispatched to, the CPU vendor (MKL's code paths differ between vendors) and the thread count
-    (the order of parallel reductions). Job records carry it so that a table built from a cache
-    says when its jobs came from different numerics. A training resumed (``resume=``) under other
-    numerics than it started with records every part (:func:`numerics_of`).
+    The same job gives bit-identical results wherever this string is the same, and differs in the
+    last bits where it is not, which 5000 Adam epochs amplify (docs/findings.md §4): torch's
+    version, the kernel set it dispatched to, the CPU vendor (MKL's code paths differ between
+    vendors) and the thread count (the order of parallel reductions). Job records carry it so
+    that a table built from a cache says when its jobs came from different numerics. A training
+    resumed (``resume=``) under other numerics than it started with records every part
+    (:func:`numerics_of`).
     """
     try:
         capability = torch.backends.cpu.get_cpu_capability()
@@ -222,7 +221,7 @@ def start_run(command: str, config: dict, explicit: str | None, tag: str, seed: 
 def write_metrics(run_dir: Path, metrics: dict) -> None:
     """metrics.json: flat keys, JSON numbers (NaN written as null)."""
     clean = {k: (None if isinstance(v, float) and v != v else v) for k, v in metrics.items()}
-    tmp = run_dir / (METRICS + ".tmp")
+    tmp = run_dir / f"{METRICS}.{os.getpid()}.tmp"  # one temp file per writer: two writers never share one
     tmp.write_text(json.dumps(clean, indent=2, sort_keys=True))
     os.replace(tmp, run_dir / METRICS)
 
@@ -325,7 +324,7 @@ class LoadedRun:
 def load_run(run_dir: str | Path) -> LoadedRun:
     """Rebuild a trained run (model, split, metrics) from its directory."""
     from geods_cli.config import TrainConfig, typed
-    from geods_cli.data.dataset import load_dataset
+    from geods_cli.data import load_dataset
     from geods_cli.models import build_model
 
     path = Path(run_dir)

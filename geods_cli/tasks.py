@@ -18,6 +18,7 @@ import torch
 from geods_cli import runs
 from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, to_dict, typed
 from geods_cli.errors import ConfigError, DataError, Interrupted, RunError, TrainingDiverged
+from geods_cli.report import write_tables
 from geods_cli.training import DTYPES, History, TrainData, TrainState, fit, use_threads
 
 # --------------------------------------------------------------------------- generate
@@ -48,9 +49,6 @@ def run_generate(cfg: GenerateConfig) -> Path:
 
 def _prepare_data(cfg: TrainConfig):
     from geods_cli.data import preprocess, resolve_dataset, split
-    from geods_cli.data.preprocess import check_settle_tail
-
-    check_settle_tail(cfg.data.settle_tail)  # before any run directory exists
 
     kw = {"dt": cfg.data.dt} if cfg.data.dt is not None else {}
     name = cfg.dataset
@@ -137,7 +135,7 @@ def _state_dict(state: TrainState) -> dict:
 
 
 def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
-    from geods_cli.data.dataset import load_dataset, save_dataset
+    from geods_cli.data import load_dataset, save_dataset
     from geods_cli.models import build_model
 
     state = None
@@ -261,31 +259,12 @@ def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool)
 # --------------------------------------------------------------------------- evaluate
 
 
-def _cell(v) -> str:
-    return f"{v:.4g}" if isinstance(v, float) else str(v)
-
-
-def write_tables(folder: Path, stem: str, rows: list[dict], keys: list[str]) -> None:
-    """``<stem>.md``, ``<stem>.tex`` and ``<stem>.csv`` of ``rows`` (dicts) in column order ``keys``."""
-    from geods_cli.tables.builders import markdown_table, tex_escape
-
-    body = [[_cell(r.get(k, "")) for k in keys] for r in rows]
-    (folder / f"{stem}.md").write_text(markdown_table(keys, body))
-    tex = ["\\begin{tabular}{" + "l" * len(keys) + "}", " & ".join(tex_escape(k) for k in keys) + " \\\\ \\hline"]
-    tex += [" & ".join(tex_escape(c) for c in row) + " \\\\" for row in body]
-    (folder / f"{stem}.tex").write_text("\n".join(tex + ["\\end{tabular}"]) + "\n")
-    with (folder / f"{stem}.csv").open("w", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
-        w.writeheader()
-        w.writerows(rows)
-
-
 def _evaluated_model(loaded, settings):
     """The trained model, or (``eval.speed_floor``) its time reparametrisation with a speed floor
     (SpeedFloor checks the run and ρ; its refusal becomes a one-line config error)."""
     if settings.speed_floor is None:
         return loaded.model
-    from geods_cli.dynamics.modifiers import SpeedFloor
+    from geods_cli.dynamics.deployed import SpeedFloor
 
     try:
         return SpeedFloor(loaded.model, float(settings.speed_floor))
@@ -294,24 +273,10 @@ def _evaluated_model(loaded, settings):
                           "drop eval.speed_floor or pass a positive one for a first-order run") from None
 
 
-def _check_eval(settings) -> None:
-    """Refuse a bad rollout step, horizon or sub-step count before a run directory exists."""
-    from geods_cli.evaluation import check_substeps
-
-    for name in ("dt", "horizon"):
-        if not float(getattr(settings, name)) > 0:
-            raise ConfigError(f"eval.{name} must be positive, got {getattr(settings, name)}; e.g. eval.dt=0.01 eval.horizon=20")
-    try:
-        check_substeps(settings.substeps)
-    except ValueError as err:
-        raise ConfigError(f"eval.substeps: {err}") from None
-
-
 def run_evaluate(cfg: EvaluateConfig) -> Path:
     from geods_cli.evaluation import evaluate
     from geods_cli.plots import model_figures
 
-    _check_eval(cfg.eval)
     loaded = runs.load_run(cfg.run)
     tag = Path(cfg.run).name + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)

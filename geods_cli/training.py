@@ -1,7 +1,7 @@
 """Full-batch training of a dynamical system on demonstrations: ``fit(model, data, settings)``.
 
 Writes no files: checkpointing goes through the ``on_checkpoint`` callback, so the caller (the
-run layer) decides where state lands. Losses (the paper's, DESIGN §4):
+run layer) decides where state lands. Losses (the paper's, docs/design.md §4):
 
 * first order:  MSE(f(x_m), ẋ_m)
 * second order: MSE(f(x_m, ẋ_m), ẍ_m)
@@ -12,9 +12,8 @@ every iteration; training stops after ``max_epochs`` iterations or when |Δloss|
 otherwise stop it by chance).
 
 The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
-full-batch loss spikes now and then (arm row b, rep 0: every ≈ 300 iterations, up to 3–21 × the
-lowest so far, back under 2 × within ≈ 25 iterations), and the last iterate can
-land on one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
+full-batch loss spikes now and then (docs/findings.md §3), and the last iterate can land on
+one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
 iteration's loss is the full-batch loss of the parameters it was computed at, so this is the
 training objective's best point, not a validation choice). The optimisation itself is unchanged:
 the same iterates, bit for bit.
@@ -180,7 +179,7 @@ def fit(
         )
 
     good = snapshot()
-    calm = 0  # consecutive iterations with |Δloss| ≤ tol
+    calm = trailing_calm(history.loss, settings.tol)  # consecutive iterations with |Δloss| ≤ tol (a resume continues the count)
     t0 = time.perf_counter() - (history.seconds[-1] if history.seconds else 0.0)
     reference = history.loss[0] if history.loss else None
     try:
@@ -238,6 +237,17 @@ def fit(
 
 def _params(model: torch.nn.Module) -> dict:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def trailing_calm(losses: list[float], tol: float) -> int:
+    """The number of trailing iterations of ``losses`` whose change from the one before is ≤ ``tol``:
+    the convergence count the loop had reached after them (0 for an empty or fresh history)."""
+    n = 0
+    for i in range(len(losses) - 1, 0, -1):
+        if abs(losses[i] - losses[i - 1]) > tol:
+            break
+        n += 1
+    return n
 
 
 def _keep_best(model, data: TrainData, settings: TrainSettings, best: dict | None, epoch: int, history: History) -> None:

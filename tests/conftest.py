@@ -19,7 +19,7 @@ TINY = ["data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=30", "tr
 
 @pytest.fixture(scope="session")
 def data_root(tmp_path_factory) -> Path:
-    """A datasets/ root holding arm2_demo1 (generated once per session)."""
+    """A datasets/ root holding arm2_demo1 (generated once per test run)."""
     from geods_cli.data import generate_dataset
 
     root = tmp_path_factory.mktemp("datasets")

@@ -151,3 +151,29 @@ def test_keep_best_survives_interrupt_and_resume():
     assert (resumed.kept_epoch, resumed.kept_loss) == (full.kept_epoch, full.kept_loss)
     for a, b in zip(full_model.state_dict().values(), resumed_model.state_dict().values()):
         torch.testing.assert_close(a, b, atol=0, rtol=0)
+
+
+def test_trailing_calm_counts_the_last_small_changes():
+    from geods_cli.training import trailing_calm
+
+    assert trailing_calm([], 0.1) == 0 and trailing_calm([1.0], 0.1) == 0
+    assert trailing_calm([1.0, 0.5, 0.45, 0.44], 0.1) == 2
+    assert trailing_calm([1.0, 0.99, 0.98, 0.5], 0.1) == 0
+
+
+def test_resume_inside_a_convergence_run_stops_where_the_uninterrupted_one_does():
+    """The convergence count (|Δloss| ≤ tol for tol_patience iterations) continues across a resume."""
+    settings = TrainSettings(max_epochs=300, checkpoint_every=1, dtype="float64", tol=2e-3, tol_patience=6)
+    full = fit(_model(), _data(), settings)
+    assert full.stop_reason == "converged"
+    stop = len(full.loss)
+    saved = {}
+
+    def on_epoch(epoch, loss, lr):
+        if epoch == stop - 3:  # three iterations into the last calm stretch
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit(_model(), _data(), settings, on_epoch=on_epoch, on_checkpoint=lambda s: saved.update(state=s))
+    resumed = fit(_model(seed=99), _data(), settings, state=saved["state"])
+    assert resumed.stop_reason == "converged" and resumed.loss == full.loss

@@ -1,4 +1,4 @@
-# DESIGN §4. paper_text: the paper's formulas; paper_code: what the authors' code computed.
+# docs/design.md §4. paper_text: the paper's formulas; paper_code: what the authors' code computed.
 convention: paper_code     # paper_code | paper_text
 dt: 0.01                   # rollout step for DTWD
 horizon: 20.0              # rollout length in seconds

@@ -4,9 +4,8 @@
 # The paper's model and optimiser (psi 3->64->64->1 tanh, full learned K, Adam 1e-2, weight decay
 # 1e-6, plateau halving, 5000 iterations) on the demonstrations' paths with a well-conditioned
 # timing (datasets/franka_demos_retimed, see its README: on the recorded timing the streamlines
-# leave the demonstrations, model-only DTWD 6-15), split as the authors' robot experiment:
+# leave the demonstrations; docs/results/robot.md), split as the authors' robot experiment:
 # train demos 1-4, test demos 5-7 (the permutation of split seed 228).
-# Measured (2 cores, 100-110 s): model-only DTWD 0.80 +- 0.02 (seed 0), 0.91 (seed 2), 2.11 (seed 1).
 defaults:
   - override /model: first_order
   - override /train: paper

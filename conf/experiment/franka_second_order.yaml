@@ -3,9 +3,9 @@
 # first-order run (the paper's incremental learning: psi and K copied, D critically damped):
 #   geods train experiment=franka_second_order init_from=<geods train experiment=franka_first_order run>
 # Same data and split as franka_first_order.yaml. On its own the second-order field fits the
-# accelerations poorly (loss ~5e-2, model-only DTWD 11-18, as the authors' robot model: loss 2.7e-2);
-# geods simulate steers it toward the init_from run's first-order field (directional.weight=15,
-# the authors' QP-ID setting), which gives model-only DTWD ~0.5 (semi-implicit Euler, 20 s).
+# accelerations poorly (as the authors' robot model does); geods simulate steers it toward the
+# init_from run's first-order field (directional.weight=15, the authors' QP-ID setting;
+# docs/results/robot.md).
 defaults:
   - override /model: second_order
   - override /train: paper

@@ -4,9 +4,9 @@
 # ε = 0.85: each kernel is steepest outside its disc (σ ≈ 1.24 r), so a geodesic that climbs the
 # ridge head-on lingers in front of the obstacle instead of inside it. Weight 4: the overlapping
 # kernels make a ridge (and a dome over the cavity) high enough that the geodesic phase slides off
-# it instead of climbing over (weight 2 let a near-axis start through). RK4: semi-implicit Euler
-# at dt = 0.01 is not converged on the ridge's steep flanks. 60 s: the slide off is slow (the
-# suite measures ≈ 20 s median, 29 s max for the semicircle; 120 s for the horseshoe).
+# it instead of climbing over. RK4: semi-implicit Euler at dt = 0.01 is not converged on the
+# ridge's steep flanks. 60 s: the slide off is slow (120 s for the horseshoe; the suite's times:
+# docs/results/obstacles.md).
 motion: hybrid
 kernel:
   weight: 4.0

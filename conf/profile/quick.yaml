@@ -1,5 +1,5 @@
 # @package _global_
-# PROFILE=quick: the same pipeline on tiny budgets (a few minutes on 2 cores); its jobs have
+# PROFILE=quick: the same pipeline on tiny budgets (a smoke test of the whole pipeline); its jobs have
 # their own settings hash, so they never mix with full-profile results.
 defaults:
   - override /protocol@evaluation: evaluation_quick

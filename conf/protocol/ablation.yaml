@@ -1,8 +1,8 @@
 # The paper's appendix ablation: second-order MSE over psi's depth (1-6 hidden layers) x width
 # (8-256), with K and D spherical and fixed (D critically damped in flat space: D = 2 sqrt(K)).
 # The paper does not name the dataset; row a (arm2_demo1) is used here. It trains to convergence
-# with 1000 points per demonstration and averages 10 runs; the default here is sized to about an
-# hour on 2 cores (3 repetitions, 1000 epochs, 250 points per demonstration). For the paper's
+# with 1000 points per demonstration and averages 10 runs; the default here is a smaller budget
+# (3 repetitions, 1000 epochs, 250 points per demonstration). For the paper's
 # budget: ablation.reps=10 and drop the data.n_points / train.max_epochs overrides from `common`.
 name: ablation
 description: "Ablation (paper appendix): second order, K and D spherical and fixed, layers x width"

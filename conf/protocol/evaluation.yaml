@@ -1,21 +1,20 @@
-# The paper's "Evaluation results" table (DESIGN §4): six two-link-arm sets (rows a-f), five
+# The paper's "Evaluation results" table (docs/design.md §4): six two-link-arm sets (rows a-f), five
 # repetitions each a fresh random 4/3 split of the 7 demonstrations (seed = split seed = rep),
 # EF vs first vs second order, RMSE / CS / DTWD under both conventions. The same runs give the
 # "Training results" table (final loss, seconds per epoch, epochs).
 # Every cell is `geods train <common> <row> <method> seed=<rep>` + `geods evaluate`.
+defaults:
+  - _self_
+  - rows@rows: arm2          # protocol/rows/arm2.yaml: rows a-f = arm2_demo1..6 (a group, so that an overlay can
+                             # replace the whole set: merging a mapping only adds keys)
+
 name: evaluation
 description: "Evaluation results (paper Table): rows a-f = arm2_demo1..6, 5 random 4/3 splits"
-rows:
-  a: [dataset=arm2_demo1]
-  b: [dataset=arm2_demo2]
-  c: [dataset=arm2_demo3]
-  d: [dataset=arm2_demo4]
-  e: [dataset=arm2_demo5]
-  f: [dataset=arm2_demo6]
+rows: {}                     # from the defaults list above (protocol/rows/arm2.yaml)
 methods:
   euclideanizing_flow: [model=euclideanizing_flow]   # 10 layers x 200 features, lengthscale 1.5
-  # psi 2x64 tanh starting flat (the paper's text's near-zero init: output layer std 1e-3; DESIGN §4's PyTorch
-  # default leaves first order b/d/e and the Euclidean second order's b above the published bound; docs/reproduction.md)
+  # psi 2x64 tanh starting flat (the paper's text's near-zero init: output layer std 1e-3); the authors' code uses
+  # PyTorch's default (model.psi.init=default). Why the protocol starts flat: docs/findings.md §3
   first_order: [model=first_order, model.psi.init=near_zero]            # K full SPD learned
   second_order: [model=second_order, model.psi.init=near_zero]          # K and D full SPD learned (Theorem-1 damping G^-1 D xdot)
   second_order_euclidean: [model=second_order, model.damping_mode=euclidean, model.psi.init=near_zero]   # the authors' code: D xdot

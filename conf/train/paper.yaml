@@ -1,4 +1,4 @@
-# DESIGN §4: the settings behind the paper's tables.
+# docs/design.md §4: the settings behind the paper's tables.
 lr: 0.01
 weight_decay: 1.0e-6       # the paper's only regulariser (lambda |w|^2)
 max_epochs: 5000           # full-batch iterations

@@ -1,5 +1,9 @@
 """Demonstration data: containers, folder format, generators, importers, preprocessing.
 
+Containers :class:`Trajectory` and :class:`Dataset` (:mod:`geods_cli.data.dataset`); one
+demonstration as CSV (:mod:`geods_cli.data.csv_io`); the dataset folder, ``dataset.yaml`` plus
+one CSV per demonstration (:mod:`geods_cli.data.folder`).
+
 Registry names (:func:`dataset_names`):
 
 - ``arm2_reference``, ``arm2_demo1`` .. ``arm2_demo6``: the paper's two-link-arm sets, generated
@@ -20,14 +24,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from geods_cli.data.arm2 import ARM2_NAMES, ARM2_SETS, arm2_dataset, simulate_arm2
-from geods_cli.data.dataset import (
-    KEPT_FILES,
-    MIN_SAMPLES,
-    Dataset,
-    Trajectory,
-    load_dataset,
-    save_dataset,
-)
+from geods_cli.data.csv_io import read_trajectory_csv, write_trajectory_csv
+from geods_cli.data.dataset import MIN_SAMPLES, Dataset, Trajectory
+from geods_cli.data.folder import KEPT_FILES, load_dataset, save_dataset
 from geods_cli.data.franka import (
     FRANKA_NAME,
     FrankaRecording,
@@ -48,6 +47,8 @@ __all__ = [
     "MIN_SAMPLES",
     "save_dataset",
     "load_dataset",
+    "read_trajectory_csv",
+    "write_trajectory_csv",
     "import_csv",
     "read_demonstration",
     "ARM2_SETS",

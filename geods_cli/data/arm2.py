@@ -123,7 +123,7 @@ ARM2_SETS: dict[str, Arm2Set] = {
          (-2.59, 1.35)),
     ),
 }
-"""The authors' seven sets (DESIGN.md §3); ``demo1``..``demo6`` are rows a–f of the paper's
+"""The authors' seven sets (docs/design.md §3); ``demo1``..``demo6`` are rows a–f of the paper's
 evaluation table."""
 
 ARM2_NAMES: tuple[str, ...] = tuple(f"arm2_{k}" for k in ARM2_SETS) + ("arm2_random",)

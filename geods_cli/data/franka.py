@@ -14,8 +14,8 @@ accelerations estimated from those positions by a Savitzky–Golay filter (windo
 0.21 s, polynomial order 3, first and second derivative, ``mode="interp"`` at the ends), both
 rounded to 1e-6. The filter derivative is used for the velocity rather than the recorded twist
 ``vx, vy, vz`` because it is consistent with the positions the DS is trained on (the twist is
-J(q)·q̇ from the joint encoders and differs from the derivative of the recorded positions by ~8 %
-rms); ``velocity="twist"`` rebuilds with the twist instead. The attractor is the mean end point
+J(q)·q̇ from the joint encoders and differs from the derivative of the recorded positions);
+``velocity="twist"`` rebuilds with the twist instead. The attractor is the mean end point
 (≈ (0.3828, −0.6745, 0.1027) m).
 
 Shapes: ``T`` samples; positions (T, 3), joints (T, 7).
@@ -29,13 +29,9 @@ from pathlib import Path
 
 import numpy as np
 
-from geods_cli.data.dataset import (
-    Dataset,
-    Trajectory,
-    load_dataset,
-    read_numeric_rows,
-    save_dataset,
-)
+from geods_cli.data.csv_io import read_numeric_rows
+from geods_cli.data.dataset import Dataset, Trajectory
+from geods_cli.data.folder import load_dataset, save_dataset
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -128,6 +124,8 @@ def load_franka_raw(path: Path) -> FrankaRecording:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise DataError(f"{path}: file not found; check the path to the raw Franka CSV") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise DataError(f"{path}: cannot be read as text ({err}); give a raw Franka CSV") from None
     lines = text.splitlines()
     if not lines:
         raise DataError(f"{path}: file is empty; expected a Franka recording with a header")
@@ -198,8 +196,8 @@ def franka_trajectory(
         path is unchanged. Why: a first-order manifold DS ẋ = −G⁻¹K(x − x*) can only slow
         down far from x* by aligning ∇ψ with K(x − x*), where the direction of the remaining
         velocity is ill-conditioned; the recordings' near-zero speed at the start and corners
-        made the learned streamlines leave the demonstrations (DTWD 6–15 with the paper's
-        settings), and σ ≈ α d is the speed of a well-conditioned (K ≈ α I) field.
+        asks for exactly that, so the learned streamlines leave the demonstrations
+        (docs/findings.md §8), and σ ≈ α d is the speed of a well-conditioned (K ≈ α I) field.
 
     Returns
     -------

@@ -2,7 +2,7 @@
 
 Two layouts are read, one demonstration per file, plain or gzip-compressed (``.gz``):
 
-(a) **header format** (the dataset-folder format, DESIGN.md §3): comma separated, header
+(a) **header format** (the dataset-folder format, docs/design.md §3): comma separated, header
     ``t,x1..xd,v1..vd[,a1..ad]`` (columns in any order). Without a ``t`` column the sampling
     period ``dt`` must be given.
 (b) **headerless numeric format**, like the authors' arm files: whitespace- (or comma-)
@@ -25,19 +25,18 @@ from pathlib import Path
 
 import numpy as np
 
-from geods_cli.data.dataset import (
-    MIN_SAMPLES,
-    Dataset,
-    Trajectory,
-    _first_data_line,
-    _is_float,
-    _open_text,
-    _stem,
-    _trajectory_from_columns,
-    load_dataset,
+from geods_cli.data.csv_io import (
+    UNREADABLE,
+    file_stem,
+    first_data_line,
+    is_float,
+    open_text,
     parse_header,
     read_numeric_rows,
+    trajectory_from_columns,
 )
+from geods_cli.data.dataset import MIN_SAMPLES, Dataset, Trajectory
+from geods_cli.data.folder import load_dataset
 from geods_cli.errors import DataError
 
 __all__ = ["import_csv", "read_demonstration", "expand_sources", "DATA_SUFFIXES"]
@@ -163,21 +162,21 @@ def read_demonstration(
     """
     path = Path(path)
     try:
-        with _open_text(path, "r") as fh:
+        with open_text(path, "r") as fh:
             content = fh.read()
     except FileNotFoundError:
         raise DataError(f"{path}: file not found; check the path") from None
-    except (OSError, UnicodeDecodeError, EOFError) as err:
+    except UNREADABLE as err:
         raise DataError(f"{path}: cannot be read as text ({err}); give a CSV/text file") from None
     lines = content.splitlines()
-    first = _first_data_line(lines)
+    first = first_data_line(lines)
     if first is None:
         raise DataError(f"{path}: file holds no data; give at least {MIN_SAMPLES} samples")
     line = lines[first]
     delimiter = "," if "," in line else None
     tokens = line.split(delimiter) if delimiter else line.split()
-    is_header = not all(_is_float(tok) for tok in tokens) if header is None else header
-    name = _stem(path)
+    is_header = not all(is_float(tok) for tok in tokens) if header is None else header
+    name = file_stem(path)
     if is_header:
         names = [tok.strip() for tok in tokens]
         body = "\n".join(lines[first + 1:])
@@ -191,12 +190,12 @@ def read_demonstration(
             raise DataError(
                 f"{path}: header has {d} position columns but dim={dim}; fix dim or the header"
             )
-        return _trajectory_from_columns(data[:, order], d, with_acc, name, path, first + 2)
+        return trajectory_from_columns(data[:, order], d, with_acc, name, path, first + 2)
     dt = _check_dt(dt, path, "the file has no header and no time column")
     data = read_numeric_rows("\n".join(lines[first:]), path, first + 1, delimiter, len(tokens))
     d, with_acc = _headerless_layout(data.shape[1], dim, path)
     t = np.arange(data.shape[0], dtype=np.float64) * dt
-    return _trajectory_from_columns(data, d, with_acc, name, path, first + 1, t=t)
+    return trajectory_from_columns(data, d, with_acc, name, path, first + 1, t=t)
 
 
 def import_csv(
@@ -266,7 +265,7 @@ def import_csv(
         if single is not None and Path(single).is_dir():
             name = Path(single).resolve().name
         elif len(files) == 1:
-            name = _stem(files[0])
+            name = file_stem(files[0])
         else:
             name = "imported"
     shown = ", ".join(str(f) for f in files[:3])

@@ -1,4 +1,4 @@
-"""The paper's preprocessing, train/test split and stacking (DESIGN.md §4).
+"""The paper's preprocessing, train/test split and stacking (docs/design.md §4).
 
 - :func:`subsample_arclength`: keep about ``n_points`` samples evenly spaced in arc length;
 - :func:`center_on_end`: shift a demonstration so that its own last point is the origin and set
@@ -221,9 +221,9 @@ def check_settle_tail(fraction: float) -> float:
 def settle_tail(traj: Trajectory, fraction: float) -> Trajectory:
     """Retime the last ``fraction`` of a demonstration's path so that it comes to rest at its end.
 
-    Recordings that stop at the target while still moving (LASA: a median |ẋ| of 4.9 mm/s on the
-    last kept sample, often still accelerating towards it, some with a sub-millimetre hook past it)
-    ask a second-order DS, whose equilibrium is (x*, 0), for the impossible. This keeps every
+    Recordings that stop at the target while still moving (LASA's, often still accelerating
+    towards it, some with a sub-millimetre hook past it; docs/findings.md §5) ask a second-order
+    DS, whose equilibrium is (x*, 0), for the impossible. This keeps every
     position and retimes the tail: with ``s`` the arc length, ``L`` the path length and ``b`` the
     first sample with ``s_b ≥ (1 − fraction) L``, the speed along the path becomes
 

@@ -1,16 +1,16 @@
 """Evaluation of a trained manifold DS in numpy: single states for control loops, batches for
 grid rollouts.
 
-A control tick queries the DS at one state; torch's per-call overhead (tens of µs per op)
-dominates there. :class:`NumpyDS` copies ψ's weights into float64 numpy arrays and evaluates the
-same closed forms (DESIGN.md §1) with a handful of small matrix-vector products:
+A control tick queries the DS at one state; torch's per-call overhead dominates there.
+:class:`NumpyDS` copies ψ's weights into float64 numpy arrays and evaluates the same closed forms
+(docs/design.md §1) with a handful of small matrix-vector products:
 
     ẋ = −G⁻¹K(x − x*),    ẍ = −G⁻¹(K(x − x*) + Dẋ + g (ẋᵀHẋ))   (n = 1, Sherman–Morrison)
 
 :meth:`NumpyDS.batch` evaluates them for a (B, d) batch (∇ψ by one reverse sweep, ẋᵀHẋ by the
-forward directional pass; a single state is a batch of one, ≈ 40 µs per query for a 2×64 ψ), and
-:func:`batched` wraps it, optionally with directional dissipation,
-for :func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables).
+forward directional pass; a single state is a batch of one), and :func:`batched` wraps it for
+:func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables; the
+deployed forms around it: :func:`geods_cli.dynamics.deployed.numpy_twin`).
 
 Manifold systems: only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component
 are supported. :class:`NumpyFlow` does the same for the Euclideanizing Flows baseline;
@@ -138,9 +138,8 @@ class NumpyFlow:
     numpy on (B, d) batches: the same closed forms (coupling chain forward with each layer's
     :math:`C` and :math:`e^{s}`, then the inverse-Jacobian solves in reverse order), with
     :math:`\Phi(x^*)` computed once instead of at every query. The (B, F) Fourier features go
-    through torch (its vectorised cos and sin are 3–9× faster than numpy's, depending on the machine:
-    ``make bench``); the small products, the squashing and the solves are numpy (a few µs per op
-    against torch's ≈ 10).
+    through torch (its vectorised cos and sin are faster than numpy's: ``make bench``); the small
+    products, the squashing and the solves are numpy (less overhead per op than torch).
     ``tests/dynamics/test_fast.py`` proves equality with the torch model (1e-10 in float64).
     """
 
@@ -193,7 +192,7 @@ class NumpyFlow:
         for l in self.layers:
             a, b, nb = l["a"], l["b"], l["n_b"]
             z = torch.addmm(l["beta_t"], torch.from_numpy(y[:, a]), l["WT_t"])  # (B, F)
-            out = torch.cos(z).numpy() @ l["L"].T + l["c"]  # torch's vectorised cos/sin: 3–9× numpy's
+            out = torch.cos(z).numpy() @ l["L"].T + l["c"]  # torch's vectorised cos/sin: faster than numpy's
             dr = (torch.sin(z).numpy() @ l["K"].T).reshape(B, 2 * nb, l["n_a"])
             th = np.tanh(out[:, :nb] / l["s_max"])
             exp_s = np.exp(l["s_max"] * th)
@@ -241,7 +240,7 @@ class BatchedNumpySystem:
         self._K = torch.as_tensor(ds.K, dtype=torch.float64)
 
     def stiffness(self):
-        """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.modifiers.SpeedFloor`)."""
+        """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.deployed.SpeedFloor`)."""
         return self._K
 
     def potential(self, x):
@@ -275,35 +274,26 @@ class BatchedNumpySystem:
         return torch.from_numpy(self.ds.batch(x.detach().cpu().numpy(), None if v is None else v.detach().cpu().numpy()))
 
 
-def batched(model):
-    """The numpy batch path of ``model`` when it has one, else None: a plain first- or second-order
-    manifold DS with a one-component PsiMLP becomes a :class:`BatchedNumpySystem`, a Euclideanizing
-    Flow a :class:`BatchedNumpyFlow`; a
-    DirectionalDissipation or a SpeedFloor of such systems keeps its own (torch) term around numpy
-    base (and reference) fields."""
-    from geods_cli.dynamics.flows import EuclideanizingFlow
-    from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
+def batched_manifold(model) -> BatchedNumpySystem | None:
+    """A plain first- or second-order manifold DS (exactly a FirstOrderDS or SecondOrderDS) with a
+    one-component PsiMLP as a :class:`BatchedNumpySystem`, else None."""
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+
+    if type(model) not in (FirstOrderDS, SecondOrderDS):
+        return None
+    try:
+        return BatchedNumpySystem(NumpyDS.from_model(model))
+    except TypeError:
+        return None
+
+
+def batched(model):
+    """The numpy batch path of a trained ``model`` when it has one, else None: a Euclideanizing Flow
+    becomes a :class:`BatchedNumpyFlow`, a plain manifold DS a :class:`BatchedNumpySystem`
+    (:func:`batched_manifold`). The deployed forms of these have theirs too
+    (:func:`geods_cli.dynamics.deployed.numpy_twin`)."""
+    from geods_cli.dynamics.flows import EuclideanizingFlow
 
     if type(model) is EuclideanizingFlow:
         return BatchedNumpyFlow(NumpyFlow.from_model(model))
-
-    def plain(m):
-        if type(m) not in (FirstOrderDS, SecondOrderDS):
-            return None
-        try:
-            return BatchedNumpySystem(NumpyDS.from_model(m))
-        except TypeError:
-            return None
-
-    if type(model) is DirectionalDissipation:
-        base, ref = plain(model.base), plain(model.reference)
-        if base is None or ref is None:
-            return None
-        return DirectionalDissipation(base, ref, model.strength, model.eps, model.in_metric, model.norm,
-                                      model.energy_cap, model.cap_band, model.speed_scale, model.gate_at_rest,
-                                      model.gate_mode, model.energy_floor, model.descent_budget)
-    if type(model) is SpeedFloor:
-        base = plain(model.base)
-        return None if base is None else SpeedFloor(base, model.floor, model.eps)
-    return plain(model)
+    return batched_manifold(model)

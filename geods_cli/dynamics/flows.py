@@ -643,7 +643,7 @@ class EuclideanizingFlow(nn.Module):
         _check_points(x, self.dim)
         y, states = self._chain(self._normalise(x))
         # x* goes through the chain on its own: slicing it off a joint batch would make
-        # autograd scatter every (B, F) state back into zeros (measured: ~2x slower steps)
+        # autograd scatter every (B, F) state back into zeros (a dense backward per step)
         y_star = self.transform(self.attractor.unsqueeze(0))
         return self._solve_chain(states, self.latent_velocity(y, y_star)) / self.scale
 

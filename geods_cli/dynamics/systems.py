@@ -1,4 +1,4 @@
-"""Dynamical systems that are linear on the manifold Ψ(x) = [x, f(x)] (DESIGN.md §1).
+"""Dynamical systems that are linear on the manifold Ψ(x) = [x, f(x)] (docs/design.md §1).
 
 * :class:`FirstOrderDS`  — gradient flow   ẋ = −G⁻¹K(x − x*)
 * :class:`SecondOrderDS` — damped harmonic ẍ = −G⁻¹(K(x − x*) + Dẋ) − Ξẋ   (paper, Theorem 1)

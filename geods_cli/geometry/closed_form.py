@@ -1,4 +1,4 @@
-"""Closed-form Riemannian quantities of a graph embedding (DESIGN.md §1).
+"""Closed-form Riemannian quantities of a graph embedding (docs/design.md §1).
 
 For Ψ(x) = [x, f(x)] with Euclidean ambient metric and A = ∇f ∈ R^{n×d} (rows ∇f_a):
 

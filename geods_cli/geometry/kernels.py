@@ -1,4 +1,4 @@
-"""Kernel deformations of a graph embedding: obstacles, velocity gates and the bump (DESIGN.md §2).
+"""Kernel deformations of a graph embedding: obstacles, velocity gates and the bump (docs/design.md §2).
 
 Every object here is an :class:`~geods_cli.geometry.embedding.Embedding`, so a deformed
 manifold is assembled from the core's combinators and its metric and Christoffel terms come
@@ -341,7 +341,7 @@ def velocity_gate(x: Tensor, v: Tensor, centres: Tensor, tau: float, cos_ref: fl
 
     ≈ 1 while the motion approaches x̄_i (ẋ points toward the centre), ≈ 0 once it moves away.
     The paper's eq. (7) prints the cosine of (x − x̄_i, ẋ), which would switch the deformation on
-    when *leaving* the obstacle; its text (and DESIGN.md §2) describe the behaviour implemented
+    when *leaving* the obstacle; its text (and docs/design.md §2) describe the behaviour implemented
     here. At rest (ẋ = 0, or x on a centre) the cosine is taken as −1: a motion that does not
     approach the obstacle does not deform the space (so the hybrid field of
     :class:`~geods_cli.dynamics.modifiers.HybridDS` is harmonic at rest and cannot stall there).

@@ -1,4 +1,5 @@
-"""Table columns measured without training: a trained model deployed with a query-time modifier.
+"""Table columns measured without training: a trained model deployed in one of the forms of
+:mod:`geods_cli.dynamics.deployed`.
 
 Two deployments (both optional, configured per experiment):
 
@@ -7,18 +8,14 @@ Two deployments (both optional, configured per experiment):
   model of the same task, so that the motion keeps to the demonstrated directions whatever the
   current velocity (authors: λ_dir = 20 in simulation, 15 on the robot); ``in_metric`` puts the
   term inside G⁻¹ like the authors' code, ``norm: metric`` measures the unit vectors in G: both
-  are dissipative (V̇ ≤ 0 kept). On LASA this is what
-  makes the second order usable: the recordings stop at the target while still moving, the plain
-  fit answers with a steep ψ around x* and a collapsed stiffness, and most grid starts stall short
-  of x* (``geods_cli/tables/lasa.py``); the directional term drives them along f₁ (measured on
-  ``lasa/Angle``, split seed 0, Euclidean damping, 300 s: 95/100 stalled plain, 0/100 with
-  λ_dir = 5 or 20).
+  are dissipative (V̇ ≤ 0 kept). The other options (smoothed unit vector, gate at rest, energy
+  cap and floor, descent budget) are given relative to the training data (:func:`data_energy`,
+  :func:`data_potential`, :func:`data_speed`).
 * **first order + speed floor** (``speed_floor``): the trained gradient flow reparametrised in time,
   ẋ = s(x) f(x) with s = max(1, ρ|K(x − x*)|/|f(x)|)
-  (:class:`~geods_cli.dynamics.modifiers.SpeedFloor`): the same paths and Lyapunov function, the
-  trained speeds wherever the flow is at least ρ × as fast as flat space, and no hour-long crawl
-  where K(x − x*) is parallel to a steep ∇ψ (the first order's only grid failures on LASA,
-  :mod:`geods_cli.tables.followup`).
+  (:class:`~geods_cli.dynamics.deployed.SpeedFloor`): the same paths and Lyapunov function, the
+  trained speeds wherever the flow is at least ρ × as fast as flat space, and no crawl where
+  K(x − x*) is parallel to a steep ∇ψ.
 
 For every (row, rep) whose base job (and, for the directional term, reference job) is finished,
 this module measures the deployed system with the base job's evaluation and stability settings and
@@ -30,7 +27,7 @@ base job::
 
 ``key`` hashes the job keys and the deployment settings, so a retrained model or another
 λ_dir or ρ never reuses a stale measurement. It runs after the sweep, one process per job
-(:mod:`geods_cli.tables.posthoc`).
+(:mod:`geods_cli.lasa.posthoc`).
 """
 
 from __future__ import annotations
@@ -41,7 +38,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli import runs
-from geods_cli.tables.posthoc import measure_all
+from geods_cli.lasa.posthoc import measure_all
 
 __all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy",
            "data_potential", "data_speed"]
@@ -73,7 +70,7 @@ def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool 
     if gate_at_rest is not None:
         settings["gate_at_rest"] = float(gate_at_rest)
         if gate_mode != "push":
-            from geods_cli.dynamics.modifiers import PULL_ALLOWANCE
+            from geods_cli.dynamics.deployed import PULL_ALLOWANCE
 
             # the allowance is a constant of the term: keyed, so a deployment measured with another is not reused
             settings.update(gate_mode=gate_mode, pull_allowance=PULL_ALLOWANCE)
@@ -90,7 +87,7 @@ def floor_key(base: dict, floor: float) -> str:
 def _floored(first, floor: float):
     import torch
 
-    from geods_cli.dynamics.modifiers import SpeedFloor
+    from geods_cli.dynamics.deployed import SpeedFloor
 
     return SpeedFloor(first.to(torch.float64), floor)
 
@@ -101,12 +98,12 @@ def _directional(second, first, directional: float, in_metric: bool = False, nor
                  descent_budget: float | None = None):
     import torch
 
-    from geods_cli.dynamics.modifiers import DirectionalDissipation
+    from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams
 
-    return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), strength=directional,
-                                  in_metric=in_metric, norm=norm, energy_cap=energy_cap, speed_scale=speed_scale,
-                                  gate_at_rest=gate_at_rest, gate_mode=gate_mode, energy_floor=energy_floor,
-                                  descent_budget=descent_budget)
+    params = DirectionalParams(strength=directional, in_metric=in_metric, norm=norm, energy_cap=energy_cap,
+                               speed_scale=speed_scale, gate_at_rest=gate_at_rest, gate_mode=gate_mode,
+                               energy_floor=energy_floor, descent_budget=descent_budget)
+    return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), params)
 
 
 def _data_max(quantity, model, data) -> float:
@@ -175,6 +172,7 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict,
     with the base job's settings (the evaluation in ``eval_substeps`` integrator steps per sample);
     the record goes to ``folder/metrics.json``. ``grid_from``: a finished measurement of the same
     system whose grid check (which the evaluation's sub-steps do not change) is reused."""
+    from geods_cli.dynamics.deployed import DirectionalDissipation
     from geods_cli.evaluation import evaluate
     from geods_cli.tables.jobs import STABILITY, _stability, record_spec
 
@@ -194,7 +192,7 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict,
             deployed = runs.LoadedRun(loaded.path, loaded.config, model, loaded.train, loaded.test, loaded.metrics)
             grid = {**_stability(deployed, spec["stability"], folder), "stability_npz": str(folder / STABILITY)}
         record.update(grid)
-        if hasattr(model, "stuck_at_rest"):
+        if isinstance(model, DirectionalDissipation):
             record["stability_stuck_at_rest"] = _held(model, record["stability_npz"])
     runs.write_metrics(folder, record)
     return record
@@ -259,7 +257,7 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
 
     ``in_metric``: the term inside G⁻¹ (the authors' code; dissipative) or as printed; ``norm``:
     Euclidean (printed) or metric unit vectors (dissipative; see
-    :class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`); ``energy_cap``: None, or a
+    :class:`~geods_cli.dynamics.deployed.DirectionalDissipation`); ``energy_cap``: None, or a
     multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
     raise the energy (no blow-up); ``energy_floor``: None, or a multiple of the same below which it may
     not either (a region of attraction of x*: no cycle through it); ``descent_budget``: None, or κ
@@ -275,7 +273,7 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
     sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
     with another count is reused). ``n_jobs`` measurements run at
     once (joblib processes; None: one per core, 1: in this process). ``compute`` False: only the
-    cached measurements (the others are left out; :func:`geods_cli.tables.posthoc.measure_all`).
+    cached measurements (the others are left out; :func:`geods_cli.lasa.posthoc.measure_all`).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
     tasks: list[tuple[Path, tuple]] = []
@@ -315,7 +313,7 @@ def _with_stiction(record: dict) -> dict:
     """``record`` with ``stability_stuck_at_rest``: how many of its grid starts the directional term's
     friction holds at rest in the exact flow (:meth:`DirectionalDissipation.stuck_at_rest`; failures
     a time-stepping check may miss, since explicit steps creep out of that set at a speed ∝ dt).
-    Measured with the record since the count exists; computed here for records cached before."""
+    A record written with the count keeps it; one cached without it gets it computed here."""
     if record.get("stability_starts") is None or "stability_stuck_at_rest" in record:
         return record
     return {**record, "stability_stuck_at_rest": _held(deployed_model(record), record["stability_npz"])}

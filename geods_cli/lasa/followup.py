@@ -1,16 +1,13 @@
-"""Failed grid starts, run again to a longer horizon (slow, or stuck?) or with a finer step (the
-system's failure, or the integrator's?).
+"""Failed grid starts, run again to a longer horizon (slow, or stuck?), with a finer step (the
+system's failure, or the integrator's?) or through the model's exact flow.
 
 The grid check (:mod:`geods_cli.tables.stability`) counts the starts still farther than 1 % of
 the data's extent from x* after its horizon. For the first-order model that count cannot mean a
 spurious attractor: ẋ = −G⁻¹K(x − x*) vanishes only at x* (G⁻¹ is positive definite), and
 φ = ½(x − x*)ᵀK(x − x*) decreases along every path. It means *slow*: where ∇ψ is steep and
-K(x − x*) nearly parallel to it, the speed is |K(x − x*)| / (1 + |∇ψ|²). Measured on LASA (seed 0,
-first order): BendedLine's 18 failed starts sit 0.4–0.5 cm from x* with |∇ψ| = 70–110,
-cos(K(x − x*), ∇ψ) = 1.0000 and speeds ≈ 2e-3 cm/s; run to 3000 s, all 18 arrive (the slowest
-after 369 s; Snake's 88 after at most 1367 s). For the deployed second order (directional
-dissipation) a stall can also be a limit cycle or a point where the directional term balances the
-pull, so the same question is worth asking.
+K(x − x*) nearly parallel to it, the speed is |K(x − x*)| / (1 + |∇ψ|²). For the deployed second
+order (directional dissipation) a stall can also be a limit cycle or a point where the directional
+term balances the pull, so the same question is worth asking.
 
 This module re-runs, after the sweep, each listed method's failed starts (the ``starts`` and
 ``failed`` saved in the job's ``stability.npz``) from the same initial states with the same step,
@@ -27,24 +24,15 @@ the job, or the deployment, and the follow-up settings), so a rerun of the table
 A record without failures gets the fields at once (0 failing). The headline count stays the one at
 the protocol's horizon; the follow-up says what that count is made of.
 
-Measured on LASA, seed 0 (README): first order 379 → 131 failed starts at 3000 s (five of the
-eight shapes arrive; Khamesh, JShape_2 and DoubleBendedLine still creep at ≈ 2e-4 cm/s); deployed
-second order 32 → 26 (29 of the 32 had ended farther than one extent from x* or blown up).
-
 **Refined step.** ``followup_records(..., dt=...)`` re-runs the failed starts to the grid's own
 horizon (or ``horizon``) with a finer step instead, and adds ``stability_refined_failed``,
 ``stability_refined_diverged``, ``stability_refined_dt`` and ``stability_refined_max_settle_time``
-(cached in ``refined-<key>/``). Semi-implicit Euler at the grid's dt 0.002 is not stable where ψ is
-steep and the motion fast: the deployed second order's "divergences" on LASA are the integrator's
-(Zshape, seed 0: 15 failed starts, 14 blown up, at dt 0.002; 13 with RK4 at 0.002; 0 at dt 0.0005,
-the slowest settling after 209 s; all 30 shapes: 32 → 8 at dt 0.0005, of which NShape's and
-WShape's blow-ups persist at dt 0.0001: the printed term's energy injection). Only the failed
-starts are re-run: a start that converged at the coarse step is taken as converged — optimistic
-for the directional term with ẋ/|ẋ| as printed, whose friction holds a start at rest wherever the
-second order's pull opposes f₁ (593 of the 3000 seed-0 grid starts; explicit steps creep out of that
-set at a speed ∝ dt, so a finer step fails more of them: NShape, seed 0, 23 such starts: 3 failed at
-dt 0.002, 7 at dt 0.0005); see ``speed_scale`` in
-:class:`~geods_cli.dynamics.modifiers.DirectionalDissipation`.
+(cached in ``refined-<key>/``). Semi-implicit Euler is not stable where ψ is steep and the motion
+fast, so a coarse step's "divergences" can be the integrator's. Only the failed starts are re-run:
+a start that converged at the coarse step is taken as converged — optimistic for the directional
+term with ẋ/|ẋ| as printed, whose friction holds a start at rest wherever the second order's pull
+opposes f₁ (explicit steps creep out of that set at a speed ∝ dt, so a finer step can fail more of
+them); see ``speed_scale`` in :class:`~geods_cli.dynamics.deployed.DirectionalParams`.
 
 **Exact flow.** ``followup_records(..., exact=True)`` re-runs the failed starts of a model with a
 closed-form solution (the Euclideanizing Flow: :meth:`~geods_cli.dynamics.flows.EuclideanizingFlow.flow`)
@@ -52,12 +40,11 @@ through that solution instead of a time-stepped rollout, to the grid's horizon, 
 ``stability_exact_failed``, ``stability_exact_diverged``, ``stability_exact_horizon`` and
 ``stability_exact_max_settle_time`` (cached in ``exact-<key>/``): a start that fails there is the
 model's failure (too slow for the horizon: the flow cannot stall or cycle), one that does not is the
-step's. Measured on LASA, seed 0: EF's 28 failed grid starts (all blown up by explicit Euler at dt
-0.002; GShape's 6 → 2 still at dt 0.0005) → 0 in the exact flow.
+step's.
 
-Caveat for the deployed system: its rollouts are rounding-sensitive (:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a
-smaller batch need not repeat its first path (Snake's one failed start settles after 67 s when
-run alone), so its follow-up counts are robust as counts, not start by start.
+Caveat for the deployed system: its rollouts are rounding-sensitive
+(:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a smaller batch need
+not repeat its first path, so its follow-up counts are robust as counts, not start by start.
 """
 
 from __future__ import annotations
@@ -70,8 +57,8 @@ from typing import Sequence
 import numpy as np
 
 from geods_cli import runs
+from geods_cli.lasa.posthoc import measure_all
 from geods_cli.tables.jobs import record_spec, stability_file
-from geods_cli.tables.posthoc import measure_all
 
 __all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS", "EXACT_FIELDS"]
 
@@ -104,7 +91,7 @@ def followup_key(record: dict, horizon: float, dt: float | None = None, exact: b
 def _measure(record: dict, horizon: float, dt: float | None, exact: bool, folder: Path) -> dict:
     import torch
 
-    from geods_cli.tables.deploy import deployed_model
+    from geods_cli.lasa.deploy import deployed_model
     from geods_cli.tables.stability import stability_check
 
     st = _settings(record)

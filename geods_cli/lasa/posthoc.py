@@ -1,9 +1,9 @@
 """Measurements made after the sweep from finished jobs, cached one folder each.
 
 Parts of the LASA table are measured without training, from the models the sweep left behind:
-the deployed columns (:mod:`geods_cli.tables.deploy`: second order + directional dissipation,
-first order + speed floor) and the longer re-run of failed grid starts
-(:mod:`geods_cli.tables.followup`). Both follow one rule: a measurement
+the deployed columns (:mod:`geods_cli.lasa.deploy`: second order + directional dissipation,
+first order + speed floor) and the re-runs of failed grid starts
+(:mod:`geods_cli.lasa.followup`). Both follow one rule: a measurement
 lives in its own folder (``<folder>/metrics.json`` present = finished), is read back instead of
 being measured again, and runs in its own process when there are several (joblib, one
 per core), each writing only its own folder.
@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Callable, Sequence
 
 from geods_cli import runs
+from geods_cli.tables.lock import Lock
 
 __all__ = ["cached", "measure_all", "pending"]
 
@@ -40,11 +41,23 @@ def cached(folder: Path) -> dict | None:
         return None
 
 
+def _locked(measure: Callable, args: tuple, folder: Path) -> dict:
+    """``measure(*args, folder)`` under ``folder/lock``: another process measuring the same folder
+    (two sweeps on one cache) is waited for and its record read back; a holder that died leaves the
+    lock free (:class:`~geods_cli.tables.lock.Lock`), and the folder is measured here."""
+    folder.mkdir(parents=True, exist_ok=True)
+    with Lock(folder / "lock") as lock:
+        if not lock.held:
+            lock.acquire(wait=True)
+        rec = cached(folder)
+        return rec if rec is not None else measure(*args, folder)
+
+
 def _in_worker(measure: Callable, args: tuple, folder: str) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    return measure(*args, Path(folder))
+    return _locked(measure, args, Path(folder))
 
 
 def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: int | None = None,
@@ -68,7 +81,7 @@ def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: 
     runs.log.info("%s: measuring %d of %d", what, len(todo), len(tasks))
     workers = min(len(todo), n_jobs if n_jobs and n_jobs > 0 else os.cpu_count() or 1)
     if workers <= 1:
-        results = [measure(*tasks[i][1], Path(tasks[i][0])) for i in todo]
+        results = [_locked(measure, tasks[i][1], Path(tasks[i][0])) for i in todo]
     else:
         from joblib import Parallel, delayed
 

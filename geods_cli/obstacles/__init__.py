@@ -1,4 +1,4 @@
-"""Obstacle avoidance by space deformation: scenarios, runner, metrics, figures (issue 4).
+"""Obstacle avoidance by space deformation: scenarios, runner, metrics, figures.
 
 Entry points for the command line (``geods obstacles``) and for Python:
 

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams
 from geods_cli.dynamics.integrate import rollout
 from geods_cli.dynamics.modifiers import (
-    DirectionalDissipation,
     ExponentialDissipation,
     bump,
     deform,
@@ -158,9 +158,9 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
         return system
     if d.directional > 0:
         try:
-            system = DirectionalDissipation(system, reference, d.directional, in_metric=d.in_metric, norm=d.norm,
-                                            speed_scale=d.speed_scale, gate_at_rest=d.gate_at_rest,
-                                            gate_mode=d.gate_mode)
+            system = DirectionalDissipation(system, reference, DirectionalParams(
+                d.directional, in_metric=d.in_metric, norm=d.norm, speed_scale=d.speed_scale,
+                gate_at_rest=d.gate_at_rest, gate_mode=d.gate_mode))
         except ValueError as err:
             raise ConfigError(f"dissipation: {err}") from None
     if d.exponential > 0:

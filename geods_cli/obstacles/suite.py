@@ -21,24 +21,22 @@ centre — every straight path to x* is blocked. Hybrid switch: τ_S = 1000, ℓ
 horseshoe), approach cone cos θ_S = 0.5 (see :class:`~geods_cli.dynamics.modifiers.HybridDS`),
 integrated with RK4.
 
-Why the hybrid rows integrate with RK4: on the steep flanks of the ridge (|∇ψ̄| up to ~10³) the
-semi-implicit Euler step of 0.01 s is not converged for the concave scenes — it let some starts
-through that a converged integration (RK4 at 0.01 and 0.005 s agree) stalls or drives into the
-wall, and vice versa.
+Why the hybrid rows integrate with RK4: the flanks of the ridge are steep, and there the
+semi-implicit Euler step of 0.01 s is not converged for the concave scenes — it can let a start
+through that the converged flow stalls or drives into the wall, and the reverse; RK4 at 0.01 s is
+converged there.
 
-What the concave rows show (measured, seed 0): the 50 overlapping kernels add up to a ridge along
-the arc and a dome over the cavity, tens of units high. The harmonic and first-order fields stall
-in front of it (the metric G = I + ∇ψ̄∇ψ̄ᵀ kills the pull toward x* where the slope faces it). The
-hybrid's geodesic phase keeps ½ẋᵀGẋ, so on the steep slope it moves slowly in the chart while it
-climbs; the flows gather on the mirror axis at the mouth of the cavity — a saddle of the hybrid
-field — and slide off it sideways, then the harmonic part takes them around the outside of the
-obstacle to x*. The time to slide off grows like log(1/offset) with the start's offset from the
-axis: median ≈ 20 s (semicircle) and ≈ 30 s (horseshoe), the slowest near-axis starts ≈ 30 s and
-≈ 100 s. A start exactly on the axis stays on it by the mirror symmetry of the scene (any
-symmetric, continuous field), so it never reaches x*; starts within ≈ 1° of the axis do not make
-it within the horizon (other seeds of the ring: semicircle 31/32, horseshoe 29–30/32). Kernels of
-weight 2 (the earlier setting) make a lower ridge that a near-axis start climbs over (one
-penetration at 60 s).
+How the concave rows behave: the 50 overlapping kernels add up to a ridge along the arc and a dome
+over the cavity, tens of units high. The harmonic and first-order fields stall in front of it (the
+metric G = I + ∇ψ̄∇ψ̄ᵀ kills the pull toward x* where the slope faces it). The hybrid's geodesic
+phase keeps ½ẋᵀGẋ, so on the steep slope it moves slowly in the chart while it climbs; the flows
+gather on the mirror axis at the mouth of the cavity — a saddle of the hybrid field — and slide off
+it sideways, then the harmonic part takes them around the outside of the obstacle to x*. The time
+to slide off grows like log(1/offset) with the start's offset from the axis, hence the long
+horizons. A start exactly on the axis stays on it by the mirror symmetry of the scene (any
+symmetric, continuous field), so it never reaches x*, and starts very near the axis may not reach
+it within the horizon. Weight 4 makes the ridge high enough that a near-axis start slides off it
+rather than climbing over. The measured outcomes: docs/results/obstacles.md.
 """
 
 from __future__ import annotations
@@ -51,6 +49,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from geods_cli.obstacles.runner import run_obstacles
+from geods_cli.report import markdown_table
 from geods_cli.obstacles.settings import ObstacleSettings, settings_from_dict, settings_to_dict
 
 __all__ = ["SUITE", "SuiteEntry", "run_all_scenarios", "suite_settings", "TABLE_COLUMNS"]
@@ -97,13 +96,10 @@ def _arm2(method: str, count: int) -> dict:
     """A ball of radius 0.1 rad at half the arc length of test demonstration 0 (joint space).
 
     The learned field is slower than the flat one (demonstrations last 20 s) and the detour
-    slows it further (≈ 52 s median to x* with the obstacle), hence a 90 s horizon, a 0.05 rad
-    tolerance and a 0.002 rad/s stagnation speed. Kernel weight 3: with 1.5 (the earlier
-    setting) the direct deformation kept a trained field out of the ball on one run (clearance
-    0.002 rad) but not on another (2 of 3 test starts entered it by 0.009 rad): where the learned
-    slope ∇ψ opposes the kernel's, ψ̂ = ψ + ηk is flat and the obstacle invisible. With 3, three
-    arm2_demo1 runs (seeds 0, 1 and an earlier one) keep 0.025–0.032 rad of clearance from 32
-    starts; with 6 the flow stalls in front of the ball.
+    slows it further, hence a 90 s horizon, a 0.05 rad tolerance and a 0.002 rad/s stagnation
+    speed. Kernel weight 3: where the learned slope ∇ψ opposes the kernel's, ψ̂ = ψ + ηk is flat
+    and the obstacle invisible, so too low a weight lets a trained field into the ball, and too
+    high a one stalls the flow in front of it; 3 lies between (docs/results/obstacles.md).
     """
     return {
         "method": method,
@@ -192,9 +188,7 @@ def _write_tables(out: Path, rows: list[dict]) -> None:
         w.writerow(cols)
         for r in rows:
             w.writerow([r.get(c, "") for c in cols])
-    md = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    md += ["| " + " | ".join(_fmt(r.get(c)) for c in cols) + " |" for r in rows]
-    (out / "scenarios.md").write_text("\n".join(md) + "\n")
+    (out / "scenarios.md").write_text(markdown_table(cols, [[_fmt(r.get(c)) for c in cols] for r in rows]))
     short = ["scenario", "n_starts", "reached", "penetrated", "min_clearance", "stagnated", "path_ratio"]
     tex = [r"\begin{tabular}{l" + "r" * (len(short) - 1) + "}", r"\toprule",
            " & ".join(c.replace("_", r"\_") for c in short) + r" \\", r"\midrule"]

@@ -13,7 +13,8 @@ top-level key is declared; the nested values stay plain data here) and calls
 4. returns the run directory (the CLI prints it as its last line).
 
 Command-level keys (not scenario settings): ``run_dir`` (explicit directory), ``suite``,
-``arm2_run`` (trained run for the suite's learned-field rows).
+``arm2_run`` (trained run for the suite's learned-field rows), ``docs_dir`` (with ``suite``: the
+folder whose ``obstacles.md`` results page is rewritten, :mod:`geods_cli.results_page`).
 """
 
 from __future__ import annotations
@@ -23,11 +24,9 @@ from pathlib import Path
 from typing import Any, Optional
 
 from geods_cli.errors import ConfigError
-from geods_cli.obstacles.settings import settings_from_dict, settings_to_dict
+from geods_cli.obstacles.settings import COMMAND_KEYS, settings_from_dict, settings_to_dict
 
 __all__ = ["SCHEMA", "ObstaclesCommand", "run_obstacles_task", "COMMAND_KEYS"]
-
-COMMAND_KEYS = ("run_dir", "suite", "arm2_run")
 
 
 @dataclass
@@ -37,6 +36,7 @@ class ObstaclesCommand:
     run_dir: Optional[str] = None
     suite: Any = None
     arm2_run: Optional[str] = None
+    docs_dir: Optional[str] = None  # with suite: rewrite the results page <docs_dir>/obstacles.md
     name: str = "scenario"
     seed: int = 0
     field: str = "flat"
@@ -108,5 +108,20 @@ def run_obstacles_task(cfg) -> Path:
                                  settings.seed)
         base = {k: v for k, v in scenario.items() if k not in ("name", "motion", "obstacle", "field")}
         metrics = run_all_scenarios(run_dir, arm2_run=command["arm2_run"], names=names, base=base)
+        if command["docs_dir"]:
+            _results_page(run_dir, Path(command["docs_dir"]))
     runs.write_metrics(run_dir, metrics)
     return run_dir
+
+
+def _results_page(run_dir: Path, docs_dir: Path) -> Path:
+    """``<docs_dir>/obstacles.md`` from the suite's ``scenarios.md`` (the figures stay in the run directory)."""
+    import shlex
+    import sys
+
+    from geods_cli.results_page import this_machine, write_results_page
+
+    from_cli = Path(sys.argv[0]).name == "geods"
+    command = "geods " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if from_cli else "geods obstacles suite=all"
+    return write_results_page(docs_dir, "obstacles", "Obstacles", command, this_machine(),
+                              [("Scenarios", (run_dir / "scenarios.md").read_text())], run_dir=run_dir)

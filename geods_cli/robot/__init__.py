@@ -1,6 +1,6 @@
 """Simulated Franka Panda: pinocchio model, pybullet world, DS-tracking torque controllers,
 and the simulation protocol that scores a DS against demonstrations (paper §Robotics,
-DESIGN.md §6).
+docs/design.md §6).
 
 Names are resolved lazily: importing ``geods_cli.robot`` loads neither pinocchio, pybullet nor
 osqp; each is imported by the first object that needs it.
@@ -18,11 +18,14 @@ Controllers (registry :data:`CONTROLLERS`, :func:`make_controller`)
     :class:`QPIKSettings`, :class:`QPIDSettings`, :class:`OSQPSettings`, :class:`RobotState`,
     :class:`TickTiming`
 Simulation (``from geods_cli.robot.simulate import simulate``: the function is not re-exported
-here, where the name would shadow the submodule ``geods_cli.robot.simulate``)
-    :func:`run_episode`, :class:`SimulateSettings`, :class:`PushSettings`,
-    :class:`ObstacleSettings`, :class:`Demo`, :class:`Episode`, :func:`load_demos`,
-    :func:`find_demo_folder`, :func:`linear_ds`, :func:`straight_demo`, :data:`ATTRACTOR`,
-    :data:`TASK_OFFSET`; :func:`dtw`, :func:`arc_length_subsample`; :func:`bench_controllers`
+here, where the name would shadow the submodule ``geods_cli.robot.simulate``; its files:
+``geods_cli.robot.report.write_simulation``)
+    demonstrations (:mod:`~geods_cli.robot.demos`): :class:`Demo`, :func:`load_demos`,
+    :func:`find_demo_folder`, :func:`straight_demo`, :data:`ATTRACTOR`; settings
+    (:mod:`~geods_cli.robot.settings`): :class:`SimulateSettings`, :class:`PushSettings`,
+    :class:`ObstacleSettings`, :data:`TASK_OFFSET`; one episode (:mod:`~geods_cli.robot.episode`):
+    :func:`run_episode`, :class:`Episode`, :func:`linear_ds`; :func:`dtw`,
+    :func:`arc_length_subsample`; :func:`bench_controllers`
 """
 
 from __future__ import annotations
@@ -39,9 +42,9 @@ _EXPORTS = {
                     "OperationalSpaceController", "OperationalSpaceSettings", "QPIDController",
                     "QPIDSettings", "QPIKController", "QPIKSettings", "RobotState", "TickTiming",
                     "make_controller"],
-    "simulate": ["ATTRACTOR", "Demo", "Episode", "ObstacleSettings", "PushSettings",
-                 "SimulateSettings", "TASK_OFFSET", "find_demo_folder", "linear_ds",
-                 "load_demos", "run_episode", "straight_demo"],
+    "demos": ["ATTRACTOR", "Demo", "find_demo_folder", "load_demos", "straight_demo"],
+    "settings": ["ObstacleSettings", "PushSettings", "SimulateSettings", "TASK_OFFSET"],
+    "episode": ["Episode", "linear_ds", "run_episode"],
     "alignment": ["dtw", "arc_length_subsample"],
     "bench": ["bench_controllers"],
 }

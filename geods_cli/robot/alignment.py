@@ -1,6 +1,6 @@
 """Dynamic time warping between two paths (numpy; no JIT compile at import).
 
-Two conventions (DESIGN.md §4):
+Two conventions (docs/design.md §4):
 
 * ``"sqeuclidean"`` — local cost |a_i − b_j|², result = sqrt(min Σ cost). This is what the
   authors' evaluation computed (dtaidistance ``dtw_ndim.distance``; tslearn's ``dtw`` gives the same

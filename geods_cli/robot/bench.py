@@ -38,7 +38,8 @@ def bench_controllers(names: Sequence[str] = ("operational_space", "qp_ik", "qp_
     """
     from geods_cli.robot.controllers import ControllerSettings, RobotState, make_controller
     from geods_cli.robot.model import PandaModel
-    from geods_cli.robot.simulate import SimulateSettings, linear_ds
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.settings import SimulateSettings
     from geods_cli.robot.world import PandaWorld
 
     f1, f2 = linear_ds(1.0)

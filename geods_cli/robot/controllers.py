@@ -12,7 +12,8 @@ name                   order  torque
 =====================  =====  ==============================================================
 
 Defaults follow the authors' simulation (``src/sim_*.cpp`` of epfl-lasa/demo-learn-embedding)
-except where it failed here, each explained in the settings' docstrings: operational-space
+except where it does not suit this model's placeholder inertias or the tracking the protocol scores,
+each reason in the settings' docstrings: operational-space
 damping 100 N s/m (authors 20), QP-IK slack weight
 1000 (authors 10), joint-7 PD gains 200/4 (50/1), velocity bound 0.8×, a q̇ rate limit;
 QP-ID slack weight 1e4 (70) with the posture projected into the task null space; a joint-limit
@@ -20,7 +21,7 @@ shield for operational space. :meth:`ControllerSettings.paper` gives the authors
 
 *order* is the order of the DS the controller consumes: order 1 takes a velocity field
 ``ds(p) -> ṗ`` and order 2 an acceleration field ``ds(p, v) -> p̈``, both on flange positions
-``p`` (3,) in the robot base frame (``geods_cli.robot.simulate`` shifts the learned DS's
+``p`` (3,) in the robot base frame (``geods_cli.robot.episode`` shifts the learned DS's
 coordinates into that frame).
 
 The task stacks the 3 position rows with the orientation rows of
@@ -45,10 +46,11 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
-from typing import Callable, ClassVar
+from typing import Callable, ClassVar, Literal
 
 import numpy as np
 
+from geods_cli.config import NonNegative, NonNegativeInt, Positive, PositiveInt
 from geods_cli.errors import ConfigError
 from geods_cli.robot.model import Kinematics, PandaModel
 from geods_cli.robot.orientation import OrientationDS, OrientationSettings
@@ -83,9 +85,9 @@ class OperationalSpaceSettings:
     damping : 6 floats
         D = diag(d_x, d_y, d_z, d_ωx, d_ωy, d_ωz) (N s/m, N m s/rad); authors' simulation
         (20, 20, 20, 1, 1, 1), default here (100, 100, 100, 1, 1, 1). F = −D(ẋ − f) tracks the
-        DS velocity with a lag of about Λ/D (Λ the task-space inertia, a few kg for this arm):
-        with 20 N s/m the executed path cut the demonstrations' corners by several cm (DTWD 2.0
-        on the Franka test demonstrations 5–7 against 0.73 with 100).
+        DS velocity with a lag of about Λ/D (Λ the task-space inertia, a few kg for this arm),
+        and a lagging path cuts the demonstrations' corners: 100 N s/m makes the lag five times
+        shorter than the authors' 20.
     nullspace_stiffness, nullspace_damping : float
         Joint posture PD τ_posture = −k(q − q_posture) − d q̇ (N m/rad, N m s/rad), projected
         into the task's dynamically consistent null space.
@@ -99,13 +101,13 @@ class OperationalSpaceSettings:
         disables it.
     """
 
-    damping: tuple[float, ...] = (100.0, 100.0, 100.0, 1.0, 1.0, 1.0)
-    nullspace_stiffness: float = 10.0
-    nullspace_damping: float = 2.0
-    compensation: str = "nle"
-    limit_zone: float = 0.25
-    limit_torque: float = 0.5
-    velocity_zone: float = 0.8
+    damping: tuple[NonNegative, ...] = (100.0, 100.0, 100.0, 1.0, 1.0, 1.0)
+    nullspace_stiffness: NonNegative = 10.0
+    nullspace_damping: NonNegative = 2.0
+    compensation: Literal["nle", "gravity"] = "nle"
+    limit_zone: NonNegative = 0.25
+    limit_torque: NonNegative = 0.5
+    velocity_zone: Positive = 0.8
 
 
 @dataclass
@@ -120,14 +122,16 @@ class QPIKSettings:
         S = s·I on the task slack ξ. The authors used 10; the default here is 1000. The cost
         ½q̇ᵀQq̇ + ½ξᵀSξ makes the QP damped least squares q̇* = J_tᵀ(J_tJ_tᵀ + Q/S)⁻¹f_t away
         from limits, so with S = 10 only J_tJ_tᵀ(J_tJ_tᵀ + 0.1 I)⁻¹ of the DS velocity is
-        executed — a fraction that falls to ~0.2 near the attractor configuration, where the
-        linear-DS run then stalls at ~3 cm after 20 s. (The authors' ``"lookahead"`` servo
-        multiplies the velocity by K_pT_la/K_d ≈ 2.1, which hid this.)
+        executed — a fraction that falls far below 1 where J_tJ_tᵀ is small, as near the
+        attractor configuration, so the motion stalls short of x*. S = 1000 makes the
+        regularisation Q/S a hundred times smaller. (The authors' ``"lookahead"`` servo
+        multiplies the velocity by K_pT_la/K_d ≈ 2.1, which offsets the loss.)
     kp, kd : 7 floats
         Joint PD gains. The authors' are Kp = (700×4, 500, 500, 50), Kd = (10×6, 1); joint 7
         here defaults to 200 / 4: panda.urdf's placeholder inertias (0.1 kg m² per link) give
         the wrist ≈0.4 kg m², against which K_p = 50 holds only 2.5 N m at the 0.05 rad
-        tracking clamp, so the base's coupling torques pushed joint 7 through its limit.
+        tracking clamp, too little against the base's coupling torques to keep joint 7 within
+        its limit.
     posture_gain : float
         k (1/s) of a velocity reference q̇_posture = −k(q − q_posture) in the cost
         ½(q̇ − q̇_posture)ᵀQ(q̇ − q̇_posture); 0 (authors) disables it.
@@ -138,8 +142,8 @@ class QPIKSettings:
         Limits are tightened by this much (rad) so that the PD tracking error stays inside.
     velocity_scale : float
         |q̇*| ≤ scale × velocity limit. The PD does not cancel the coupling torques of the
-        (heavy, placeholder-inertia) arm: in whole-arm motions at the bound the base joint ran
-        up to 20 % faster than its reference, hence 0.8.
+        (heavy, placeholder-inertia) arm, so in whole-arm motions a joint can run faster than its
+        reference: 0.8 leaves that margin below the limit.
     acceleration_scale : float
         Rate limit |q̇ − q̇*_prev| ≤ scale × q̈_max × dt (datasheet q̈_max; not in the paper):
         a first-order DS can step its velocity (e.g. at the hand-over), which the joint PD would
@@ -155,18 +159,18 @@ class QPIKSettings:
         T_la (s) of ``"lookahead"`` (authors 0.03).
     """
 
-    joint_weight: float = 1.0
-    slack_weight: float = 1000.0
-    kp: tuple[float, ...] = (700.0, 700.0, 700.0, 700.0, 500.0, 500.0, 200.0)
-    kd: tuple[float, ...] = (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 4.0)
-    posture_gain: float = 0.0
-    limit_horizon: float = 0.1
-    position_margin: float = 0.05
-    velocity_scale: float = 0.8
-    acceleration_scale: float = 1.0
-    max_tracking_error: float = 0.05
-    reference: str = "integrate"
-    lookahead_time: float = 0.03
+    joint_weight: Positive = 1.0
+    slack_weight: Positive = 1000.0
+    kp: tuple[NonNegative, ...] = (700.0, 700.0, 700.0, 700.0, 500.0, 500.0, 200.0)
+    kd: tuple[NonNegative, ...] = (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 4.0)
+    posture_gain: NonNegative = 0.0
+    limit_horizon: Positive = 0.1
+    position_margin: NonNegative = 0.05
+    velocity_scale: Positive = 0.8
+    acceleration_scale: NonNegative = 1.0
+    max_tracking_error: Positive = 0.05
+    reference: Literal["integrate", "lookahead"] = "integrate"
+    lookahead_time: Positive = 0.03
 
 
 @dataclass
@@ -177,14 +181,14 @@ class QPIDSettings:
     ----------
     acceleration_weight, torque_weight, slack_weight : float
         Q, R, S of ½(q̈ − q̈_p)ᵀQ(q̈ − q̈_p) + ½(τ − τ_r)ᵀR(τ − τ_r) + ½ξᵀSξ. The authors
-        used 1, 0.1, 70; the default S here is 1e4. With S = 70 the task acceleration is
-        traded against Q and R: a straight-line linear DS then bows 14 cm off its line
-        (2 cm at S = 1e3, 5 mm at 1e4).
+        used 1, 0.1, 70; the default S here is 1e4. With a small S the task acceleration is
+        traded against Q and R, and the executed path leaves the DS's (a straight-line linear DS
+        bows off its line); a large S makes the task constraint nearly hard.
     posture_stiffness, posture_damping : float
         Posture acceleration reference q̈_p = N(−k(q − q_posture) − d q̇), N the task's null-space
         projector (authors k = 1, d = 2√k, unprojected; damping ≤ 0 means 2√k). Unprojected,
         the posture pull competes with the task through the slack and leaves a steady-state
-        error (9 cm with the authors' weights).
+        error.
     project_posture : bool
         Apply N (default); False is the authors' unprojected form.
     torque_reference : {"gravity", "nle", "zero"}
@@ -198,30 +202,30 @@ class QPIDSettings:
         Fractions of the velocity, acceleration (datasheet) and effort limits enforced.
     """
 
-    acceleration_weight: float = 1.0
-    torque_weight: float = 0.1
-    slack_weight: float = 1e4
-    posture_stiffness: float = 1.0
+    acceleration_weight: NonNegative = 1.0
+    torque_weight: NonNegative = 0.1
+    slack_weight: Positive = 1e4
+    posture_stiffness: NonNegative = 1.0
     posture_damping: float = 0.0
     project_posture: bool = True
-    torque_reference: str = "gravity"
-    limit_horizon: float = 0.15
-    position_margin: float = 0.02
-    velocity_scale: float = 0.9
-    acceleration_scale: float = 1.0
-    torque_scale: float = 1.0
+    torque_reference: Literal["gravity", "nle", "zero"] = "gravity"
+    limit_horizon: Positive = 0.15
+    position_margin: NonNegative = 0.02
+    velocity_scale: Positive = 0.9
+    acceleration_scale: Positive = 1.0
+    torque_scale: Positive = 1.0
 
 
 @dataclass
 class OSQPSettings:
     """OSQP solver settings shared by the QP controllers (see the OSQP documentation)."""
 
-    eps_abs: float = 1e-5
-    eps_rel: float = 1e-5
-    max_iter: int = 4000
+    eps_abs: NonNegative = 1e-5
+    eps_rel: NonNegative = 1e-5
+    max_iter: PositiveInt = 4000
     polishing: bool = False
     adaptive_rho: bool = True
-    check_termination: int = 5
+    check_termination: NonNegativeInt = 5  # every k iterations (0: never, run max_iter)
 
 
 @dataclass
@@ -238,9 +242,9 @@ class ControllerSettings:
         of the joint ranges (authors' QP-ID).
     """
 
-    name: str = "operational_space"
+    name: Literal["operational_space", "qp_ik", "qp_id"] = "operational_space"
     orientation: OrientationSettings = field(default_factory=OrientationSettings)
-    posture: str = "initial"
+    posture: Literal["initial", "middle"] = "initial"
     operational_space: OperationalSpaceSettings = field(default_factory=OperationalSpaceSettings)
     qp_ik: QPIKSettings = field(default_factory=QPIKSettings)
     qp_id: QPIDSettings = field(default_factory=QPIDSettings)
@@ -603,8 +607,8 @@ class QPIKController(Controller):
             return k
         # The velocity QP is a kinematic integrator: evaluating the DS and J at the measured
         # state would close the DS loop around the lightly damped joint PD (the placeholder
-        # inertias of panda.urdf give the authors' gains ζ ≈ 0.1) and sustain a ~2 Hz
-        # oscillation. At q_ref the loop is exact; the PD tracks the integrated reference.
+        # inertias of panda.urdf give the authors' gains ζ ≈ 0.1) and sustain an oscillation.
+        # At q_ref the loop is exact; the PD tracks the integrated reference.
         return self.model.compute(self.q_ref, self.dq_ref, self._kref, dynamics=False)
 
     def _torque(self, k: Kinematics, target: np.ndarray) -> np.ndarray:

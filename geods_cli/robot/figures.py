@@ -9,7 +9,8 @@ import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
     from geods_cli.robot.model import PandaModel
-    from geods_cli.robot.simulate import Episode, SimulateSettings
+    from geods_cli.robot.episode import Episode
+    from geods_cli.robot.settings import SimulateSettings
 
 __all__ = ["write_figures"]
 

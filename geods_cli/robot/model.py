@@ -2,7 +2,7 @@
 
 The model is pybullet_data's ``franka_panda/panda.urdf`` — the same file the pybullet world loads,
 so the two simulators share every mass, inertia and joint axis (their mass matrices agree to
-1e-15, see ``tests/robot/test_robot_model.py``). Its link inertias are placeholders (0.1 kg m² on every
+1e-15, see ``tests/robot/test_model.py``). Its link inertias are placeholders (0.1 kg m² on every
 diagonal); the kinematics are the real Panda's.
 
 Conventions (stated once for the whole ``robot`` package)

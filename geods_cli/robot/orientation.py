@@ -29,8 +29,11 @@ Modes (which orientation components are controlled)
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
+
+from geods_cli.config import NonNegative
 
 __all__ = ["OrientationSettings", "OrientationDS", "so3_log", "ORIENTATION_MODES"]
 
@@ -61,10 +64,10 @@ class OrientationSettings:
         for "full" mode the yaw of the reset orientation is kept).
     """
 
-    mode: str = "axis"
-    stiffness: float = 2.0
+    mode: Literal["full", "axis", "free"] = "axis"
+    stiffness: NonNegative = 2.0
     damping: float = 0.0
-    target: str = "initial"
+    target: Literal["initial", "down"] = "initial"
 
 
 class OrientationDS:
@@ -131,7 +134,7 @@ class OrientationDS:
 
 
 def _cross(a: np.ndarray, b) -> np.ndarray:
-    """3-vector cross product (np.cross costs ~15 µs of dispatch per call)."""
+    """3-vector cross product (np.cross's per-call dispatch outweighs the arithmetic on one 3-vector)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
                      a[0] * b[1] - a[1] * b[0]])
 

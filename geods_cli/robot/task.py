@@ -1,4 +1,4 @@
-"""``geods simulate``: a trained Franka run drives the simulated Panda (issue: simulated tracking).
+"""``geods simulate``: a trained Franka run drives the simulated Panda.
 
 ``geods simulate run=<train run on franka_demos> controller=operational_space|qp_ik|qp_id
 [scenario=nominal|push|obstacle] [protocol=geods|paper] [sim.<SimulateSettings field>=…]``
@@ -14,106 +14,72 @@ Two query-time terms, both on by default and recorded in ``metrics.json``:
 
 * ``directional`` (qp_id): the second-order DS is steered toward the first-order field of the
   run's ``init_from`` (or ``directional.run``), −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
-  QP-ID runs did. Alone, the second-order Franka model fits the accelerations poorly (loss
-  ≈ 5e-2, model-only DTWD 11–18); steered, its rollouts follow the demonstrations (≈ 0.5).
+  QP-ID runs did (docs/design.md §2.6).
 * ``pull`` (operational_space, qp_ik): f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor, which
-  keeps global stability and removes the slow directions a steep ψ leaves there (without it
-  the runs end 1–10 cm from x*).
+  keeps global stability and removes the slow directions a steep ψ leaves near x*.
 
 ``directional.weight=0 pull.weight=0`` gives the plain learned systems.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Dict, Optional
+from typing import Any, Dict, Literal, Optional
 
 import numpy as np
 
 from geods_cli import runs
-from geods_cli.config import to_dict
+from geods_cli.config import MISSING, NonNegative, OpenUnit, Positive, to_dict, typed
+from geods_cli.dynamics.deployed import AttractorPull, DirectionalParams, NumpyDirectional, NumpyPull
 from geods_cli.errors import ConfigError, RunError
 
 CONTROLLER_ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
-SCENARIOS = ("nominal", "push", "obstacle")
 
 
 @dataclass
 class ObstacleDeformation:
     """The Gaussian deformation placed at the obstacle (scenario=obstacle)."""
 
-    weight: float = 0.3            # η: height of the bump in ψ̂ = ψ + η k (Franka runs: 1.0 → 18 cm
-    #                                clearance and torque saturation, 0.3 → 12 cm, 0.1 → 2–3 cm)
-    epsilon: float = 0.5           # kernel value at the influence radius
-    margin: float = 0.05           # influence radius = obstacle radius + margin (m)
+    weight: NonNegative = 0.3      # η: height of the bump in ψ̂ = ψ + η k (larger: more clearance, more torque)
+    epsilon: OpenUnit = 0.5        # kernel value at the influence radius
+    margin: NonNegative = 0.05     # influence radius = obstacle radius + margin (m)
+
+
+#: |f₁| below this is clamped in the unit vector f₁/|f₁| of the qp_id steering (m/s).
+REFERENCE_EPS = 1e-12
 
 
 @dataclass
-class DirectionalDissipation:
-    """qp_id: steer the second-order DS toward a first-order run's field (DESIGN §2),
-    ẍ = f₂(x, ẋ) − λ (ẋ/max(|ẋ|, ε) − f₁(x)/|f₁(x)|). The authors' QP-ID runs used λ = 15 with
-    their first-order model (``scripts/second_ds_control.py`` of demo-learn-embedding). On by
-    default when a first-order run is known (``run``, else the second-order run's ``init_from``);
-    without one the plain second-order DS is used (logged, ``directional_weight`` = 0)."""
+class DirectionalConfig:
+    """qp_id: steer the second-order DS toward a first-order run's field, the printed directional
+    dissipation ẍ = f₂(x, ẋ) − λ (ẋ/max(|ẋ|, ε) − f₁(x)/|f₁(x)|)
+    (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`, docs/design.md §2.6). The
+    authors' QP-ID runs used λ = 15 with their first-order model. On by default when a first-order
+    run is known (``run``, else the second-order run's ``init_from``); without one the plain
+    second-order DS is used (logged, ``directional_weight`` = 0)."""
 
-    weight: float = 15.0           # λ (m/s²); 0 disables
+    weight: NonNegative = 15.0     # λ (m/s²); 0 disables
     run: Optional[str] = None      # first-order train run; null: the second-order run's init_from
-    eps: float = 0.05              # speed (m/s) below which ẋ/|ẋ| is scaled down (no kick at rest)
+    eps: Positive = 0.05           # speed (m/s) below which ẋ/|ẋ| is scaled down (no kick at rest)
 
-
-class _Directional:
-    """Callable second-order DS with directional dissipation toward a first-order field."""
-
-    def __init__(self, second, first, weight: float, eps: float):
-        self.second, self.first, self.weight, self.eps = second, first, float(weight), float(eps)
-        self.order = 2
-
-    def __call__(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        a = self.second(x, v)
-        f = self.first(x)
-        nf = float(np.sqrt(f @ f))
-        nv = float(np.sqrt(v @ v))
-        u_f = f / nf if nf > 1e-12 else f
-        return a - self.weight * (v / max(nv, self.eps) - u_f)
-
-
-@dataclass
-class AttractorPull:
-    """operational_space, qp_ik: ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*), a linear pull toward the
-    attractor that fades within ~1/√τ of it (the first-order analogue of the authors'
-    "exponential dissipation near the attractor", DESIGN §2). It keeps global stability
-    (V = ½(x − x*)ᵀK(x − x*): V̇ gains −w e (x − x*)ᵀK(x − x*) ≤ 0) and removes the slow
-    directions a steep ψ leaves near x* (|∇ψ| ≈ 8 there in the Franka models: the flow along ∇ψ
-    crawls at k/(1+|∇ψ|²)), so runs settle within the 1 cm tolerance."""
-
-    weight: float = 1.0            # w (1/s); 0 disables
-    tau: float = 50.0              # τ (1/m²): e = 0.6 at 10 cm, 0.14 at 20 cm, 0.01 at 30 cm
-
-
-class _Pulled:
-    """Callable first-order DS with :class:`AttractorPull`."""
-
-    def __init__(self, first, weight: float, tau: float):
-        self.first, self.weight, self.tau = first, float(weight), float(tau)
-        self.order = 1
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        e = np.asarray(x, float) - self.first.attractor
-        return self.first(x) - self.weight * np.exp(-self.tau * float(e @ e)) * e
+    def params(self) -> DirectionalParams:
+        """The term's parameters: λ = ``weight``, the speed clamp ``eps``, |f₁| clamped at
+        :data:`REFERENCE_EPS`."""
+        return DirectionalParams(strength=self.weight, eps=self.eps, reference_eps=REFERENCE_EPS)
 
 
 @dataclass
 class SimulateConfig:
-    run: str = "???"
-    controller: str = "operational_space"
-    scenario: str = "nominal"
-    protocol: str = "geods"        # geods (tuned for this simulated arm) | paper (the authors' settings)
-    demos: str = "test"            # test: the run's test split | all: all seven demonstrations
+    run: str = MISSING
+    controller: Literal["operational_space", "qp_ik", "qp_id"] = "operational_space"
+    scenario: Literal["nominal", "push", "obstacle"] = "nominal"
+    protocol: Literal["geods", "paper"] = "geods"  # geods (tuned for this simulated arm) | paper (the authors' settings)
+    demos: Literal["test", "all"] = "test"         # test: the run's test split | all: all seven demonstrations
     deformation: ObstacleDeformation = field(default_factory=ObstacleDeformation)
-    directional: DirectionalDissipation = field(default_factory=DirectionalDissipation)
+    directional: DirectionalConfig = field(default_factory=DirectionalConfig)
     pull: AttractorPull = field(default_factory=AttractorPull)
-    sim: Dict[str, Any] = field(default_factory=dict)  # overrides of SimulateSettings fields
+    sim: Dict[str, Any] = field(default_factory=dict)  # overrides of SimulateSettings fields (checked by _settings)
     run_dir: Optional[str] = None
     name: str = ""
 
@@ -121,43 +87,30 @@ class SimulateConfig:
 SCHEMA = SimulateConfig
 
 
-def _set_leaves(tree: Any) -> Any:
-    """``tree`` without its None leaves (conf/simulate.yaml lists the ``sim`` keys as null = unset),
-    and without branches left empty."""
-    if not isinstance(tree, dict):
-        return tree
-    out = {}
-    for k, v in tree.items():
-        v = _set_leaves(v)
-        if v is None or (isinstance(v, dict) and not v):
-            continue
-        out[k] = v
+def _overlay(base: dict, overrides: dict) -> dict:
+    """``base`` with the set leaves of ``overrides`` on top (conf/simulate.yaml lists the ``sim``
+    keys as null = unset)."""
+    out = dict(base)
+    for k, v in overrides.items():
+        if isinstance(v, dict):
+            out[k] = _overlay(out[k] if isinstance(out.get(k), dict) else {}, v)
+        elif v is not None:
+            out[k] = v
     return out
 
 
 def _settings(cfg: SimulateConfig):
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+    """The simulation settings: the protocol's (``geods``: tuned for this arm, ``paper``: the
+    authors'), the ``sim.*`` overrides on top, validated like every config
+    (:func:`geods_cli.config.typed`, keys named ``sim.<field>``), and the scenario switched on."""
+    from geods_cli.robot.controllers import ControllerSettings
+    from geods_cli.robot.settings import SimulateSettings
 
-    from geods_cli.robot.simulate import SimulateSettings
-
-    if cfg.controller not in CONTROLLER_ORDER:
-        raise ConfigError(f"unknown controller {cfg.controller!r}; choose one of {sorted(CONTROLLER_ORDER)}")
-    if cfg.scenario not in SCENARIOS:
-        raise ConfigError(f"unknown scenario {cfg.scenario!r}; choose one of {SCENARIOS}")
-    if cfg.protocol not in ("geods", "paper"):
-        raise ConfigError(f"unknown protocol {cfg.protocol!r}; choose geods or paper")
     if cfg.protocol == "paper":
         base = SimulateSettings.paper(cfg.controller)
     else:
-        from geods_cli.robot.controllers import ControllerSettings
-
         base = SimulateSettings(controller=ControllerSettings(name=cfg.controller))
-    try:
-        merged = OmegaConf.merge(OmegaConf.structured(base), _set_leaves(cfg.sim))
-        settings = OmegaConf.to_object(merged)
-    except OmegaConfBaseException as err:
-        raise ConfigError(f"invalid sim.* override: {str(err).splitlines()[0]}; see SimulateSettings in geods_cli/robot/simulate.py") from None
+    settings = typed(SimulateSettings, _overlay(asdict(base), cfg.sim), prefix="sim")
     if cfg.scenario == "push":
         settings = replace(settings, push=replace(settings.push, enabled=True))
     if cfg.scenario == "obstacle":
@@ -166,7 +119,7 @@ def _settings(cfg: SimulateConfig):
 
 
 def _demos(loaded, which: str):
-    from geods_cli.robot.simulate import find_demo_folder, load_demos
+    from geods_cli.robot.demos import find_demo_folder, load_demos
 
     if loaded.model.dim != 3:
         raise ConfigError(f"simulate needs a 3-D end-effector model, run {loaded.path} has dimension {loaded.model.dim}; "
@@ -195,7 +148,7 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
     return settings, [(centre, sigma, d.weight)]
 
 
-def _directional_reference(loaded, d: DirectionalDissipation):
+def _directional_reference(loaded, d: DirectionalConfig):
     """The first-order run of the directional dissipation, or None (none known: plain DS)."""
     source = d.run or loaded.config.init_from
     if not source:
@@ -214,6 +167,7 @@ def _directional_reference(loaded, d: DirectionalDissipation):
 
 def run_simulate_task(cfg: SimulateConfig) -> Path:
     from geods_cli.dynamics.fast import NumpyDS
+    from geods_cli.robot.report import write_simulation
     from geods_cli.robot.simulate import simulate
 
     settings = _settings(cfg)
@@ -240,13 +194,15 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
         first = NumpyDS.from_model(reference.model)
         if kernels:  # the reference field must see the obstacle too
             first = first.with_kernels(kernels)
-        ds = _Directional(ds, first, cfg.directional.weight, cfg.directional.eps)
+        ds = NumpyDirectional(ds, first, cfg.directional.params())
     if need == 1 and cfg.pull.weight > 0:
-        ds = _Pulled(ds, cfg.pull.weight, cfg.pull.tau)
+        ds = NumpyPull(ds, cfg.pull)
     demos = _demos(loaded, cfg.demos)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("simulate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
-    metrics = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, out_dir=run_dir)
+    sim = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, frames_dir=run_dir / "frames")
+    write_simulation(run_dir, sim)
+    metrics = sim.metrics
     metrics.update({"controller": cfg.controller, "scenario": cfg.scenario, "protocol": cfg.protocol,
                     "train_run": str(loaded.path), "n_demos": len(demos)})
     if need == 1:

@@ -1,9 +1,9 @@
 """pybullet world of the torque-controlled Panda (DIRECT mode; GUI optional).
 
-The physics follows DESIGN.md §6:
+The physics follows docs/design.md §6:
 
 * the URDF is loaded with ``URDF_USE_INERTIA_FROM_FILE`` (without it pybullet recomputes link
-  inertias from the collision meshes and the mass matrix differs from pinocchio's by up to ~50 %),
+  inertias from the collision meshes and the mass matrix differs from pinocchio's),
   on a fixed base, self-collision off;
 * the default velocity motors of the arm joints are disabled (``VELOCITY_CONTROL`` with force 0)
   so that ``TORQUE_CONTROL`` commands are the only actuation;
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from geods_cli.config import NonNegative, Positive
 from geods_cli.robot.model import FINGER_POSITION, panda_urdf_path
 
 __all__ = ["WorldSettings", "PandaWorld"]
@@ -51,11 +52,11 @@ class WorldSettings:
         Load ``plane.urdf`` (visual context for rendering; the arm never reaches it).
     """
 
-    time_step: float = 1e-3
+    time_step: Positive = 1e-3
     gravity: float = -9.81
     gui: bool = False
-    finger_position: float = FINGER_POSITION
-    finger_force: float = 200.0
+    finger_position: NonNegative = FINGER_POSITION
+    finger_force: NonNegative = 200.0
     ground: bool = False
 
 

@@ -12,12 +12,13 @@ from __future__ import annotations
 from dataclasses import asdict, replace
 from pathlib import Path
 
-from geods_cli.config import TrainConfig, typed
+from geods_cli.compose import compose_typed
+from geods_cli.config import TrainConfig
 from geods_cli.errors import ConfigError, GeodsError
 from geods_cli.tables.jobs import job_dir, make_spec
 from geods_cli.tables.schema import ExperimentConfig
 
-__all__ = ["expand_rows", "compose_train", "experiment_jobs", "ensure_datasets"]
+__all__ = ["expand_rows", "compose_train", "experiment_jobs", "ensure_datasets", "table_methods"]
 
 
 def expand_rows(exp: ExperimentConfig) -> dict[str, list[str]]:
@@ -31,10 +32,8 @@ def expand_rows(exp: ExperimentConfig) -> dict[str, list[str]]:
 
 def compose_train(overrides: list[str], where: str = "") -> TrainConfig:
     """The typed ``geods train`` config of ``overrides`` (as the command line composes it)."""
-    from geods_cli.cli import compose
-
     try:
-        return typed(TrainConfig, compose("train", list(overrides)))
+        return compose_typed(TrainConfig, "train", list(overrides))
     except GeodsError as err:
         raise ConfigError(f"{where}: {err}" if where else str(err)) from None
 
@@ -88,7 +87,12 @@ def ensure_datasets(jobs: list[tuple[dict, Path]]) -> list[Path]:
         seen.add((name, root))
         folder = dataset_folder(name, Path(root))
         if not (folder / "dataset.yaml").is_file():
-            made.append(generate_dataset(name, Path(root)))
+            try:
+                made.append(generate_dataset(name, Path(root)))
+            except (GeodsError, OSError):
+                if not (folder / "dataset.yaml").is_file():
+                    raise
+                # another sweep on the same data root generated it first (the same deterministic set)
     return made
 
 
@@ -100,3 +104,15 @@ def describe_repetitions(exp: ExperimentConfig) -> str:
         return (f"mean ± std over {exp.reps} repetitions, repetition k trained on the k-th of all train/test splits "
                 f"(data.split_index = k, k = 0–{exp.reps - 1}; model {seeds})")
     return f"mean ± std over {exp.reps} repetitions, each a random train/test split drawn from its seed ({seeds})"
+
+
+def table_methods(exp: ExperimentConfig) -> list[str]:
+    """The table's method columns: the trained methods selected, then the deployed ones (if any)."""
+    out = [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
+    trained = list(out)
+    sf, d = exp.speed_floor, exp.deploy
+    if sf.enabled and sf.base in trained:
+        out.append(sf.label)
+    if d.enabled and d.base in trained and d.reference in trained:
+        out.append(d.label)
+    return out

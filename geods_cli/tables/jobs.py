@@ -5,11 +5,12 @@ A job is a plain JSON-serialisable *spec* (the fully resolved ``geods train`` co
 measure). Its directory is deterministic::
 
     <jobs_dir>/<experiment>/<row>/<method>/rep<k>-<key>/
+        lock              held (``flock``) by the process running the job: one at a time (see below)
         job.json          the spec
         stability.npz     grid rollouts of the stability check (when asked)
         train/            the geods train run (attempt 0)
         train-retry<k>/   recovery attempts after a divergence (lower lr, clipped gradients)
-        eval/             the geods evaluate run of the final attempt
+        eval/             the geods evaluate run of the final attempt (run in eval.partial/, then renamed)
         metrics.json      the job's record, written last (atomically): present = finished
         error.txt         the last exception, when the job failed for another reason
 
@@ -17,6 +18,19 @@ measure). Its directory is deterministic::
 recovery settings), so a changed hyperparameter or profile never reuses a stale run, while an
 interrupted reproduction reuses every finished job and resumes an interrupted training from its
 checkpoint (``geods train resume=``). Only this module knows the layout.
+
+A process killed at any moment (``kill -9``) leaves nothing a rerun trusts but should not: every
+file the rerun decides "finished" from is written whole or not at all (a temporary file moved into
+place, or a folder renamed), after the files it vouches for, which are flushed to disk first
+(``fsync``). The record is finished when it names the job's key and the training and evaluation
+it points to are in the folder; a training is finished when its metrics and its whole loss
+history are there (:func:`finished_training`); anything less is resumed (a training, from its last
+checkpoint) or run again.
+
+Several processes may run the same sweep on one jobs folder: a process runs a job only while it
+holds the job's ``lock`` (:class:`~geods_cli.tables.lock.Lock`, taken without waiting); finding it
+held, it skips the job (:class:`JobLocked`) and comes back to it after its other jobs
+(:func:`wait_until_free`). The kernel drops the lock of a process that dies.
 """
 
 from __future__ import annotations
@@ -24,6 +38,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import shutil
 import traceback
 from dataclasses import replace
@@ -37,6 +52,7 @@ from geods_cli import runs
 from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
 from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
 from geods_cli.tables.builders import regressed
+from geods_cli.tables.lock import Lock
 from geods_cli.tables.schema import REGRESSION_FACTOR
 
 __all__ = [
@@ -50,11 +66,16 @@ __all__ = [
     "run_job",
     "run_job_safe",
     "make_spec",
+    "finished_training",
+    "wait_until_free",
+    "JobLocked",
 ]
 
 RECORD = runs.METRICS
 SPEC = "job.json"
 ERROR = "error.txt"
+LOCK = "lock"
+EVAL = "eval"
 FORMAT = 1
 FINAL_STATUSES = ("done", "diverged")
 
@@ -128,7 +149,7 @@ def job_dir(jobs_root: Path, spec: dict) -> Path:
 
 def record_spec(record: dict) -> dict:
     """The spec (``job.json``) of the job a finished record came from; a deployed record (see
-    :mod:`geods_cli.tables.deploy`) gives its base job's."""
+    :mod:`geods_cli.lasa.deploy`) gives its base job's."""
     return json.loads((Path(record["train_run"]).parent / SPEC).read_text())
 
 
@@ -149,7 +170,8 @@ def read_record(folder: Path) -> dict | None:
 
 
 def is_complete(folder: Path, key: str | None = None, regression_factor: float | None = None) -> bool:
-    """True when ``folder`` holds a finished job record (of ``key``, when given).
+    """True when ``folder`` holds a finished job record (of ``key``, when given) whose training and
+    evaluation are in the folder (:func:`_points_inside`).
 
     With ``regression_factor``, a record whose model ended more than that × above its run's lowest
     loss is not finished: it was written before blow-ups counted as divergence (same key, the
@@ -160,9 +182,64 @@ def is_complete(folder: Path, key: str | None = None, regression_factor: float |
         return False
     if key is not None and rec.get("key") != key:
         return False
+    if not _points_inside(Path(folder), rec):
+        return False
     if not regression_factor or rec.get("status") != "done":  # (no history read when the check is off)
         return True
     return not regressed(with_loss_regression(rec), regression_factor)
+
+
+def _points_inside(folder: Path, record: dict) -> bool:
+    """Whether the runs a record names are in its job folder, finished: its training attempt (by
+    name: the jobs folder may have moved) and its evaluation. They are written before the record,
+    so a record without them is one whose folder was partly deleted or copied; it is run again."""
+    if record.get("train_run") and not (folder / Path(record["train_run"]).name / runs.METRICS).is_file():
+        return False
+    return not record.get("eval_run") or (folder / EVAL / runs.METRICS).is_file()
+
+
+def wait_until_free(folder: Path) -> None:
+    """Return once no process runs the job in ``folder`` (at once when none does)."""
+    if (Path(folder) / LOCK).is_file():
+        lock = Lock(Path(folder) / LOCK)
+        lock.acquire(wait=True)
+        lock.release()
+
+
+class JobLocked(Exception):
+    """The job is being run by another process (it holds the job folder's lock)."""
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _write_atomic(path: Path, write) -> None:
+    """``write(binary file)`` into a temporary file beside ``path``, flushed to disk, then moved onto
+    ``path``: a reader (or a process killed half-way) sees the old file or the new one, never a part."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "wb") as fh:
+            write(fh)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _sync_tree(folder: Path) -> None:
+    """Flush every file and folder under ``folder`` to disk: what a record vouches for is on disk
+    before the record is (a power cut then never leaves a record pointing at lost data)."""
+    for root, _, files in os.walk(folder):
+        for name in files:
+            _fsync(Path(root) / name)
+        _fsync(Path(root))
 
 
 # --------------------------------------------------------------------------- training attempts
@@ -212,11 +289,29 @@ def with_loss_regression(record: dict) -> dict:
     return record
 
 
+def finished_training(folder: Path) -> dict | None:
+    """The train metrics of the finished training in ``folder``, or None (unfinished, or absent).
+
+    ``geods train`` writes its ``metrics.json`` (atomically) and then its ``history.csv`` (not), so a
+    training is finished when its metrics say it diverged (it writes no history then) or when its
+    history holds a whole line for every one of its epochs."""
+    metrics = read_record(folder)
+    if metrics is None or metrics.get("diverged"):
+        return metrics
+    try:
+        text = (Path(folder) / runs.HISTORY).read_text()
+    except OSError:
+        return None
+    epochs = metrics.get("epochs")
+    whole = text.endswith("\n") and isinstance(epochs, int) and len(text.splitlines()) == epochs + 1
+    return metrics if whole else None
+
+
 def _train_once(cfg: TrainConfig, folder: Path) -> dict:
     """Train (or resume, or reuse) one attempt in ``folder``; returns its train metrics."""
     from geods_cli.tasks import run_train
 
-    done = read_record(folder)
+    done = finished_training(folder)
     if done is not None:
         return done
     if folder.exists():
@@ -227,7 +322,7 @@ def _train_once(cfg: TrainConfig, folder: Path) -> dict:
             except TrainingDiverged:
                 return runs.read_metrics(folder)
             except RunError:
-                pass  # finished checkpoint without metrics, or unreadable: start again
+                pass  # finished checkpoint without metrics or whole history, or unreadable: start again
         shutil.rmtree(folder)
     try:
         run_train(cfg, progress=False)
@@ -272,25 +367,32 @@ def _drop_measurements(folder: Path) -> None:
     """Remove what was measured from a finished job's model (its evaluation, grid rollouts, deployments and
     follow-ups): the job is being redone with another model (a cached record whose model regressed)."""
     for p in Path(folder).iterdir():
-        if p.name == "eval" or p.name.startswith(_MEASURED_PREFIXES):
+        if p.name == EVAL or p.name.startswith(_MEASURED_PREFIXES):
             shutil.rmtree(p)
         elif p.name == STABILITY:
             p.unlink()
 
 
 def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
+    """Evaluate ``train_dir``'s model into ``folder`` (or reuse the evaluation there of that model).
+
+    The evaluation runs in ``<folder>.partial`` (named so in its ``config.yaml``) and is renamed to
+    ``folder`` once whole: ``folder`` present = a finished evaluation."""
     from geods_cli.tasks import run_evaluate
 
     done = read_record(folder)
     if done is not None and _evaluated_run(folder) == str(train_dir):
         return done
-    if folder.exists():  # unfinished, or the evaluation of another attempt's model
-        shutil.rmtree(folder)
+    partial = folder.with_name(folder.name + ".partial")
+    for p in (folder, partial):  # the evaluation of another attempt's model, or an unfinished one
+        if p.exists():
+            shutil.rmtree(p)
     cfg = EvaluateConfig(
-        run=str(train_dir), run_dir=str(folder),
+        run=str(train_dir), run_dir=str(partial),
         eval=EvalSettings(dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"], figures=False),
     )
     run_evaluate(cfg)
+    os.replace(partial, folder)
     return runs.read_metrics(folder)
 
 
@@ -325,8 +427,8 @@ def _stability(loaded, settings: dict, folder: Path) -> dict:
         method=settings.get("method"),
     )
     keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
-    np.savez_compressed(folder / STABILITY, paths=res.paths[keep].astype(np.float32), failed=res.failed,
-                        starts=res.starts, threshold=res.threshold)
+    _write_atomic(folder / STABILITY, lambda fh: np.savez_compressed(
+        fh, paths=res.paths[keep].astype(np.float32), failed=res.failed, starts=res.starts, threshold=res.threshold))
     return res.as_metrics()
 
 
@@ -342,15 +444,35 @@ def run_job(spec: dict, folder: Path) -> dict:
     asked, and the divergence bookkeeping: ``attempts``, ``diverged`` (some attempt diverged),
     ``recovered`` (a later attempt succeeded), ``status`` (``done`` or ``diverged`` = every
     attempt diverged: such a job is excluded from every mean and counted in the tables).
+
+    The job runs while this process holds its lock; :class:`JobLocked` when another process holds it.
+    A failure is written to ``error.txt`` (under the lock) and raised.
     """
     folder = Path(folder)
     if is_complete(folder, spec["key"], regression_factor(spec)):
         return read_record(folder)  # type: ignore[return-value]
+    folder.mkdir(parents=True, exist_ok=True)
+    with Lock(folder / LOCK) as lock:
+        if not lock.held:
+            raise JobLocked(f"job {folder} is being run by another process")
+        if is_complete(folder, spec["key"], regression_factor(spec)):  # finished by that process meanwhile
+            return read_record(folder)  # type: ignore[return-value]
+        try:
+            return _run_locked(spec, folder)
+        except Interrupted:
+            raise  # stopped (Ctrl-C), not failed: the rerun continues it
+        except Exception as err:
+            text = f"{type(err).__name__}: {err}\n\n{traceback.format_exc()}"
+            _write_atomic(folder / ERROR, lambda fh: fh.write(text.encode()))
+            raise
+
+
+def _run_locked(spec: dict, folder: Path) -> dict:
+    """:func:`run_job`'s work, in a folder whose lock this process holds."""
     old = read_record(folder)
     if old is not None and old.get("key") == spec["key"] and old.get("status") in FINAL_STATUSES:
         _drop_measurements(folder)  # a finished record redone (its model regressed): its measurements go with it
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / SPEC).write_text(json.dumps(spec, indent=2, sort_keys=True))
+    _write_atomic(folder / SPEC, lambda fh: fh.write(json.dumps(spec, indent=2, sort_keys=True).encode()))
     (folder / ERROR).unlink(missing_ok=True)
     cfg = typed(TrainConfig, {k: v for k, v in spec["train"].items()})
     recovery = spec["recovery"]
@@ -379,7 +501,7 @@ def run_job(spec: dict, folder: Path) -> dict:
         last = attempts[-1]
         record.update({"status": "diverged", "recovered": False, "reason": last["reason"],
                        "final_loss": None, "epochs": last["epochs"]})
-        runs.write_metrics(folder, record)
+        _write_record(folder, record)
         return record
     record.update({"status": "done", "recovered": record["diverged"], "train_run": str(train_dir),
                    "first_loss": _first_loss(train_dir), "lr": attempts[-1]["lr"], "grad_clip": attempts[-1]["grad_clip"]})
@@ -402,13 +524,22 @@ def run_job(spec: dict, folder: Path) -> dict:
             record["test_mse"] = test_mse(loaded)
         if spec["stability"]:
             record.update(_stability(loaded, spec["stability"], folder))
-    runs.write_metrics(folder, record)
+    _write_record(folder, record)
     return record
 
 
+def _write_record(folder: Path, record: dict) -> None:
+    """The job's record, last: what it vouches for flushed to disk first, then the record (atomic)."""
+    _sync_tree(folder)
+    runs.write_metrics(folder, record)
+    _fsync(folder / RECORD)
+    _fsync(folder)
+
+
 def run_job_safe(spec: dict, folder: Path) -> dict:
-    """:func:`run_job` that raises only on Ctrl-C: a failure is written to ``error.txt`` and
-    returned as ``{"status": "error", ...}`` (the job is not complete and runs again next time).
+    """:func:`run_job` that raises only on Ctrl-C: a failure (written to ``error.txt``) is returned
+    as ``{"status": "error", ...}`` (the job is not complete and runs again next time), a job another
+    process is running as ``{"status": "locked", ...}`` (nothing written).
 
     A Ctrl-C stops the sweep, not just this job: a training converts it into
     :class:`~geods_cli.errors.Interrupted` after saving its checkpoint, which is re-raised here as
@@ -416,16 +547,16 @@ def run_job_safe(spec: dict, folder: Path) -> dict:
     ``basic``/``inline`` launchers, would record the job as failed and start the next one). The rerun
     resumes that training from the checkpoint (:func:`_train_once`)."""
     folder = Path(folder)
+    about = {"key": spec.get("key"), "experiment": spec.get("experiment"), "row": spec.get("row"),
+             "method": spec.get("method"), "rep": spec.get("rep")}
     try:
         return run_job(spec, folder)
     except KeyboardInterrupt:
         raise
     except Interrupted:
         raise KeyboardInterrupt from None
+    except JobLocked:
+        return {"status": "locked", **about, "dir": str(folder)}
     except Exception as err:  # noqa: BLE001 - one failed job must not stop a sweep
-        folder.mkdir(parents=True, exist_ok=True)
-        text = f"{type(err).__name__}: {err}\n\n{traceback.format_exc()}"
-        (folder / ERROR).write_text(text)
         msg = str(err) if isinstance(err, GeodsError) else f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-        return {"status": "error", "key": spec.get("key"), "experiment": spec.get("experiment"), "row": spec.get("row"),
-                "method": spec.get("method"), "rep": spec.get("rep"), "error": msg, "dir": str(folder)}
+        return {"status": "error", **about, "error": msg, "dir": str(folder)}

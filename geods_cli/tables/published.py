@@ -1,9 +1,9 @@
-"""The paper's published numbers (Fichera & Billard 2024; DESIGN.md §4 and the paper's appendix).
+"""The paper's published numbers (Fichera & Billard 2024; docs/design.md §4 and the paper's appendix).
 
-Every number here is copied from the paper's LaTeX source (``paper/000_9266a238672b7efe.txt``):
+Every number here is copied from the paper's LaTeX source:
 the "Evaluation results" table (rows a–f = ``arm2_demo1`` … ``arm2_demo6``), the "Training
 results" table, the appendix "Ablation Study" table and the robot "Experimental results" table,
-plus the DTW of the authors' stored *simulation* runs (DESIGN §4). The published metrics were
+plus the DTW of the authors' stored *simulation* runs (docs/design.md §4). The published metrics were
 computed by the authors' code, i.e. under the ``paper_code`` convention (:mod:`geods_cli.metrics`);
 the cosine dissimilarity has one definition under both conventions.
 
@@ -73,7 +73,7 @@ METHODS = ("euclideanizing_flow", "first_order", "second_order")
 
 PUBLISHED_AS: dict[str, str] = {"second_order_euclidean": "second_order"}
 """Our method variants whose published column is another method's: the second-order model with the
-authors' code's Euclidean damping (−Dẋ instead of Theorem 1's −G⁻¹Dẋ, DESIGN §1) is compared with
+authors' code's Euclidean damping (−Dẋ instead of Theorem 1's −G⁻¹Dẋ, docs/design.md §1) is compared with
 the paper's second-order numbers, which that code produced."""
 
 
@@ -126,7 +126,7 @@ TRAINING: dict[str, dict[str, Published]] = {
 }
 TRAINING_MACHINE = "NVIDIA GeForce RTX 3090 (paper)"
 AUTHORS_RUN_SECONDS = {"euclideanizing_flow": "35–94", "first_order": "3–10", "second_order": "22–38"}
-"""Wall time of one stored run of the authors (their GPU), DESIGN §4."""
+"""Wall time of one stored run of the authors (their GPU), docs/design.md §4."""
 
 # Appendix ablation: second-order MSE in units of 1e-3, K and D spherical and fixed, 10 runs.
 ABLATION_LAYERS = (1, 2, 3, 4, 5, 6)
@@ -145,7 +145,7 @@ ABLATION: dict[tuple[int, int], Published] = {
 }
 """(layers, width) -> MSE / 1e-3 (the paper's unit)."""
 
-# Robot experiments (DESIGN §4): controller -> DTWD (m, sqrt of summed squared distances)
+# Robot experiments (docs/design.md §4): controller -> DTWD (m, sqrt of summed squared distances)
 ROBOT_CONTROLLERS = ("operational_space", "qp_ik", "qp_id")
 ROBOT_REAL = {"operational_space": _P(2.26, 0.22), "qp_ik": _P(2.57, 0.10), "qp_id": _P(2.17, 0.25)}
 ROBOT_SIM = {"operational_space": _P(1.21, 0.07), "qp_ik": _P(2.46, 0.09), "qp_id": _P(2.06, 0.27)}

@@ -1,20 +1,20 @@
-"""The paper's robot table from ``geods simulate`` runs (issue 5), and a script that builds it.
+"""The paper's robot table from ``geods simulate`` runs, and a script that builds it.
 
 :func:`robot_table` reads simulate run directories (their ``metrics.json``) and writes
 ``robot.md``, ``robot.tex`` and ``robot.csv``: per controller, our DTWD (mean ± std over the test
 demonstrations, the authors' convention: sqrt of the minimal summed squared distance, m) and
 control rate beside the paper's real-robot numbers and the DTW of the authors' stored simulation
-runs (DESIGN §4), plus the checks of the issue (converged, joint-limit violations, QP failures,
+runs (docs/design.md §4), plus the checks (converged, joint-limit violations, QP failures,
 median / p99 tick). Runs of the push and obstacle scenarios get a second table (recovery,
 clearance). Several nominal runs of one controller (e.g. seeds) are averaged, their std is
 then over runs.
 
-``python -m geods_cli.robot.table`` is the whole experiment::
+``python -m geods_cli.tables.robot`` is the whole experiment::
 
-    python -m geods_cli.robot.table                         # train 1st + 2nd order, simulate, table
-    python -m geods_cli.robot.table --first RUN --second RUN   # reuse train runs
-    python -m geods_cli.robot.table --simulate RUN [RUN ...]   # only the table, from simulate runs
-    python -m geods_cli.robot.table --scenarios nominal push obstacle
+    python -m geods_cli.tables.robot                         # train 1st + 2nd order, simulate, table
+    python -m geods_cli.tables.robot --first RUN --second RUN   # reuse train runs
+    python -m geods_cli.tables.robot --simulate RUN [RUN ...]   # only the table, from simulate runs
+    python -m geods_cli.tables.robot --scenarios nominal push obstacle
 
 It trains with the experiment configs ``conf/experiment/franka_first_order.yaml`` and
 ``franka_second_order.yaml`` (the second starting from the first: incremental learning), runs
@@ -35,10 +35,11 @@ from datetime import datetime
 from pathlib import Path
 from typing import Sequence
 
+from geods_cli.report import csv_value
+from geods_cli.report import fmt as _fmt
+from geods_cli.report import markdown_table as _md
+from geods_cli.report import tex_escape as _tex_escape
 from geods_cli.tables import published as _published
-from geods_cli.tables.builders import fmt as _fmt
-from geods_cli.tables.builders import markdown_table as _md
-from geods_cli.tables.builders import tex_escape as _tex_escape
 
 __all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
 
@@ -46,11 +47,11 @@ CONTROLLERS = _published.ROBOT_CONTROLLERS
 ORDER = dict(_published.ROBOT_ORDER)
 LABEL = {"operational_space": "Operational space", "qp_ik": "QP inverse kinematics",
          "qp_id": "QP inverse dynamics"}
-# The published numbers live once, in geods_cli.tables.published (DESIGN §4).
+# The published numbers live once, in geods_cli.tables.published (docs/design.md §4).
 PUBLISHED_REAL = {k: (p.mean, p.std) for k, p in _published.ROBOT_REAL.items()}
 """Paper, table "Experimental results" (real Franka): DTWD mean, std (m)."""
 PUBLISHED_SIM = {k: (p.mean, p.std) for k, p in _published.ROBOT_SIM.items()}
-"""The same DTW on the authors' stored simulation runs (DESIGN §4)."""
+"""The same DTW on the authors' stored simulation runs (docs/design.md §4)."""
 PUBLISHED_RATE_HZ = dict(_published.ROBOT_RATE_HZ)
 """Paper: control rate of the authors' C++ controllers on the real robot (≈)."""
 
@@ -69,16 +70,6 @@ def _finite(v) -> bool:
 
 def _pm(mean, std) -> str:
     return "—" if not _finite(mean) else (f"{mean:.2f} ± {std:.2f}" if _finite(std) else f"{mean:.2f}")
-
-
-def _csv(v):
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, float):
-        return repr(v) if math.isfinite(v) else ""
-    return v
 
 
 def _read(run_dir: Path) -> dict:
@@ -227,14 +218,14 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, fi
         w = csv.DictWriter(buf, fieldnames=SCENARIO_COLUMNS, lineterminator="\n")
         w.writeheader()
         for r in srows:
-            w.writerow({k: _csv(r.get(k)) for k in SCENARIO_COLUMNS})
+            w.writerow({k: csv_value(r.get(k)) for k in SCENARIO_COLUMNS})
         (out / "robot_scenarios.csv").write_text(buf.getvalue(), encoding="utf-8")
 
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
     w.writeheader()
     for r in rows:
-        w.writerow({k: _csv(r.get(k)) for k in COLUMNS})
+        w.writerow({k: csv_value(r.get(k)) for k in COLUMNS})
     (out / "robot.md").write_text(md, encoding="utf-8")
     (out / "robot.tex").write_text(tex, encoding="utf-8")
     (out / "robot.csv").write_text(buf.getvalue(), encoding="utf-8")
@@ -245,28 +236,46 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, fi
 
 # ---------------------------------------------------------------------------- script
 def _train(experiment: str, extra: list[str], init_from: str | None = None) -> Path:
-    from geods_cli.cli import run_command
+    """``geods train experiment=<experiment> [init_from=…] <extra>``."""
+    from geods_cli.compose import compose_typed
+    from geods_cli.config import TrainConfig
+    from geods_cli.tasks import run_train
 
     ov = [f"experiment={experiment}", *extra]
     if init_from:
         ov.append(f"init_from={init_from}")
-    return run_command("train", ov)
+    return run_train(compose_typed(TrainConfig, "train", ov))
 
 
 def _simulate(train_run: Path, controller: str, scenario: str, extra: list[str]) -> Path:
-    from geods_cli.cli import run_command
+    """``geods simulate run=<train_run> controller=… scenario=… <extra>``."""
+    from geods_cli.compose import compose_typed
+    from geods_cli.robot.task import SimulateConfig, run_simulate_task
 
-    return run_command("simulate", [f"run={train_run}", f"controller={controller}", f"scenario={scenario}", *extra])
+    ov = [f"run={train_run}", f"controller={controller}", f"scenario={scenario}", *extra]
+    return run_simulate_task(compose_typed(SimulateConfig, "simulate", ov))
+
+
+def _results_page(folder: Path, docs_dir: Path, argv: Sequence[str]) -> Path:
+    """``<docs_dir>/robot.md`` from the table in ``folder`` and its figures."""
+    import shlex
+
+    from geods_cli.results_page import this_machine, write_results_page
+
+    command = "python -m geods_cli.tables.robot " + " ".join(shlex.quote(a) for a in argv)
+    return write_results_page(docs_dir, "robot", "Robot", command.strip(), this_machine(),
+                              [("Simulated Franka", (folder / "robot.md").read_text(encoding="utf-8"))],
+                              sorted((folder / "figures").glob("*.png")), run_dir=folder)
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m geods_cli.robot.table`` (see the module docstring)."""
+    """Entry point of ``python -m geods_cli.tables.robot`` (see the module docstring)."""
     import os
 
     os.environ.setdefault("MPLBACKEND", "Agg")
     from geods_cli.errors import GeodsError
 
-    p = argparse.ArgumentParser(prog="python -m geods_cli.robot.table", description=__doc__.split("\n\n")[0])
+    p = argparse.ArgumentParser(prog="python -m geods_cli.tables.robot", description=__doc__.split("\n\n")[0])
     p.add_argument("--first", help="a first-order franka_demos train run to reuse (operational_space, qp_ik)")
     p.add_argument("--second", help="a second-order franka_demos train run to reuse (qp_id)")
     p.add_argument("--simulate", nargs="+", metavar="RUN", help="only build the table from these simulate runs")
@@ -275,6 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for both train calls")
     p.add_argument("--sim", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for every simulate call")
     p.add_argument("--out", help="output folder (default runs/tables/robot_<timestamp>)")
+    p.add_argument("--docs", metavar="DIR", help="also rewrite the results page DIR/robot.md (e.g. docs/results)")
     args = p.parse_args(argv)
     train_extra, sim_extra = list(args.train), list(args.sim)
     out = Path(args.out) if args.out else Path("runs") / "tables" / f"robot_{datetime.now():%Y-%m-%d_%H-%M-%S}"
@@ -294,6 +304,8 @@ def main(argv: list[str] | None = None) -> int:
                 for c in args.controllers:
                     sims.append(_simulate(first if ORDER[c] == 1 else second, c, scenario, sim_extra))
         folder = robot_table(sims, out)
+        if args.docs:
+            _results_page(folder, Path(args.docs), argv if argv is not None else sys.argv[1:])
     except GeodsError as err:
         print(f"robot table: error: {err}", file=sys.stderr)
         return 2

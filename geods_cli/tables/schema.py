@@ -9,9 +9,12 @@ can type. Validated with :func:`geods_cli.config.typed` like every other command
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Optional
+from dataclasses import asdict, dataclass, field
+from typing import Annotated, Literal, Optional
 
+from annotated_types import Ge, Interval
+
+from geods_cli.config import AboveOne, NonNegative, NonNegativeInt, Positive, PositiveInt, typed
 from geods_cli.errors import ConfigError
 
 LAUNCHERS_BUILTIN = ("inline",)
@@ -20,6 +23,9 @@ LAUNCHERS_BUILTIN = ("inline",)
 
 REGRESSION_FACTOR = 10.0
 """A model whose training loss ends above this × the lowest its run reached blew up below the divergence checks."""
+
+Table = Literal["evaluation", "training", "ablation", "lasa"]
+SplitMode = Literal["random", "exhaustive"]
 
 
 @dataclass
@@ -31,13 +37,14 @@ class RecoveryConfig:
     gradient norm clipped at ``grad_clip``; every attempt is kept and reported.
     """
 
-    retries: int = 2
-    lr_factor: float = 0.5
-    grad_clip: Optional[float] = 1.0
-    soft_factor: Optional[float] = 1.0  # final loss > soft_factor × first loss counts as diverged (null: off)
+    retries: NonNegativeInt = 2
+    lr_factor: Annotated[float, Interval(gt=0, le=1)] = 0.5
+    grad_clip: Optional[Positive] = 1.0
+    soft_factor: Optional[Positive] = 1.0  # final loss > soft_factor × first loss counts as diverged (null: off)
     # final loss > regression_factor × the lowest loss of the run counts as diverged (null: off, the blow-up is
-    # only marked ↑ in the tables): an Adam jump that stayed up, far below the 1e6 × explosion check
-    regression_factor: Optional[float] = REGRESSION_FACTOR
+    # only marked ↑ in the tables): an Adam jump that stayed up, far below the 1e6 × explosion check;
+    # > 1, since a model's final loss over its run's lowest is >= 1
+    regression_factor: Optional[AboveOne] = REGRESSION_FACTOR
 
 
 @dataclass
@@ -48,20 +55,21 @@ class StabilityConfig:
     """
 
     enabled: bool = False
-    grid: int = 10
-    margin: float = 0.3
-    tol: float = 0.01
-    horizon: float = 300.0
-    dt: float = 0.01
-    method: Optional[str] = None  # integrator: None (Euler / semi-implicit Euler) or "rk4"
+    grid: PositiveInt = 10
+    margin: NonNegative = 0.3
+    tol: Positive = 0.01
+    horizon: Positive = 300.0
+    dt: Positive = 0.01
+    # integrator: None (Euler / semi-implicit Euler by order), or one named
+    method: Optional[Literal["euler", "semi_implicit", "rk4", "exact"]] = None
 
 
 @dataclass
 class GridConfig:
     """Rows ``L<l>-W<w>`` with ``model.psi.hidden=[w]*l`` for every layer count and width."""
 
-    layers: list[int] = field(default_factory=list)
-    widths: list[int] = field(default_factory=list)
+    layers: list[PositiveInt] = field(default_factory=list)
+    widths: list[PositiveInt] = field(default_factory=list)
 
 
 @dataclass
@@ -69,50 +77,50 @@ class LasaRowsConfig:
     """Rows = LASA shapes, trained in scaled units (``length_scale`` × mm)."""
 
     shapes: list[str] = field(default_factory=list)  # empty: all 30
-    length_scale: float = 0.1  # mm -> training units (0.1: centimetres)
+    length_scale: Positive = 0.1  # mm -> training units (0.1: centimetres)
 
 
 @dataclass
 class DeployConfig:
     """A table column measured without training: the ``base`` second-order model of each (row, rep)
     plus directional dissipation λ_dir(ẋ/|ẋ| − f₁/|f₁|) toward the ``reference`` first-order model
-    of the same split (the paper's deployment of a second-order DS; :mod:`geods_cli.tables.deploy`)."""
+    of the same split (the paper's deployment of a second-order DS; :mod:`geods_cli.lasa.deploy`)."""
 
     enabled: bool = False
     label: str = "second_order_dd"
     base: str = "second_order"
     reference: str = "first_order"
-    directional: float = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
+    directional: Positive = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
     in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
-    norm: str = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
-    energy_cap: Optional[float] = None  # x the training data's largest energy V: above it the term may not raise V
-    energy_floor: Optional[float] = None  # x the same: below it the term may not raise V either (a region of attraction)
-    descent_budget: Optional[float] = None  # kappa x (data's largest V / its largest potential of f1): the term's power at
+    norm: Literal["euclidean", "metric"] = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
+    energy_cap: Optional[Positive] = None  # x the training data's largest energy V: above it the term may not raise V
+    energy_floor: Optional[Positive] = None  # x the same: below it the term may not raise V either (a region of attraction)
+    descent_budget: Optional[Positive] = None  # kappa x (data's largest V / its largest potential of f1): the term's power at
     #                                         most kappa x the rate f1's potential falls (V + kappa phi1 never rises)
-    speed_scale: Optional[float] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
-    gate_at_rest: Optional[float] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
-    gate_mode: str = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
-    eval_substeps: int = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
+    speed_scale: Optional[Positive] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
+    gate_at_rest: Optional[Positive] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
+    gate_mode: Literal["push", "pull"] = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
+    eval_substeps: PositiveInt = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
 @dataclass
 class SpeedFloorConfig:
     """A table column measured without training: each (row, rep)'s ``base`` first-order model
     reparametrised in time, ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|): same paths and
-    Lyapunov function, never slower than ρ × the flat-space speed (:mod:`geods_cli.tables.deploy`)."""
+    Lyapunov function, never slower than ρ × the flat-space speed (:mod:`geods_cli.lasa.deploy`)."""
 
     enabled: bool = False
     label: str = "first_order_sf"
     base: str = "first_order"
-    floor: float = 0.02  # rho (0.1 speeds up most of some shapes' demonstrations: RMSE x6 on LASA NShape)
+    floor: Positive = 0.02  # rho: the slowest speed allowed as a fraction of |K(x - x*)|
 
 
 @dataclass
 class FollowupConfig:
     """After the sweep, re-run each listed method's failed grid starts to ``horizon`` s (None: off)
-    to tell slow convergence from a stuck start (:mod:`geods_cli.tables.followup`)."""
+    to tell slow convergence from a stuck start (:mod:`geods_cli.lasa.followup`)."""
 
-    horizon: Optional[float] = None
+    horizon: Optional[Positive] = None
     methods: list[str] = field(default_factory=list)  # empty: every method with a grid check (deployed one included)
 
 
@@ -120,9 +128,9 @@ class FollowupConfig:
 class RefineConfig:
     """After the sweep, re-run each listed method's failed grid starts with the finer step ``dt``
     (None: off) over the grid's horizon, to tell the system's failures from the integrator's
-    (:mod:`geods_cli.tables.followup`)."""
+    (:mod:`geods_cli.lasa.followup`)."""
 
-    dt: Optional[float] = None
+    dt: Optional[Positive] = None
     methods: list[str] = field(default_factory=list)  # empty: every method with a grid check
 
 
@@ -130,7 +138,7 @@ class RefineConfig:
 class ExactConfig:
     """After the sweep, re-run each listed method's failed grid starts through the model's exact,
     closed-form flow (the Euclideanizing Flow's; no time step) over the grid's horizon: what still
-    fails is the model's, the rest the integrator's (:mod:`geods_cli.tables.followup`)."""
+    fails is the model's, the rest the integrator's (:mod:`geods_cli.lasa.followup`)."""
 
     methods: list[str] = field(default_factory=list)  # empty: off (only some models have an exact flow)
 
@@ -146,17 +154,17 @@ class ExperimentConfig:
     grid: GridConfig = field(default_factory=GridConfig)
     lasa: Optional[LasaRowsConfig] = None
     methods: dict[str, list[str]] = field(default_factory=dict)  # method label -> overrides
-    reps: int = 5
-    seed_offset: int = 0
+    reps: PositiveInt = 5
+    seed_offset: NonNegativeInt = 0
     # random: rep r draws its 4/3 split from seed seed_offset + r; exhaustive: rep r trains on the r-th of all
     # C(n, n_train) train sets (data.split_index = r; reps up to 35 for 4 of 7), seed seed_offset + r for the model
-    splits: str = "random"
+    splits: SplitMode = "random"
     only_rows: list[str] = field(default_factory=list)  # run a subset (empty: all); results stay reusable
     only_methods: list[str] = field(default_factory=list)
     common: list[str] = field(default_factory=list)  # overrides of every run (before row/method)
     evaluate: bool = True
-    eval_dt: float = 0.01
-    eval_horizon: float = 20.0
+    eval_dt: Positive = 0.01
+    eval_horizon: Positive = 20.0
     test_mse: bool = False
     stability: StabilityConfig = field(default_factory=StabilityConfig)
     recovery: RecoveryConfig = field(default_factory=RecoveryConfig)
@@ -177,10 +185,10 @@ class TimingConfig:
     dataset: str = "arm2_demo1"
     methods: dict[str, list[str]] = field(default_factory=dict)
     common: list[str] = field(default_factory=list)
-    steps: int = 10
-    rounds: int = 5
-    warmup: int = 3
-    threads: int = 1
+    steps: PositiveInt = 10
+    rounds: PositiveInt = 5
+    warmup: NonNegativeInt = 3
+    threads: PositiveInt = 1
 
 
 @dataclass
@@ -189,7 +197,7 @@ class SweepConfig:
     sequential, ``slurm`` = conf/hydra/launcher/slurm.yaml) or ``inline`` (no Hydra)."""
 
     launcher: str = "joblib"
-    n_jobs: int = 2
+    n_jobs: Annotated[int, Ge(-1)] = 2  # joblib workers; -1: all cores (0 is refused by check_sweep)
     extra: list[str] = field(default_factory=list)  # further Hydra overrides, e.g. hydra.launcher.partition=cpu
     run: bool = True  # false: no training, the tables from the jobs finished so far (the others marked missing)
     # false: the LASA table's post-sweep measurements (deployed columns, grid re-runs) read from the cache only, those
@@ -201,8 +209,8 @@ class SweepConfig:
 class ReproduceConfig:
     """``geods reproduce`` (and ``geods lasa`` = the same with ``tables=[lasa]``)."""
 
-    profile: str = "full"
-    tables: list[str] = field(default_factory=lambda: ["evaluation", "training", "ablation"])
+    profile: Literal["full", "quick"] = "full"
+    tables: list[Table] = field(default_factory=lambda: ["evaluation", "training", "ablation"])
     evaluation: ExperimentConfig = field(default_factory=ExperimentConfig)
     ablation: ExperimentConfig = field(default_factory=ExperimentConfig)
     lasa: ExperimentConfig = field(default_factory=ExperimentConfig)
@@ -212,33 +220,22 @@ class ReproduceConfig:
     out_dir: Optional[str] = None
     data_root: str = "datasets"
     figures: bool = True
-    figure_rep: int = 0  # LASA: the repetition drawn in the streamline figures
+    figure_rep: NonNegativeInt = 0  # LASA: the repetition drawn in the streamline figures
+    docs_dir: Optional[str] = None  # a folder (docs/results): rewrite the results page of each table there
     name: str = ""
 
 
-TABLES = ("evaluation", "training", "ablation", "lasa")
-SPLIT_MODES = ("random", "exhaustive")
-
-
 def check_experiment(exp: ExperimentConfig, where: str) -> None:
-    """Reject an experiment that cannot produce a table, with a message naming the key."""
-    if exp.reps < 1:
-        raise ConfigError(f"{where}.reps must be >= 1, got {exp.reps}")
-    if exp.splits not in SPLIT_MODES:
-        raise ConfigError(f"{where}.splits must be one of {list(SPLIT_MODES)}, got {exp.splits!r}")
+    """Reject an experiment that cannot produce a table, with a message naming the key: each
+    field's type, choices and range (:func:`geods_cli.config.typed`, also for an experiment built
+    in Python), then the rules between fields."""
+    typed(ExperimentConfig, asdict(exp), where)
     if not exp.methods:
         raise ConfigError(f"{where}.methods is empty; give at least one method (label: [train overrides])")
     if not (exp.rows or exp.grid.layers or exp.lasa is not None):
         raise ConfigError(f"{where} has no rows; set {where}.rows, {where}.grid or {where}.lasa")
     if bool(exp.grid.layers) != bool(exp.grid.widths):
         raise ConfigError(f"{where}.grid needs both layers and widths")
-    if exp.recovery.retries < 0 or not 0 < exp.recovery.lr_factor <= 1:
-        raise ConfigError(f"{where}.recovery: retries >= 0 and 0 < lr_factor <= 1 required")
-    if exp.recovery.regression_factor is not None and not exp.recovery.regression_factor > 1:
-        raise ConfigError(f"{where}.recovery.regression_factor must be > 1 (a model's final loss over its run's lowest, "
-                          f"which is >= 1) or null to turn the check off; got {exp.recovery.regression_factor}")
-    if exp.stability.enabled and (exp.stability.grid < 1 or exp.stability.tol <= 0):
-        raise ConfigError(f"{where}.stability: grid >= 1 and tol > 0 required")
     unknown = sorted(set(exp.only_methods) - set(exp.methods))
     if unknown:
         raise ConfigError(f"{where}.only_methods names unknown methods {unknown}; choose from {list(exp.methods)}")
@@ -249,37 +246,23 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.deploy names methods {missing} that {where}.methods lacks; choose from {list(exp.methods)}")
         if d.label in exp.methods:
             raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
-        if not d.directional > 0:
-            raise ConfigError(f"{where}.deploy.directional must be positive, got {d.directional}")
-        if d.norm not in ("euclidean", "metric"):
-            raise ConfigError(f"{where}.deploy.norm must be euclidean or metric, got {d.norm!r}")
         if d.in_metric and d.norm == "metric":
             raise ConfigError(f"{where}.deploy: in_metric=true with norm=metric has no sign in the energy; "
                               "set one of them")
-        if d.speed_scale is not None and not d.speed_scale > 0:
-            raise ConfigError(f"{where}.deploy.speed_scale must be positive (a multiple of the training data's median "
-                              f"speed), got {d.speed_scale}; or null for the printed unit vector")
-        from geods_cli.dynamics.modifiers import check_energy_levels, check_gate  # (the term's own rules; torch
-        from geods_cli.evaluation import check_substeps                           # loads only here)
+        # the term's own rules (torch loads only here)
+        from geods_cli.dynamics.deployed import check_energy_levels, check_gate
 
         try:
             check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
             check_energy_levels(d.energy_cap, d.energy_floor, descent_budget=d.descent_budget)
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
-
-        try:
-            check_substeps(d.eval_substeps)
-        except ValueError as err:
-            raise ConfigError(f"{where}.deploy.eval_substeps: {err}") from None
     if exp.speed_floor.enabled:
         sf = exp.speed_floor
         if sf.base not in exp.methods:
             raise ConfigError(f"{where}.speed_floor.base {sf.base!r} is not in {where}.methods; choose from {list(exp.methods)}")
         if sf.label in exp.methods or (exp.deploy.enabled and sf.label == exp.deploy.label):
             raise ConfigError(f"{where}.speed_floor.label {sf.label!r} is already a column; pick another label")
-        if not sf.floor > 0:
-            raise ConfigError(f"{where}.speed_floor.floor must be positive (a fraction of the flat-space speed), got {sf.floor}")
     known = (list(exp.methods) + ([exp.deploy.label] if exp.deploy.enabled else [])
              + ([exp.speed_floor.label] if exp.speed_floor.enabled else []))
     f, rf, ex = exp.followup, exp.refine, exp.exact
@@ -289,8 +272,8 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
     if f.horizon is not None and not f.horizon > exp.stability.horizon:
         raise ConfigError(f"{where}.followup.horizon ({f.horizon:g} s) must exceed {where}.stability.horizon "
                           f"({exp.stability.horizon:g} s); or set it to null to turn the follow-up off")
-    if rf.dt is not None and not 0 < rf.dt < exp.stability.dt:
-        raise ConfigError(f"{where}.refine.dt ({rf.dt:g} s) must be positive and below {where}.stability.dt "
+    if rf.dt is not None and not rf.dt < exp.stability.dt:
+        raise ConfigError(f"{where}.refine.dt ({rf.dt:g} s) must be below {where}.stability.dt "
                           f"({exp.stability.dt:g} s); or set it to null to turn the re-run off")
     for name, cfg, on in (("followup", f, f.horizon is not None), ("refine", rf, rf.dt is not None),
                           ("exact", ex, bool(ex.methods))):
@@ -303,9 +286,9 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
 
 
 def check_reproduce(cfg: ReproduceConfig) -> None:
-    unknown = sorted(set(cfg.tables) - set(TABLES))
-    if unknown:
-        raise ConfigError(f"unknown table(s) {unknown}; choose from {list(TABLES)}")
+    """Reject a reproduction that cannot run: each field's type, choices and range
+    (:func:`geods_cli.config.typed`), then the rules between fields of each requested table."""
+    typed(ReproduceConfig, asdict(cfg))
     if "evaluation" in cfg.tables or "training" in cfg.tables:
         check_experiment(cfg.evaluation, "evaluation")
     if "ablation" in cfg.tables:
@@ -314,13 +297,11 @@ def check_reproduce(cfg: ReproduceConfig) -> None:
         check_experiment(cfg.lasa, "lasa")
         if cfg.lasa.lasa is None:
             raise ConfigError("lasa.lasa is missing: give lasa.lasa.shapes (empty: all 30) and lasa.lasa.length_scale")
-        if not cfg.lasa.lasa.length_scale > 0:
-            raise ConfigError(f"lasa.lasa.length_scale must be positive, got {cfg.lasa.lasa.length_scale}")
     check_sweep(cfg.sweep)
 
 
 def check_sweep(s: SweepConfig) -> None:
-    if s.n_jobs == 0 or s.n_jobs < -1:
+    if s.n_jobs == 0:
         raise ConfigError(f"sweep.n_jobs must be >= 1 (or -1: all cores), got {s.n_jobs}")
     if not s.launcher:
         raise ConfigError("sweep.launcher is empty; use joblib, basic, slurm or inline")

@@ -10,14 +10,14 @@ farther than one extent from the attractor: an integration blow-up or a true div
 rest (*stalled*: still on their way, or caught by a spurious attractor), so a table can tell slow
 convergence from instability.
 
-Integrator. ``method=None`` keeps the historical choice (explicit Euler for order 1, semi-implicit
-Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta; ``"exact"`` takes the
+Integrator. ``method=None`` keeps the evaluation's integrators (explicit Euler for order 1,
+semi-implicit Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta; ``"exact"`` takes the
 states from the model's exact solution (``model.flow(x0, times)``, the Euclideanizing Flow's:
 its latent flow in closed form mapped back through Φ⁻¹), so what fails there is the system's own
 failure, not a step's. The continuous-time systems
 are globally asymptotically stable (V̇ = −ẋᵀDẋ for the second order), so a start whose Lyapunov
-function grows is an integration artefact: on LASA the incrementally trained second-order models
-(K up to ≈ 100, |∇ψ| up to ≈ 60 on the data) blow up under semi-implicit Euler at dt = 0.01.
+function grows is an integration artefact (semi-implicit Euler is not stable where ψ is steep and
+K large for the step).
 
 Reference: the evaluation of CONDOR (Pérez-Dattari & Kober, "Stable Motion Primitives via
 Imitation and Contrastive Learning", IEEE T-RO 2023), which reports the fraction of such
@@ -141,17 +141,14 @@ def stability_check(
         the model's closed-form solution at the same record times (a model with ``flow``).
     fast : bool
         Evaluate the field with the batched numpy closed forms
-        (:func:`geods_cli.dynamics.fast.batched`) when the model has them (plain manifold systems,
-        also under directional dissipation, ≈ 2.5× faster than torch on a 100-start batch; the
-        Euclideanizing Flow, ≈ 3×: a lasa EF job's 300-s check from ≈ 7 min to ≈ 3 min). The
-        field values agree with torch to 1e-11; plain systems' final states to 1e-12 after 30 s.
-        Under directional dissipation the rollouts are sensitive to rounding (the unit vectors
-        switch direction near x* and along f₁'s ridges): on lasa/Angle, seed 0, 20 s at dt 0.002,
-        final states differ by up to 0.23 cm between the two paths while the failed starts are
-        the same 53/100. Other models use torch.
+        (:func:`geods_cli.dynamics.deployed.numpy_twin`) when the model has them (plain manifold
+        systems, their deployed forms, the Euclideanizing Flow); other models use torch. The field
+        values agree with torch to 1e-11. Under directional dissipation the rollouts are
+        sensitive to rounding (the unit vectors switch direction near x* and along f₁'s ridges),
+        so final states can differ between the two paths.
     starts : ndarray (S, d), optional
         Roll out from these starts instead of the grid (e.g. a grid's failed starts again, to a
-        longer horizon: :mod:`geods_cli.tables.followup`); the threshold still comes from
+        longer horizon: :mod:`geods_cli.lasa.followup`); the threshold still comes from
         ``points``.
 
     Returns
@@ -173,9 +170,9 @@ def stability_check(
         model = model.to(torch.float64).eval()
     system = model
     if fast and method != "exact":  # (the exact flow steps nothing)
-        from geods_cli.dynamics.fast import batched
+        from geods_cli.dynamics.deployed import numpy_twin
 
-        system = batched(model) or model
+        system = numpy_twin(model) or model
     steps = int(round(horizon / dt))
     if method == "exact":
         if not hasattr(model, "flow"):

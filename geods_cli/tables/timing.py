@@ -37,8 +37,7 @@ def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = No
     vendor, family, model and stepping (a VM's model name often hides its generation), its SIMD
     extensions and the kernel set torch picked (``torch.backends.cpu.get_cpu_capability()``).
     Floating-point results of the same job are identical on one machine and differ in the last
-    bits between kernel sets, which 5000 Adam epochs can amplify (docs/reproduction.md, "The
-    machine, not the code").
+    bits between kernel sets, which 5000 Adam epochs can amplify (docs/findings.md §4).
     """
     info = cpu_info()
     cpu = info.get("model name") or platform.processor() or platform.machine()

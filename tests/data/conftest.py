@@ -32,7 +32,7 @@ def shared_data() -> Path:
 @pytest.fixture(scope="session")
 def arm2_first_trajectories():
     """Full 20 s first trajectory of the 'demo1' and 'reference' sets, as (20001, 6) arrays
-    ``q, qd, qdd``, simulated once per session."""
+    ``q, qd, qdd``, simulated once per test run."""
     import numpy as np
 
     from geods_cli.data.arm2 import ARM2_SETS, simulate_arm2

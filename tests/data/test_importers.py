@@ -9,7 +9,7 @@ import pytest
 
 from geods_cli.data import import_csv, read_demonstration
 from geods_cli.data.arm2 import ARM2_SETS, simulate_arm2
-from geods_cli.data.dataset import write_trajectory_csv
+from geods_cli.data.csv_io import write_trajectory_csv
 from geods_cli.errors import DataError
 
 DT = 1e-3

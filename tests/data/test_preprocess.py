@@ -1,4 +1,4 @@
-"""Preprocessing (DESIGN.md §4): arc-length subsampling, centring, split, stacking."""
+"""Preprocessing (docs/design.md §4): arc-length subsampling, centring, split, stacking."""
 
 from __future__ import annotations
 

@@ -1,18 +1,25 @@
-"""Directional dissipation, as printed (added to ẍ), inside the metric (added to the force under
+"""The deployed forms of geods_cli.dynamics.deployed.
+
+Directional dissipation, as printed (added to ẍ), inside the metric (added to the force under
 G⁻¹) and with metric unit vectors (ẋ/|ẋ|_G − f₁/|f₁|_G added to ẍ): the oracle of each term, and
-what each does to the energy V = ½ẋᵀGẋ + φ."""
+what each does to the energy V = ½ẋᵀGẋ + φ. The speed floor: the first-order flow reparametrised
+in time, never slower than ρ|K(x − x*)|. The single-state numpy twins of the robot's control loop.
+"""
 
 import copy
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
 from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix
-from geods_cli.dynamics.systems import DynamicalSystem
-from geods_cli.dynamics.fast import batched
+from geods_cli.dynamics.deployed import (PULL_ALLOWANCE, AttractorPull, DirectionalDissipation, DirectionalParams,
+                                         NumpyDirectional, NumpyPull, SpeedFloor, numpy_twin)
+from geods_cli.dynamics.fast import NumpyDS, batched
 from geods_cli.dynamics.integrate import rollout
-from geods_cli.dynamics.modifiers import PULL_ALLOWANCE, DirectionalDissipation, ExponentialDissipation
+from geods_cli.dynamics.modifiers import ExponentialDissipation
+from geods_cli.dynamics.systems import DynamicalSystem
 from geods_cli.geometry import PsiMLP
 from geods_cli.geometry import closed_form as gm
 
@@ -29,6 +36,11 @@ def _pair(seed=0, steep=8.0):
     return second, first
 
 
+def _dd(base, reference, *args, **kw):
+    """DirectionalDissipation(base, reference, DirectionalParams(*args, **kw))."""
+    return DirectionalDissipation(base, reference, DirectionalParams(*args, **kw))
+
+
 def _power(model, x, v):
     """ẋᵀG·term: the term's contribution to V̇."""
     g_term = (model.base.metric(x) @ model.term(x, v).unsqueeze(-1)).squeeze(-1)
@@ -40,8 +52,8 @@ def test_terms_equal_their_oracles():
     x, v = torch.randn(64, 2, dtype=torch.float64), torch.randn(64, 2, dtype=torch.float64)
     u = v / v.norm(dim=-1, keepdim=True) - (f := first(x)) / f.norm(dim=-1, keepdim=True)
     with torch.no_grad():
-        printed = DirectionalDissipation(second, first, 20.0).term(x, v)
-        inside = DirectionalDissipation(second, first, 20.0, in_metric=True).term(x, v)
+        printed = _dd(second, first, 20.0).term(x, v)
+        inside = _dd(second, first, 20.0, in_metric=True).term(x, v)
         g_inv = torch.linalg.inv(second.metric(x))  # generic inverse as the oracle of Sherman–Morrison
     torch.testing.assert_close(printed, -20.0 * u, rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(inside, -20.0 * (g_inv @ u.unsqueeze(-1)).squeeze(-1), rtol=1e-10, atol=1e-10)
@@ -73,25 +85,25 @@ def test_metric_unit_term_equals_its_oracle_and_the_printed_one_in_flat_space():
     with torch.no_grad():
         f = first(x)
         u = v / _g_norm(second, x, v) - f / _g_norm(second, x, f)
-        torch.testing.assert_close(DirectionalDissipation(second, first, 20.0, norm="metric").term(x, v), -20.0 * u,
+        torch.testing.assert_close(_dd(second, first, 20.0, norm="metric").term(x, v), -20.0 * u,
                                    rtol=1e-10, atol=1e-10)
         flat, _ = _pair(steep=0.0)  # ψ ≡ const: G = I, the two forms coincide
-        torch.testing.assert_close(DirectionalDissipation(flat, first, 20.0, norm="metric").term(x, v),
-                                   DirectionalDissipation(flat, first, 20.0).term(x, v), rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(_dd(flat, first, 20.0, norm="metric").term(x, v),
+                                   _dd(flat, first, 20.0).term(x, v), rtol=1e-12, atol=1e-12)
 
 
 def test_inside_the_metric_the_term_dissipates_as_printed_it_can_pump():
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
     with torch.no_grad():
-        p_in = _power(DirectionalDissipation(second, first, 20.0, in_metric=True), x, v)
-        p_out = _power(DirectionalDissipation(second, first, 20.0), x, v)
+        p_in = _power(_dd(second, first, 20.0, in_metric=True), x, v)
+        p_out = _power(_dd(second, first, 20.0), x, v)
         bound = -20.0 * (v.norm(dim=-1) - (v * first(x)).sum(-1) / first(x).norm(dim=-1))  # -λ(|v| - vᵀf̂₁)
     torch.testing.assert_close(p_in, bound, rtol=1e-9, atol=1e-9)
     assert (p_in <= 1e-12).all()
     assert (p_out > 1.0).sum() > 100  # where G ≠ I the printed term injects energy
     with torch.no_grad():  # metric unit vectors: -λ(|v|_G - <v, f₁>_G/|f₁|_G) <= 0 (Cauchy–Schwarz in G)
-        p_norm = _power(DirectionalDissipation(second, first, 20.0, norm="metric"), x, v)
+        p_norm = _power(_dd(second, first, 20.0, norm="metric"), x, v)
         f = first(x)
         gf = (second.metric(x) @ f.unsqueeze(-1)).squeeze(-1)
         bound = -20.0 * (_g_norm(second, x, v)[:, 0] - (v * gf).sum(-1) / _g_norm(second, x, f)[:, 0])
@@ -101,7 +113,7 @@ def test_inside_the_metric_the_term_dissipates_as_printed_it_can_pump():
 
 def _energy_along(model, second, x0, v0, dt):
     with torch.no_grad():
-        out = rollout(batched(model), x0, v0, dt=dt, steps=2000, method="rk4")
+        out = rollout(numpy_twin(model), x0, v0, dt=dt, steps=2000, method="rk4")
         x, v = out.x.reshape(-1, 2), out.v.reshape(-1, 2)
         energy = 0.5 * (v * (second.metric(x) @ v.unsqueeze(-1)).squeeze(-1)).sum(-1) + second.potential(x)
     return energy.reshape(out.x.shape[:2]), out.v.norm(dim=-1)
@@ -116,8 +128,8 @@ def test_energy_never_increases_along_rollouts_inside_the_metric():
     x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
     dt, lam = 0.002, 20.0
     for form in ("in_metric", "metric_norm", "printed"):
-        model = DirectionalDissipation(second, first, lam, in_metric=form == "in_metric",
-                                       norm="metric" if form == "metric_norm" else "euclidean")
+        model = _dd(second, first, lam, in_metric=form == "in_metric",
+                    norm="metric" if form == "metric_norm" else "euclidean")
         energy, speed = _energy_along(model, second, x0, v0, dt)
         rises = (energy[1:] > energy[:-1] + 1e-12) & (torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt)
         if form != "printed":
@@ -131,9 +143,9 @@ def test_energy_never_increases_along_rollouts_inside_the_metric():
 @pytest.mark.parametrize("in_metric,norm", [(True, "euclidean"), (False, "metric")])
 def test_numpy_path_equals_torch(in_metric, norm):
     second, first = _pair(seed=2)
-    model = DirectionalDissipation(second, first, 15.0, in_metric=in_metric, norm=norm)
-    fast = batched(model)
-    assert (fast.in_metric, fast.norm) == (in_metric, norm) and fast is not model
+    model = _dd(second, first, 15.0, in_metric=in_metric, norm=norm)
+    fast = numpy_twin(model)
+    assert (fast.params.in_metric, fast.params.norm) == (in_metric, norm) and fast is not model
     x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
@@ -142,13 +154,13 @@ def test_numpy_path_equals_torch(in_metric, norm):
 def test_metric_forms_need_a_manifold_base_and_do_not_combine():
     second, first = _pair()
     with pytest.raises(ValueError, match="manifold base"):
-        DirectionalDissipation(ExponentialDissipation(second), first, in_metric=True)
+        _dd(ExponentialDissipation(second), first, in_metric=True)
     with pytest.raises(ValueError, match="manifold base"):
-        DirectionalDissipation(ExponentialDissipation(second), first, norm="metric")
+        _dd(ExponentialDissipation(second), first, norm="metric")
     with pytest.raises(ValueError, match="no sign"):
-        DirectionalDissipation(second, first, in_metric=True, norm="metric")
+        _dd(second, first, in_metric=True, norm="metric")
     with pytest.raises(ValueError, match="'euclidean' or 'metric'"):
-        DirectionalDissipation(second, first, norm="riemannian")
+        _dd(second, first, norm="riemannian")
 
 
 def test_energy_cap_removes_the_pumping_above_the_cap_only():
@@ -156,9 +168,9 @@ def test_energy_cap_removes_the_pumping_above_the_cap_only():
     term is the printed one; the systems' ``energy`` is ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*)."""
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
-    printed = DirectionalDissipation(second, first, 20.0)
+    printed = _dd(second, first, 20.0)
     cap = 2.0
-    capped = DirectionalDissipation(second, first, 20.0, energy_cap=cap, cap_band=0.1)
+    capped = _dd(second, first, 20.0, energy_cap=cap, cap_band=0.1)
     with torch.no_grad():
         energy = second.energy(x, v)
         torch.testing.assert_close(energy, 0.5 * _g_norm(second, x, v)[:, 0] ** 2 + second.potential(x))
@@ -179,7 +191,7 @@ def pumped():
     second, first = _pair(seed=2, steep=30.0)
     torch.manual_seed(0)
     x0, v0 = torch.rand(16, 2, dtype=torch.float64) * 3.0 - 1.5, torch.randn(16, 2, dtype=torch.float64)
-    free, _ = _energy_along(DirectionalDissipation(second, first, 20.0), second, x0, v0, 0.002)
+    free, _ = _energy_along(_dd(second, first, 20.0), second, x0, v0, 0.002)
     j = int((free.max(0).values / free[0]).argmax())
     level = 1.2 * float(free[0, j])
     assert free[:, j].max() > 2.0 * free[0, j] and (free[0] < level).sum() >= 3
@@ -191,7 +203,7 @@ def test_energy_cap_bounds_the_energy_along_rollouts(pumped):
     error)."""
     second, first, x0, v0, free, cap = pumped
     below = free[0] < cap
-    energy, _ = _energy_along(DirectionalDissipation(second, first, 20.0, energy_cap=cap), second, x0, v0, 0.002)
+    energy, _ = _energy_along(_dd(second, first, 20.0, energy_cap=cap), second, x0, v0, 0.002)
     assert energy[:, below].max() <= cap * 1.01
     assert (energy[-1] < 0.05 * energy[0]).sum() >= 12
 
@@ -202,8 +214,8 @@ def test_energy_floor_removes_the_pumping_below_the_floor_only():
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
     cap, floor = 20.0, 2.0
-    capped = DirectionalDissipation(second, first, 20.0, energy_cap=cap)
-    both = DirectionalDissipation(second, first, 20.0, energy_cap=cap, energy_floor=floor)
+    capped = _dd(second, first, 20.0, energy_cap=cap)
+    both = _dd(second, first, 20.0, energy_cap=cap, energy_floor=floor)
     with torch.no_grad():
         energy = second.energy(x, v)
         p_both, p_cap = _power(both, x, v), _power(capped, x, v)
@@ -222,7 +234,7 @@ def test_energy_floor_is_a_region_of_attraction_along_rollouts(pumped):
     below = free[0] < floor
     assert (free[:, below].max(0).values > floor).any()                  # the printed term pumps one out
     dt, lam = 0.002, 20.0
-    kept, speed = _energy_along(DirectionalDissipation(second, first, lam, energy_floor=floor), second,
+    kept, speed = _energy_along(_dd(second, first, lam, energy_floor=floor), second,
                                 x0[below], v0[below], dt)
     assert kept.max() <= floor * 1.01
     moving = torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt        # (through rest a step may jump: see above)
@@ -232,28 +244,28 @@ def test_energy_floor_is_a_region_of_attraction_along_rollouts(pumped):
 
 def test_energy_cap_numpy_path_equals_torch_and_bad_caps_are_refused():
     second, first = _pair(seed=2)
-    model = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, cap_band=0.2)
-    fast = batched(model)
-    assert (fast.energy_cap, fast.cap_band) == (0.5, 0.2)
+    model = _dd(second, first, 15.0, energy_cap=0.5, cap_band=0.2)
+    fast = numpy_twin(model)
+    assert (fast.params.energy_cap, fast.params.cap_band) == (0.5, 0.2)
     x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
-    assert model.rebuild(second).energy_cap == 0.5
-    floored = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, cap_band=0.2, energy_floor=0.3)
-    assert batched(floored).energy_floor == 0.3 and floored.rebuild(second).energy_floor == 0.3
+    assert model.rebuild(second).params.energy_cap == 0.5
+    floored = _dd(second, first, 15.0, energy_cap=0.5, cap_band=0.2, energy_floor=0.3)
+    assert numpy_twin(floored).params.energy_floor == 0.3 and floored.rebuild(second).params.energy_floor == 0.3
     x, v = torch.cat([x, second.attractor + 0.05 * x]), torch.cat([v, 0.1 * v])   # and states of low energy
     with torch.no_grad():
-        np.testing.assert_allclose(batched(floored)(x, v).numpy(), floored(x, v).numpy(), rtol=1e-9, atol=1e-10)
+        np.testing.assert_allclose(numpy_twin(floored)(x, v).numpy(), floored(x, v).numpy(), rtol=1e-9, atol=1e-10)
         assert not torch.equal(floored(x, v), model(x, v))
     for kw, msg in (({"energy_cap": 0.0}, "positive"), ({"energy_cap": 1.0, "cap_band": 0.0}, "cap_band"),
                     ({"energy_cap": -1.0}, "positive"), ({"energy_floor": 0.0}, "energy_floor must be positive"),
                     ({"energy_cap": 1.0, "energy_floor": 0.9}, "below energy_cap")):
         with pytest.raises(ValueError, match=msg):
-            DirectionalDissipation(second, first, **kw)
+            _dd(second, first, **kw)
     with pytest.raises(ValueError, match="manifold base"):
-        DirectionalDissipation(ExponentialDissipation(second), first, energy_cap=1.0)
+        _dd(ExponentialDissipation(second), first, energy_cap=1.0)
     with pytest.raises(ValueError, match="manifold base"):
-        DirectionalDissipation(ExponentialDissipation(second), first, energy_floor=1.0)
+        _dd(ExponentialDissipation(second), first, energy_floor=1.0)
 
 
 def _opposed_flat_pair():
@@ -292,10 +304,10 @@ def test_stiction_of_the_printed_term_and_the_speed_scale_that_removes_it():
         out = rollout(model, x0, dt=dt, steps=int(round(t / dt)), method="semi_implicit", record_every=int(round(t / dt)))
         return (out.x[-1] - x0).norm(dim=-1)
 
-    printed = DirectionalDissipation(second, first, lam)
+    printed = _dd(second, first, lam)
     coarse, fine = moved(printed, 0.01), moved(printed, 0.0025)
     assert (coarse > 3.0 * fine).all()  # creep ∝ dt: the exact (Filippov) flow stays at rest
-    smooth = DirectionalDissipation(second, first, lam, speed_scale=0.5)
+    smooth = _dd(second, first, lam, speed_scale=0.5)
     a, b = moved(smooth, 0.01), moved(smooth, 0.0025)
     assert (b > 0.15).all() and (b > 5.0 * fine).all()
     torch.testing.assert_close(a, b, rtol=0.05, atol=0.0)  # the system's motion, not the integrator's
@@ -312,9 +324,9 @@ def test_stiction_of_the_printed_term_and_the_speed_scale_that_removes_it():
 @pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (True, "euclidean"), (False, "metric")])
 def test_speed_scale_in_every_form_numpy_equals_torch_and_bad_scales_are_refused(in_metric, norm):
     second, first = _pair(seed=2, steep=8.0)
-    model = DirectionalDissipation(second, first, 15.0, in_metric=in_metric, norm=norm, speed_scale=0.3)
-    fast = batched(model)
-    assert fast.speed_scale == 0.3 and model.rebuild(second).speed_scale == 0.3
+    model = _dd(second, first, 15.0, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    fast = numpy_twin(model)
+    assert fast.params.speed_scale == 0.3 and model.rebuild(second).params.speed_scale == 0.3
     x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
@@ -328,7 +340,7 @@ def test_speed_scale_in_every_form_numpy_equals_torch_and_bad_scales_are_refused
         torch.testing.assert_close(model.term(x, v), -15.0 * u, rtol=1e-10, atol=1e-10)
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="speed_scale"):
-            DirectionalDissipation(second, first, speed_scale=bad)
+            _dd(second, first, speed_scale=bad)
 
 
 def test_stuck_at_rest_is_the_filippov_condition_of_each_form():
@@ -339,10 +351,10 @@ def test_stuck_at_rest_is_the_filippov_condition_of_each_form():
     with torch.no_grad():
         f = flat1(g)
         held = (flat2(g, torch.zeros_like(g)) + lam * f / f.norm(dim=-1, keepdim=True)).norm(dim=-1) <= lam
-    printed = DirectionalDissipation(flat2, flat1, lam)
+    printed = _dd(flat2, flat1, lam)
     assert held.sum() >= 4 and torch.equal(printed.stuck_at_rest(g), held)
-    assert torch.equal(DirectionalDissipation(flat2, flat1, lam, in_metric=True).stuck_at_rest(g), held)  # G = I
-    assert not DirectionalDissipation(flat2, flat1, lam, speed_scale=0.1).stuck_at_rest(g).any()
+    assert torch.equal(_dd(flat2, flat1, lam, in_metric=True).stuck_at_rest(g), held)  # G = I
+    assert not _dd(flat2, flat1, lam, speed_scale=0.1).stuck_at_rest(g).any()
     # the same stiffnesses on a steep ψ, against oracles: inside G⁻¹ the force at rest is G(−G⁻¹K x̃) = −K x̃,
     # so the held set is the flat one whatever ψ; metric lengths by the full quadratic form
     torch.manual_seed(3)
@@ -357,10 +369,10 @@ def test_stuck_at_rest_is_the_filippov_condition_of_each_form():
         force = second(x, torch.zeros_like(x)) + lam * f1 / _g_norm(second, x, f1)
         metric = _g_norm(second, x, force)[:, 0] <= lam
         steep = (second(x, torch.zeros_like(x)) + lam * f1 / f1.norm(dim=-1, keepdim=True)).norm(dim=-1) <= lam
-    got_in = DirectionalDissipation(second, first, lam, in_metric=True).stuck_at_rest(x)
-    got_m = DirectionalDissipation(second, first, lam, norm="metric").stuck_at_rest(x)
+    got_in = _dd(second, first, lam, in_metric=True).stuck_at_rest(x)
+    got_m = _dd(second, first, lam, norm="metric").stuck_at_rest(x)
     assert metric.sum() >= 4 and not torch.equal(steep, held)  # the steep ψ moves the printed form's set
-    assert torch.equal(DirectionalDissipation(second, first, lam).stuck_at_rest(x), steep)
+    assert torch.equal(_dd(second, first, lam).stuck_at_rest(x), steep)
     assert (got_in != held).sum() <= 2 and (got_m != metric).sum() <= 2  # (rounding at |F| = λ)
 
 
@@ -400,8 +412,8 @@ def _balanced_pair(lam=20.0):
 def _plain_and_gated(lam, in_metric, norm, **gate):
     """The balanced pair, its x_e, and directional dissipation over it without and with a gate."""
     second, first, xe = _balanced_pair(lam)
-    plain = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
-    gated = DirectionalDissipation(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3, **gate)
+    plain = _dd(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3)
+    gated = _dd(second, first, lam, in_metric=in_metric, norm=norm, speed_scale=0.3, **gate)
     return second, first, xe, plain, gated
 
 
@@ -430,8 +442,7 @@ def test_gate_at_rest_leaves_x_star_the_only_equilibrium(in_metric, norm):
         assert ((gated(x, fast) - plain(x, fast)).norm(dim=-1) <= lam / 101 * 1.0001).all()
     # from next to x_e the plain term stays there (a stable equilibrium); gated, the state creeps out
     # downhill at a speed that grows with the gate's (printed form: 0.1 ε takes ≈ 200 s to x*, 0.3 ε ≈ 100 s, ε 60 s)
-    faster = gated.rebuild(second)
-    faster.gate_at_rest = 1.0
+    faster = DirectionalDissipation(second, first, replace(gated.params, gate_at_rest=1.0))
     _held_then_freed(plain, faster, xe, printed=not in_metric and norm == "euclidean")
 
 
@@ -451,19 +462,19 @@ def test_gate_at_rest_numpy_equals_torch_and_bad_gates_are_refused():
     torch.manual_seed(0)
     with torch.no_grad():
         second.embedding.layers[-1].weight.normal_()   # not flat
-    model = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.2)
-    fast = batched(model)
-    assert fast.gate_at_rest == 0.2 and model.rebuild(second).gate_at_rest == 0.2
+    model = _dd(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.2)
+    fast = numpy_twin(model)
+    assert fast.params.gate_at_rest == 0.2 and model.rebuild(second).params.gate_at_rest == 0.2
     x = 4.0 * torch.rand(400, 2, dtype=torch.float64) - 2.0
     v = 0.02 * torch.randn(400, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
-        assert (model(x, v) - DirectionalDissipation(second, first, 20.0, speed_scale=0.3)(x, v)).abs().max() > 1.0
+        assert (model(x, v) - _dd(second, first, 20.0, speed_scale=0.3)(x, v)).abs().max() > 1.0
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="gate_at_rest"):
-            DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=bad)
+            _dd(second, first, speed_scale=0.3, gate_at_rest=bad)
     with pytest.raises(ValueError, match="needs a speed_scale"):
-        DirectionalDissipation(second, first, gate_at_rest=0.1)
+        _dd(second, first, gate_at_rest=0.1)
 
 
 @pytest.mark.parametrize("in_metric,norm", [(False, "euclidean"), (False, "metric"), (True, "euclidean")])
@@ -507,17 +518,17 @@ def test_pull_gate_numpy_equals_torch_rebuilds_and_bad_modes_are_refused():
     torch.manual_seed(0)
     with torch.no_grad():
         second.embedding.layers[-1].weight.normal_()   # not flat
-    model = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3, gate_mode="pull")
-    fast = batched(model)
-    assert fast.gate_mode == "pull" and model.rebuild(second).gate_mode == "pull"
+    model = _dd(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3, gate_mode="pull")
+    fast = numpy_twin(model)
+    assert fast.params.gate_mode == "pull" and model.rebuild(second).params.gate_mode == "pull"
     x = 4.0 * torch.rand(400, 2, dtype=torch.float64) - 2.0
     v = 0.02 * torch.randn(400, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
-        push = DirectionalDissipation(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3)
+        push = _dd(second, first, 20.0, speed_scale=0.3, gate_at_rest=0.3)
         assert (model(x, v) - push(x, v)).abs().max() > 1e-3
     with pytest.raises(ValueError, match="gate_mode"):
-        DirectionalDissipation(second, first, speed_scale=0.3, gate_at_rest=0.3, gate_mode="both")
+        _dd(second, first, speed_scale=0.3, gate_at_rest=0.3, gate_mode="both")
 
 
 def test_descent_budget_bounds_the_power_by_the_reference_descent():
@@ -527,8 +538,8 @@ def test_descent_budget_bounds_the_power_by_the_reference_descent():
     second, first = _pair(steep=30.0)
     x, v = torch.randn(4000, 2, dtype=torch.float64) * 1.5, torch.randn(4000, 2, dtype=torch.float64)
     kappa = 20.0
-    capped = DirectionalDissipation(second, first, 20.0, energy_cap=20.0)
-    budget = DirectionalDissipation(second, first, 20.0, energy_cap=20.0, descent_budget=kappa)
+    capped = _dd(second, first, 20.0, energy_cap=20.0)
+    budget = _dd(second, first, 20.0, energy_cap=20.0, descent_budget=kappa)
     with torch.no_grad():
         p_cap, p_bud = _power(capped, x, v), _power(budget, x, v)
         w_cap, w_bud = capped.term(x, v), budget.term(x, v)
@@ -552,14 +563,14 @@ def test_descent_budget_makes_v_plus_kappa_phi1_a_lyapunov_function(pumped):
 
     def lyapunov(model):
         with torch.no_grad():
-            out = rollout(batched(model), x0, v0, dt=dt, steps=2000, method="rk4")
+            out = rollout(numpy_twin(model), x0, v0, dt=dt, steps=2000, method="rk4")
             x, v = out.x.reshape(-1, 2), out.v.reshape(-1, 2)
             w = second.energy(x, v) + kappa * first.potential(x)
         return w.reshape(out.x.shape[:2]), out.v.norm(dim=-1), out.x
 
-    w_free, _, _ = lyapunov(DirectionalDissipation(second, first, lam))
+    w_free, _, _ = lyapunov(_dd(second, first, lam))
     assert (w_free.max(0).values > 1.5 * w_free[0]).any()
-    w, speed, x = lyapunov(DirectionalDissipation(second, first, lam, descent_budget=kappa))
+    w, speed, x = lyapunov(_dd(second, first, lam, descent_budget=kappa))
     moving = torch.minimum(speed[1:], speed[:-1]) > 2 * lam * dt
     assert not ((w[1:] > w[:-1] + 1e-9 * w[0]) & moving).any()
     assert (w.max(0).values <= w[0] * 1.001).all()
@@ -568,20 +579,130 @@ def test_descent_budget_makes_v_plus_kappa_phi1_a_lyapunov_function(pumped):
 
 def test_descent_budget_numpy_path_equals_torch_and_bad_budgets_are_refused():
     second, first = _pair(seed=2)
-    model = DirectionalDissipation(second, first, 15.0, energy_cap=0.5, descent_budget=20.0, speed_scale=0.1,
-                                   gate_at_rest=1.0, gate_mode="pull")
-    fast = batched(model)
-    assert fast.descent_budget == 20.0 and model.rebuild(second).descent_budget == 20.0
+    model = _dd(second, first, 15.0, energy_cap=0.5, descent_budget=20.0, speed_scale=0.1,
+                gate_at_rest=1.0, gate_mode="pull")
+    fast = numpy_twin(model)
+    assert fast.params.descent_budget == 20.0 and model.rebuild(second).params.descent_budget == 20.0
     x, v = torch.randn(300, 2, dtype=torch.float64), torch.randn(300, 2, dtype=torch.float64)
     with torch.no_grad():
         np.testing.assert_allclose(fast(x, v).numpy(), model(x, v).numpy(), rtol=1e-9, atol=1e-10)
-        assert not torch.equal(model(x, v), DirectionalDissipation(second, first, 15.0, energy_cap=0.5, speed_scale=0.1,
-                                                                   gate_at_rest=1.0, gate_mode="pull")(x, v))
+        assert not torch.equal(model(x, v), _dd(second, first, 15.0, energy_cap=0.5, speed_scale=0.1,
+                                                gate_at_rest=1.0, gate_mode="pull")(x, v))
     for bad in (0.0, -1.0):
         with pytest.raises(ValueError, match="descent_budget must be positive"):
-            DirectionalDissipation(second, first, descent_budget=bad)
+            _dd(second, first, descent_budget=bad)
     elsewhere = FirstOrderDS(first.embedding, first.stiffness, second.attractor + 1.0).double()
     with pytest.raises(ValueError, match="share their attractor"):
-        DirectionalDissipation(second, elsewhere, descent_budget=1.0)
+        _dd(second, elsewhere, descent_budget=1.0)
     with pytest.raises(ValueError, match="manifold base"):
-        DirectionalDissipation(ExponentialDissipation(second), first, descent_budget=1.0)
+        _dd(ExponentialDissipation(second), first, descent_budget=1.0)
+
+
+# --------------------------------------------------------------------------------------------
+# speed floor
+# --------------------------------------------------------------------------------------------
+
+
+def _cliff(amplitude=2.0, sharpness=10.0):
+    """ψ(x) = a tanh(b x₁) with K = I, x* = 0: along x₁ the flow's speed near x* is
+    |x₁|/(1 + (ab)²), 401× slower than flat space for ab = 20."""
+    psi = PsiMLP(2, (1,)).double()
+    with torch.no_grad():
+        first, last = psi.layers[0], psi.layers[-1]
+        first.weight.copy_(torch.tensor([[sharpness, 0.0]]))
+        first.bias.zero_()
+        last.weight.copy_(torch.tensor([[amplitude]]))
+        last.bias.zero_()
+    return FirstOrderDS(psi, SPDMatrix(2, "full", torch.eye(2, dtype=torch.float64)), torch.zeros(2, dtype=torch.float64)).double()
+
+
+def _random_first(seed=0):
+    torch.manual_seed(seed)
+    psi = PsiMLP(2, (16, 16))
+    with torch.no_grad():
+        psi.layers[-1].weight.mul_(30.0)  # steep enough that the floor is active somewhere
+    k = SPDMatrix(2, "full", torch.tensor([[2.0, 0.3], [0.3, 1.0]]))
+    return FirstOrderDS(psi, k, torch.tensor([0.2, -0.1])).double()
+
+
+def test_speed_floor_same_direction_faster_only_where_slow():
+    base = _random_first()
+    floored = SpeedFloor(base, floor=0.2)
+    x = torch.randn(2000, 2, dtype=torch.float64) * 2.0
+    with torch.no_grad():
+        f, out = base(x), floored(x)
+        flat = ((x - base.attractor) @ base.stiffness().t()).norm(dim=-1)
+    cos = (f * out).sum(-1) / (f.norm(dim=-1) * out.norm(dim=-1))
+    assert torch.allclose(cos, torch.ones_like(cos), atol=1e-12)  # same direction field: same orbits
+    assert (out.norm(dim=-1) >= 0.2 * flat * (1 - 1e-12)).all()
+    fast = f.norm(dim=-1) >= 0.2 * flat
+    assert fast.any() and (~fast).any()  # both regimes are exercised
+    assert torch.equal(out[fast], f[fast])  # the trained system unchanged where it is fast enough
+    with torch.no_grad():  # x* is still the equilibrium
+        assert floored(base.attractor[None]).abs().max() == 0.0
+
+
+def test_speed_floor_lyapunov_decreases_and_the_attractor_is_reached_where_the_gradient_flow_crawls():
+    base = _cliff()
+    starts = torch.tensor([[0.3, 0.0], [-0.4, 0.2], [0.2, -0.5], [0.05, 0.05]], dtype=torch.float64)
+    with torch.no_grad():
+        plain = rollout(numpy_twin(base), starts, dt=0.02, steps=3000, record_every=10).x  # explicit Euler
+        fl = rollout(numpy_twin(SpeedFloor(base, floor=0.1)), starts, dt=0.02, steps=3000, record_every=10).x
+    phi = 0.5 * (fl**2).sum(-1)  # K = I, x* = 0
+    assert (phi[1:] <= phi[:-1] + 1e-15).all()
+    d_plain, d_floor = plain[-1].norm(dim=-1), fl[-1].norm(dim=-1)
+    assert (d_plain > 0.02).all()  # 60 s: the gradient flow is still creeping along x1 (rate 1/401)
+    assert (d_floor < 2e-3).all()  # at >= 0.1 x the flat speed, ~e^-6 of the start
+
+
+def test_speed_floor_numpy_path_equals_torch():
+    floored = SpeedFloor(_random_first(3), floor=0.3)
+    fast = numpy_twin(floored)
+    assert isinstance(fast, SpeedFloor) and fast is not floored
+    x = torch.randn(500, 2, dtype=torch.float64)
+    with torch.no_grad():
+        np.testing.assert_allclose(fast(x).numpy(), floored(x).numpy(), rtol=1e-10, atol=1e-12)
+
+
+def test_speed_floor_rejects_a_second_order_base_and_a_non_positive_floor():
+    psi = PsiMLP(2, (8,))
+    k = SPDMatrix(2, "full", torch.eye(2))
+    second = SecondOrderDS(psi, k, SPDMatrix(2, "full", torch.eye(2)))
+    with pytest.raises(ValueError, match="first-order"):
+        SpeedFloor(second)
+    with pytest.raises(ValueError, match="positive"):
+        SpeedFloor(FirstOrderDS(psi, k), floor=0.0)
+
+
+# --------------------------------------------------------------------------------------------
+# the single-state numpy twins (the robot's control loop)
+# --------------------------------------------------------------------------------------------
+
+
+def test_numpy_directional_is_the_printed_term_at_one_state():
+    """NumpyDirectional on NumpyDS fields equals the torch term with the same parameters (the
+    robot's: a speed clamp eps and |f₁| clamped at reference_eps), and refuses the other forms."""
+    second, first = _pair(seed=4)
+    params = DirectionalParams(15.0, eps=0.05, reference_eps=1e-12)
+    torch_dd = DirectionalDissipation(second, first, params)
+    twin = NumpyDirectional(NumpyDS.from_model(second), NumpyDS.from_model(first), params)
+    assert twin.order == 2
+    x = torch.randn(20, 2, dtype=torch.float64)
+    v = torch.randn(20, 2, dtype=torch.float64) * torch.logspace(-3, 0, 20, dtype=torch.float64)[:, None]
+    with torch.no_grad():
+        ref = torch_dd(x, v).numpy()
+    got = np.stack([twin(xi, vi) for xi, vi in zip(x.numpy(), v.numpy())])
+    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
+    with pytest.raises(ValueError, match="printed form only"):
+        NumpyDirectional(NumpyDS.from_model(second), NumpyDS.from_model(first), DirectionalParams(speed_scale=0.1))
+
+
+def test_numpy_pull_adds_the_fading_linear_pull():
+    first = _random_first(5)
+    fast = NumpyDS.from_model(first)
+    pulled = NumpyPull(fast, AttractorPull(weight=2.0, tau=3.0))
+    assert pulled.order == 1
+    x = np.array([0.4, -0.7])
+    e = x - fast.attractor
+    np.testing.assert_array_equal(pulled(x), fast(x) - 2.0 * np.exp(-3.0 * float(e @ e)) * e)
+    np.testing.assert_array_equal(pulled(fast.attractor), fast(fast.attractor))

@@ -65,9 +65,9 @@ def test_numpy_kernels_equal_torch_sum_of_psi_and_gaussian():
 def test_numpy_batch_path_equals_torch_and_rolls_out_identically(mode):
     """The batched numpy path (grid stability checks) equals the torch model, also under
     directional dissipation, and a rollout through it matches the torch rollout."""
-    from geods_cli.dynamics.fast import batched
+    from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, numpy_twin
     from geods_cli.dynamics.integrate import rollout
-    from geods_cli.dynamics.modifiers import DirectionalDissipation, ExponentialDissipation
+    from geods_cli.dynamics.modifiers import ExponentialDissipation
 
     torch.manual_seed(3)
     psi = PsiMLP(2, (16, 16)).double()
@@ -75,18 +75,18 @@ def test_numpy_batch_path_equals_torch_and_rolls_out_identically(mode):
     second = SecondOrderDS(psi, k, SPDMatrix(2, "full", torch.eye(2, dtype=torch.float64)),
                            torch.tensor([0.1, -0.2], dtype=torch.float64), damping_mode=mode).double()
     first = FirstOrderDS(PsiMLP(2, (8,)).double(), k, second.attractor).double()
-    dd = DirectionalDissipation(second, first, strength=20.0)
+    dd = DirectionalDissipation(second, first, DirectionalParams(strength=20.0))
     x = torch.randn(50, 2, dtype=torch.float64)
     v = torch.randn(50, 2, dtype=torch.float64)
     with torch.no_grad():
         for model, args in ((first, (x,)), (second, (x, v)), (dd, (x, v))):
-            fast = batched(model)
+            fast = numpy_twin(model)
             assert fast is not None and fast.order == model.order
             np.testing.assert_allclose(fast(*args).numpy(), model(*args).numpy(), atol=1e-12, rtol=1e-10)
     a = rollout(dd, x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
-    b = rollout(batched(dd), x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
+    b = rollout(numpy_twin(dd), x, dt=0.01, steps=200, method="semi_implicit", record_every=50).x
     np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-9)
-    assert batched(ExponentialDissipation(second)) is None  # no batch path: callers fall back to torch
+    assert numpy_twin(ExponentialDissipation(second)) is None  # no batch path: callers fall back to torch
 
 
 @pytest.mark.parametrize("variant", ["paper", "rana"])

@@ -92,7 +92,7 @@ def test_random_start_is_seeded_and_leaves_psi_as_in_fixed_mode():
 @pytest.mark.parametrize("override,match", [
     ({"init_mode": "authors"}, "init_mode"),
     ({"structure": "cholesky"}, "structure"),
-    ({"init": -1.0}, "init must be > 0"),
+    ({"init": -1.0}, r"model.stiffness.init = -1.0 is out of range \(must be > 0\)"),
 ])
 def test_bad_spd_settings_are_refused(override, match):
     cfg = {"model": {"kind": "first_order", "stiffness": override}}

@@ -1,4 +1,4 @@
-"""Shared set-up of the table tests."""
+"""Shared set-up of the LASA tests: a tiny trained first- and second-order job pair."""
 
 from __future__ import annotations
 

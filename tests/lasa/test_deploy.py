@@ -12,11 +12,11 @@ import pytest
 import torch
 
 from geods_cli import runs
-from geods_cli.dynamics.modifiers import DirectionalDissipation, SpeedFloor
+from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.tables.deploy import (data_energy, data_potential, deploy_key, deployed_model, deployed_records,
-                                     floored_records)
+from geods_cli.lasa.deploy import (data_energy, data_potential, deploy_key, deployed_model, deployed_records,
+                                   floored_records)
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
@@ -39,7 +39,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert rec["stability_stuck_at_rest"] == int(deployed_model(rec).stuck_at_rest(starts).sum())
     # the numbers are those of DirectionalDissipation(second, first), not of the plain second order
     s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
-    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0)
+    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), DirectionalParams(20.0))
     ref = evaluate(model, s.test, dt=0.05, horizon=4.0)["summary"]
     assert rec["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
     assert rec["dtwd_paper_code"] != pytest.approx(second["dtwd_paper_code"], rel=1e-6)
@@ -58,14 +58,14 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     # the term inside G^-1 is another deployment (own folder), rebuilt as such
     inside = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                               in_metric=True, n_jobs=1)[0]
-    assert inside["directional_in_metric"] is True and deployed_model(inside).in_metric
-    assert not deployed_model(rec).in_metric
+    assert inside["directional_in_metric"] is True and deployed_model(inside).params.in_metric
+    assert not deployed_model(rec).params.in_metric
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
     # so are metric unit vectors; the printed form's key (and cache) is the one it always had
     normed = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                               norm="metric", n_jobs=1)[0]
-    assert normed["directional_norm"] == "metric" and deployed_model(normed).norm == "metric"
-    assert deployed_model(rec).norm == "euclidean"
+    assert normed["directional_norm"] == "metric" and deployed_model(normed).params.norm == "metric"
+    assert deployed_model(rec).params.norm == "euclidean"
     assert len({deploy_key(second, first, 20.0), deploy_key(second, first, 20.0, norm="metric"),
                 deploy_key(second, first, 20.0, in_metric=True)}) == 3
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 5
@@ -74,7 +74,8 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
                               energy_cap=0.5, n_jobs=1)[0]
     scale = data_energy(s.model, s.train)
     assert capped["directional_energy_cap"] == 0.5 and capped["directional_energy_cap_value"] == pytest.approx(0.5 * scale)
-    assert deployed_model(capped).energy_cap == pytest.approx(0.5 * scale) and deployed_model(rec).energy_cap is None
+    assert deployed_model(capped).params.energy_cap == pytest.approx(0.5 * scale)
+    assert deployed_model(rec).params.energy_cap is None
     assert "directional_energy_cap" not in rec
     assert deploy_key(second, first, 20.0, energy_cap=0.5) not in {deploy_key(second, first, 20.0),
                                                                   deploy_key(second, first, 20.0, energy_cap=1.0)}
@@ -85,8 +86,9 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert floored["directional_energy_floor"] == 0.1
     assert floored["directional_energy_floor_value"] == pytest.approx(0.1 * scale)
     rebuilt = deployed_model(floored)
-    assert rebuilt.energy_floor == pytest.approx(0.1 * scale) and rebuilt.energy_cap == pytest.approx(0.5 * scale)
-    assert deployed_model(capped).energy_floor is None and "directional_energy_floor" not in capped
+    assert rebuilt.params.energy_floor == pytest.approx(0.1 * scale)
+    assert rebuilt.params.energy_cap == pytest.approx(0.5 * scale)
+    assert deployed_model(capped).params.energy_floor is None and "directional_energy_floor" not in capped
     assert deploy_key(second, first, 20.0, energy_cap=0.5, energy_floor=0.1) != deploy_key(second, first, 20.0,
                                                                                           energy_cap=0.5)
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
@@ -96,9 +98,11 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     median = float(np.median(np.concatenate([np.linalg.norm(t.v, axis=-1) for t in s.train.trajectories])))
     assert smooth["directional_speed_scale"] == 0.1
     assert smooth["directional_speed_scale_value"] == pytest.approx(0.1 * median, rel=1e-12)
-    assert deployed_model(smooth).speed_scale == pytest.approx(0.1 * median) and deployed_model(rec).speed_scale is None
-    ref_s = evaluate(DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0,
-                                            speed_scale=0.1 * median), s.test, dt=0.05, horizon=4.0)["summary"]
+    assert deployed_model(smooth).params.speed_scale == pytest.approx(0.1 * median)
+    assert deployed_model(rec).params.speed_scale is None
+    smoothed = DirectionalParams(20.0, speed_scale=0.1 * median)
+    ref_s = evaluate(DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), smoothed), s.test,
+                     dt=0.05, horizon=4.0)["summary"]
     assert smooth["dtwd_paper_code"] == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
     assert deploy_key(second, first, 20.0, speed_scale=0.1) not in {deploy_key(second, first, 20.0),
                                                                    deploy_key(second, first, 20.0, speed_scale=0.2)}
@@ -107,25 +111,25 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     gated = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                              speed_scale=0.1, gate_at_rest=0.5, n_jobs=1)[0]
     assert gated["directional_gate_at_rest"] == 0.5 and "directional_gate_at_rest" not in smooth
-    assert deployed_model(gated).gate_at_rest == 0.5 and deployed_model(smooth).gate_at_rest is None
+    assert deployed_model(gated).params.gate_at_rest == 0.5 and deployed_model(smooth).params.gate_at_rest is None
     assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
         deploy_key(second, first, 20.0, speed_scale=0.1), deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
     # the pull gate: recorded, rebuilt, keyed apart from the push gate (whose key is the one without a mode)
     pulled = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
                               speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull", n_jobs=1)[0]
     assert pulled["directional_gate_mode"] == "pull" and gated["directional_gate_mode"] == "push"
-    assert deployed_model(pulled).gate_mode == "pull" and deployed_model(gated).gate_mode == "push"
+    assert deployed_model(pulled).params.gate_mode == "pull" and deployed_model(gated).params.gate_mode == "push"
     assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
         deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
         deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
-    import geods_cli.dynamics.modifiers as modifiers
+    import geods_cli.dynamics.deployed as deployed
 
     pull_key = deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull")
-    modifiers.PULL_ALLOWANCE, kept = 0.9, modifiers.PULL_ALLOWANCE
+    deployed.PULL_ALLOWANCE, kept = 0.9, deployed.PULL_ALLOWANCE
     try:  # another allowance is another deployment
         assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
     finally:
-        modifiers.PULL_ALLOWANCE = kept
+        deployed.PULL_ALLOWANCE = kept
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 10
     # a descent budget: κ in units of the data's largest V per the reference's largest potential φ₁
     budget = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
@@ -137,7 +141,8 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     unit = scale / data_potential(f.model, s.train)
     assert budget["directional_descent_budget"] == 0.1
     assert budget["directional_descent_budget_value"] == pytest.approx(0.1 * unit, rel=1e-12)
-    assert deployed_model(budget).descent_budget == pytest.approx(0.1 * unit) and deployed_model(capped).descent_budget is None
+    assert deployed_model(budget).params.descent_budget == pytest.approx(0.1 * unit)
+    assert deployed_model(capped).params.descent_budget is None
     assert "directional_descent_budget" not in capped
     assert deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=0.1) not in {
         deploy_key(second, first, 20.0, energy_cap=0.5), deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=1.0)}
@@ -161,7 +166,7 @@ def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
     assert fine["eval_substeps"] == 4 and "eval_substeps" not in plain
     # the evaluation is the sub-stepped one ...
     s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
-    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), strength=20.0)
+    model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), DirectionalParams(20.0))
     ref = evaluate(model, s.test, dt=0.05, horizon=4.0, substeps=4)["summary"]
     assert fine["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
     assert fine["dtwd_paper_code"] != pytest.approx(plain["dtwd_paper_code"], rel=1e-9)
@@ -182,7 +187,7 @@ def test_pairs_need_both_finished_jobs(pair):
 def test_cache_only_leaves_unmeasured_deployments_out(pair):
     """sweep.measure=false builds the LASA table from the cache: a deployment not measured yet is left out (and
     counted), not measured; once measured, the cache-only call returns it."""
-    from geods_cli.tables.posthoc import pending
+    from geods_cli.lasa.posthoc import pending
 
     first, second = pair
     kw = dict(base="second_order", reference="first_order", label="dd", directional=3.0)
@@ -212,12 +217,12 @@ def test_deploy_config_names_trained_methods():
     for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
                        (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
                        (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
-                       (DeployConfig(enabled=True, energy_floor=0.0), "energy_floor must be positive"),
+                       (DeployConfig(enabled=True, energy_floor=0.0), r"deploy.energy_floor = 0.0 is out of range \(must be > 0\)"),
                        (DeployConfig(enabled=True, energy_cap=0.25, energy_floor=0.25), "below energy_cap"),
-                       (DeployConfig(enabled=True, descent_budget=0.0), "descent_budget must be positive"),
+                       (DeployConfig(enabled=True, descent_budget=0.0), r"deploy.descent_budget = 0.0 is out of range \(must be > 0\)"),
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
                        (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
-                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), "gate_at_rest must be positive"),
+                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), r"deploy.gate_at_rest = 0.0 is out of range \(must be > 0\)"),
                        (DeployConfig(enabled=True, gate_at_rest=0.1), "gate_at_rest needs a speed_scale"),
                        (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.1, gate_mode="both"), "gate_mode")]:
         with pytest.raises(ConfigError, match=match):
@@ -257,6 +262,6 @@ def test_speed_floor_config_is_checked():
     check_experiment(ok, "lasa")
     for bad, match in [(SpeedFloorConfig(enabled=True, base="second_order"), "speed_floor.base"),
                        (SpeedFloorConfig(enabled=True, label="first_order"), "label"),
-                       (SpeedFloorConfig(enabled=True, floor=0.0), "positive")]:
+                       (SpeedFloorConfig(enabled=True, floor=0.0), r"speed_floor.floor = 0.0 is out of range \(must be > 0\)")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": []}, speed_floor=bad), "lasa")

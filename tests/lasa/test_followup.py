@@ -1,6 +1,6 @@
 """The grid follow-ups: a job's failed grid starts run again, after the sweep, to a longer horizon
-(slow convergence or a stuck start?) or with a finer step (the system or the integrator?), cached
-next to the grid check and shown in the LASA table."""
+(slow convergence or a stuck start?), with a finer step (the system or the integrator?) or through
+the exact flow, cached next to the grid check."""
 
 from __future__ import annotations
 
@@ -11,9 +11,8 @@ import pytest
 
 from geods_cli import runs
 from geods_cli.errors import ConfigError
-from geods_cli.tables import builders as B
-from geods_cli.tables.deploy import deployed_records
-from geods_cli.tables.followup import followup_key, followup_records
+from geods_cli.lasa.deploy import deployed_records
+from geods_cli.lasa.followup import followup_key, followup_records
 from geods_cli.tables.experiment import compose_train
 from geods_cli.tables.jobs import job_dir, make_spec, run_job
 from geods_cli.tables.schema import (DeployConfig, ExactConfig, ExperimentConfig, FollowupConfig, RefineConfig,
@@ -67,7 +66,7 @@ def test_failed_starts_rerun_to_the_longer_horizon(pair):
 def test_cache_only_followup_keeps_the_grid_count(pair):
     """sweep.measure=false: a re-run not cached yet is not measured; the record keeps its grid count
     without the follow-up's fields."""
-    from geods_cli.tables.posthoc import pending
+    from geods_cli.lasa.posthoc import pending
 
     first = pair[0]
     pending()
@@ -159,71 +158,7 @@ def test_followup_config_is_checked():
     with pytest.raises(ConfigError, match="exact.methods"):
         check_experiment(exp(exact=ExactConfig(methods=["euclideanizing_flow"])), "lasa")
     check_experiment(exp(refine=RefineConfig(dt=0.001, methods=["second_order"])), "lasa")
-    for bad, match in [(RefineConfig(dt=0.05), "below"), (RefineConfig(dt=0.0), "positive"),
+    for bad, match in [(RefineConfig(dt=0.05), "below"), (RefineConfig(dt=0.0), r"refine.dt = 0.0 is out of range \(must be > 0\)"),
                        (RefineConfig(dt=0.001, methods=["second_order_dd"]), "refine.methods")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(exp(refine=bad), "lasa")
-
-
-def test_lasa_table_shows_the_followup():
-    recs = [{"row": s, "method": "first_order", "rep": k, "status": "done", "dtwd_paper_code": 1.0,
-             "rmse_paper_code": 1.0, "cs_paper_code": 0.1, "stability_failed": f, "stability_starts": 100,
-             "stability_followup_failed": g, "stability_followup_horizon": 3000.0}
-            for s, k, f, g in (("Angle", 0, 18, 0), ("Angle", 1, 5, 2), ("Sshape", 0, 0, 0))]
-    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=["first_order"])
-    assert "23/200 → 2 at 3000 s" in t.markdown
-    assert "0/100 →" not in t.markdown  # nothing to follow up
-    summary = [r for r in t.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
-    assert summary["stability_followup_failed"] == 2 and summary["stability_followup_horizon"] == 3000.0
-    assert r"$\to$ 2 at 3000 s" in t.latex
-    # a record without the follow-up: the cell and the summary say nothing about it
-    t2 = B.lasa_table(recs[:1] + [{**recs[1], "stability_followup_failed": None}], ["Angle"], methods=["first_order"])
-    assert not [ln for ln in t2.markdown.splitlines() if ln.startswith("| ") and "→" in ln]
-    # the finer-step re-run, alone or after the longer horizon
-    fine = [{**r, "stability_refined_failed": g // 2, "stability_refined_dt": 0.0005} for r, g in zip(recs, (0, 2, 0))]
-    t3 = B.lasa_table(fine, ["Angle", "Sshape"], methods=["first_order"])
-    assert "23/200 → 2 at 3000 s; 1 at dt 0.0005 s" in t3.markdown
-    alone = [{k: v for k, v in r.items() if "followup" not in k} for r in fine]
-    assert "23/200 → 1 at dt 0.0005 s" in B.lasa_table(alone, ["Angle"], methods=["first_order"]).markdown
-    row = [r for r in t3.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
-    assert row["stability_refined_failed"] == 1 and row["stability_refined_dt"] == 0.0005
-    # the exact-flow re-run, after the finer step or alone
-    both = [{**r, "stability_exact_failed": 0, "stability_exact_horizon": 300.0} for r in alone]
-    assert "23/200 → 1 at dt 0.0005 s; 0 in the exact flow" in B.lasa_table(both, ["Angle"], methods=["first_order"]).markdown
-    exact = [{k: v for k, v in r.items() if "refined" not in k} for r in both]
-    t4 = B.lasa_table(exact, ["Angle", "Sshape"], methods=["first_order"])
-    assert "23/200 → 0 in the exact flow" in t4.markdown and "(0 in the exact flow)" in t4.notes[0]
-    assert [r for r in t4.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]["stability_exact_failed"] == 0
-
-
-def test_lasa_table_shows_the_starts_held_at_rest():
-    recs = [{"row": s, "method": "second_order_dd", "rep": 0, "status": "done", "dtwd_paper_code": 1.0,
-             "rmse_paper_code": 1.0, "cs_paper_code": 0.1, "stability_failed": f, "stability_starts": 100,
-             "stability_stuck_at_rest": h} for s, f, h in (("Angle", 0, 27), ("Sshape", 2, 0))]
-    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=["second_order_dd"])
-    assert "0/100 [27 held]" in t.markdown and "2/100 |" in t.markdown and "2/200 [27 held]" in t.markdown
-    row = [r for r in t.rows if r["shape"] == "summary" and r["metric"] == "unstable_starts"][0]
-    assert row["stability_stuck_at_rest"] == 27 and "[27 held at rest]" in t.notes[0]
-    # a record without the count (e.g. a trained method): nothing said
-    plain = B.lasa_table([{k: v for k, v in r.items() if k != "stability_stuck_at_rest"} for r in recs],
-                         ["Angle", "Sshape"], methods=["second_order_dd"])
-    assert not [ln for ln in plain.markdown.splitlines() if ln.startswith("| ") and "held]" in ln]
-
-
-def test_measure_all_reads_back_and_counts_workers(tmp_path, monkeypatch):
-    from geods_cli.tables import posthoc
-
-    calls = []
-
-    def measure(x, folder):
-        calls.append(x)
-        folder.mkdir(parents=True, exist_ok=True)
-        runs.write_metrics(folder, {"x": x})
-        return {"x": x}
-
-    tasks = [(tmp_path / "a", (1,)), (tmp_path / "b", (2,))]
-    assert posthoc.measure_all(tasks, measure, n_jobs=1) == [{"x": 1}, {"x": 2}]
-    assert posthoc.measure_all(tasks, measure, n_jobs=1) == [{"x": 1}, {"x": 2}] and calls == [1, 2]  # read back
-    (tmp_path / "b" / runs.METRICS).write_text("{not json")  # an unreadable record is measured again
-    monkeypatch.setattr(posthoc.os, "cpu_count", lambda: 1)  # -1 = one per core (here: one, in-process)
-    assert posthoc.measure_all(tasks, measure, n_jobs=-1)[1] == {"x": 2} and calls == [1, 2, 2]

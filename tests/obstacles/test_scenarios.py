@@ -106,7 +106,7 @@ def test_hybrid_goes_around_the_horseshoe():
 @pytest.mark.slow
 @pytest.mark.parametrize("shape", ["semicircle", "horseshoe"])
 def test_concave_hybrid_claim_over_32_starts(shape):
-    """The issue's criterion on the suite's 32 starts: penetrated = 0 and reached ≥ 0.95."""
+    """The suite's claim on its 32 starts: penetrated = 0 and reached ≥ 0.95."""
     _, _, mh = _measure(suite_settings(f"{shape}_hybrid", NO_PLOTS))
     assert len(mh.reached) == 32
     assert not mh.penetrated.any()
@@ -154,7 +154,7 @@ def test_learned_arm2_field_direct_deformation_keeps_out_of_a_ball_on_a_test_dem
     """The suite's learned-field rows on a freshly trained arm2_demo1 first-order model (paper
     budget, seed 0): from the 3 test starts and 29 jittered copies, the direct deformation never
     enters the ball and every start reaches x*; the classical ambient metric is measured beside it."""
-    from geods_cli.cli import run_command
+    from geods_cli.commands import run_command
 
     train = run_command("train", [f"data.root={data_root}", "dataset=arm2_demo1", "model=first_order", "seed=0"])
     _, _, direct = _measure(suite_settings("arm2_direct_32", NO_PLOTS, arm2_run=train))

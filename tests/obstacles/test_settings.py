@@ -1,4 +1,4 @@
-"""Config boundary: settings_from_dict validates keys and types; conf/obstacles.yaml is valid."""
+"""Config boundary: settings_from_dict validates keys, types, choices and ranges; conf/obstacles.yaml is valid."""
 
 from pathlib import Path
 
@@ -21,26 +21,28 @@ def test_defaults_round_trip():
 @pytest.mark.parametrize(
     "bad, words",
     [
-        ({"bogus": 1}, ["unknown setting bogus"]),
-        ({"kernel": {"wieght": 2.0}}, ["unknown setting kernel.wieght", "weight"]),
+        ({"bogus": 1}, ["unknown key bogus"]),
+        ({"kernel": {"wieght": 2.0}}, ["unknown key kernel.wieght", "weight"]),
         ({"starts": {"count": "many"}}, ["starts.count", "integer"]),
+        ({"starts": {"count": -1}}, ["starts.count = -1 is out of range (must be >= 0)"]),
         ({"starts": {"count": 3.5}}, ["starts.count", "integer"]),
         ({"kernel": {"weight": "heavy"}}, ["kernel.weight", "number"]),
-        ({"plots": {"enabled": "yes"}}, ["plots.enabled", "true or false"]),
+        ({"plots": {"enabled": "maybe"}}, ["plots.enabled", "true or false"]),
         ({"flat": {"attractor": 0.0}}, ["flat.attractor", "list"]),
         ({"obstacle": "ball"}, ["obstacle", "mapping"]),
         ({"motion": "third"}, ["motion", "first"]),
         ({"obstacle": {"shape": "donut"}}, ["obstacle.shape", "semicircle"]),
-        ({"kernel": {"epsilon": 1.5}}, ["kernel.epsilon"]),
+        ({"kernel": {"epsilon": 1.5}}, ["kernel.epsilon = 1.5 is out of range (must be in (0, 1))"]),
         ({"motion": "geodesic"}, ["starts.speed"]),
         ({"flat": {"attractor": [0.0, 0.0, 0.0]}}, ["flat.attractor", "flat.dim"]),
         ({"dissipation": {"norm": "riemannian"}}, ["dissipation.norm", "metric"]),
         ({"dissipation": {"norm": "metric", "in_metric": True}}, ["dissipation.in_metric", "no sign"]),
-        ({"dissipation": {"speed_scale": 0.0}}, ["dissipation.speed_scale", "positive"]),
-        ({"dissipation": {"speed_scale": "slow"}}, ["dissipation.speed_scale", "float or null"]),
+        ({"dissipation": {"speed_scale": 0.0}}, ["dissipation.speed_scale = 0.0 is out of range (must be > 0)"]),
+        ({"dissipation": {"speed_scale": "slow"}}, ["dissipation.speed_scale", "a number or null"]),
         ({"dissipation": {"gate_at_rest": 0.1}}, ["dissipation.gate_at_rest", "needs a speed_scale"]),
-        ({"dissipation": {"gate_at_rest": -1.0, "speed_scale": 0.1}}, ["dissipation.gate_at_rest", "positive"]),
-        ({"dissipation": {"gate_at_rest": 0.1, "speed_scale": 0.1, "gate_mode": "both"}}, ["dissipation.gate_mode"]),
+        ({"dissipation": {"gate_at_rest": -1.0, "speed_scale": 0.1}}, ["dissipation.gate_at_rest", "must be > 0"]),
+        ({"dissipation": {"gate_at_rest": 0.1, "speed_scale": 0.1, "gate_mode": "both"}}, ["dissipation.gate_mode", "push, pull"]),
+        ({"obstacle": {"facing": "north"}}, ["obstacle.facing", "'attractor' or a number"]),
     ],
 )
 def test_rejects_bad_settings_with_one_line(bad, words):
@@ -102,3 +104,13 @@ def test_modifier_presets_are_valid():
     suite = suite_settings("semicircle_hybrid")
     assert (hyb.motion, hyb.kernel, hyb.gate, hyb.hybrid, hyb.flat, hyb.obstacle) == (
         suite.motion, suite.kernel, suite.gate, suite.hybrid, suite.flat, suite.obstacle)
+
+
+def test_suite_results_page_holds_the_scenario_table(tmp_path):
+    from geods_cli.obstacles.task import _results_page
+
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "scenarios.md").write_text("| scenario | reached |\n|---|---|\n| ball | 32/32 |\n")
+    page = _results_page(tmp_path / "run", tmp_path / "docs").read_text()
+    assert page.startswith("<!-- written by: geods obstacles") and "# Obstacles results" in page
+    assert "| ball | 32/32 |" in page and "Machine: " in page

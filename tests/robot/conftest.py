@@ -1,4 +1,4 @@
-"""Fixtures for the simulated-Franka tests: one pinocchio model per session, a fresh pybullet
+"""Fixtures for the simulated-Franka tests: one pinocchio model per test run, a fresh pybullet
 world per test, and a short straight-line task near the ready pose."""
 
 from __future__ import annotations
@@ -33,7 +33,7 @@ def world():
 @pytest.fixture(scope="session")
 def franka_demos():
     """The recorded Franka demonstrations; skips when no data folder is present."""
-    from geods_cli.robot.simulate import find_demo_folder, load_demos
+    from geods_cli.robot.demos import find_demo_folder, load_demos
 
     folder = find_demo_folder()
     if folder is None:
@@ -45,7 +45,7 @@ def franka_demos():
 @pytest.fixture
 def short_demo():
     """A synthetic 0.34 m straight-line demonstration (no joints: the start pose comes from IK)."""
-    from geods_cli.robot.simulate import straight_demo
+    from geods_cli.robot.demos import straight_demo
 
     return straight_demo(start=SHORT_START, end=SHORT_ATTRACTOR, n=300, name="short")
 
@@ -53,7 +53,7 @@ def short_demo():
 def _short_settings(name: str, **kw):
     """SimulateSettings for a few-second run of controller ``name`` on ``short_demo``."""
     from geods_cli.robot.controllers import ControllerSettings
-    from geods_cli.robot.simulate import SimulateSettings
+    from geods_cli.robot.settings import SimulateSettings
 
     base = dict(controller=ControllerSettings(name=name), attractor=SHORT_ATTRACTOR,
                 task_offset=(0.0, 0.0, 0.0), timeout=6.0, approach_timeout=3.0,

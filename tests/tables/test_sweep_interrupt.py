@@ -3,7 +3,7 @@ says how to continue, no worker left running, the interrupted job not recorded a
 rerun that reuses every finished job, resumes the interrupted training from its checkpoint and
 completes the rest.
 
-The sweep runs in a child process of its own session, started with SIGINT at its default
+The sweep runs in a child process that leads its own process group (setsid), with SIGINT at its default
 disposition: a process started in the background by a non-interactive shell inherits SIGINT
 ignored, and Python then installs no KeyboardInterrupt handler, so such a run never sees a
 Ctrl-C at all (which is how an earlier manual check wrongly concluded that SIGINT does not stop a

@@ -4,12 +4,15 @@
 #   geods reproduce sweep.launcher=slurm sweep.extra='[hydra.launcher.partition=cpu]'
 # Each job is one training run (+ evaluation) on one CPU core; finished jobs are reused, so
 # resubmitting the same command after a pre-emption only runs what is missing. The jobs directory
-# (jobs_dir, default runs/tables/jobs) must be on a file system the nodes share.
+# (jobs_dir, default runs/tables/jobs) must be on a file system the nodes share (with flock support:
+# a job runs while its process holds the job folder's lock, so two sweeps never run one job twice).
+# sweep.launcher=submitit_local runs this path (submitit pickling each job to a process of its own)
+# on this machine, sweep.n_jobs jobs at a time: the plugin's local executor, nothing to configure.
 defaults:
   - submitit_slurm
   - _self_
 
-timeout_min: 120           # one EF run at the paper's budget takes ~5-15 min on one core
+timeout_min: 120           # minutes per job: well above one EF training at the paper's budget on one core
 cpus_per_task: 1
 tasks_per_node: 1
 mem_gb: 4

@@ -10,10 +10,11 @@ CONTROLLER_NAMES = ("operational_space", "qp_ik", "qp_id")
 
 @pytest.mark.parametrize("name", CONTROLLER_NAMES)
 def test_short_tracking_run_converges(name, short_demo, short_settings):
-    from geods_cli.robot.simulate import linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(2.0)
-    m = simulate(first, second, [short_demo], short_settings(name))
+    m = simulate(first, second, [short_demo], short_settings(name)).metrics
     assert m["converged"] == 1.0
     assert m["approach_failed"] == 0
     assert m["final_error"] <= 0.01 + 1e-9
@@ -31,7 +32,8 @@ def test_velocity_limits_hold_for_a_fast_ds(name, model, world, short_settings):
     speeds reach the velocity bounds but never pass the limits; torques stay inside the effort
     limits; no QP fails."""
     from geods_cli.robot.controllers import make_controller
-    from geods_cli.robot.simulate import linear_ds, run_episode, straight_demo
+    from geods_cli.robot.demos import straight_demo
+    from geods_cli.robot.episode import linear_ds, run_episode
 
     first, second = linear_ds(3.0)
     settings = short_settings(name, attractor=(1.1, 0.0, 0.35), timeout=2.0,
@@ -186,7 +188,8 @@ def test_unknown_controller_is_rejected(model):
 
 def test_missing_ds_order_is_rejected(short_demo, short_settings):
     from geods_cli.errors import ConfigError
-    from geods_cli.robot.simulate import linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.simulate import simulate
 
     first, _ = linear_ds(1.0)
     with pytest.raises(ConfigError, match="second-order"):

@@ -1,6 +1,9 @@
 """``geods reproduce``: the paper's tables (evaluation, training, ablation) and the LASA benchmark
 (``tables=[lasa]``, the ``geods lasa`` command) under ``runs/tables/<stamp>[_<name>]/``.
 
+This task sits above both :mod:`geods_cli.tables` (jobs, sweeps, the arm tables) and
+:mod:`geods_cli.lasa` (the LASA rows, deployed columns, table and figures).
+
 1. compose every job of the experiments (``conf/protocol/*.yaml``) and generate the datasets;
 2. run the unfinished jobs through the Hydra launcher (joblib by default; finished jobs under
    ``jobs_dir`` are reused, so an interrupted reproduction continues where it stopped);
@@ -28,8 +31,14 @@ from typing import Sequence
 from geods_cli import runs
 from geods_cli.config import to_dict
 from geods_cli.errors import RunError
+from geods_cli.lasa.columns import measured_records, summary_checks
+from geods_cli.lasa.experiment import lasa_experiment, to_mm
+from geods_cli.lasa.figures import write_figures
+from geods_cli.lasa.posthoc import pending
+from geods_cli.lasa.table import lasa_table, stability_note
 from geods_cli.tables import builders as B
-from geods_cli.tables.experiment import compose_train, describe_repetitions, ensure_datasets, experiment_jobs
+from geods_cli.tables.experiment import (compose_train, describe_repetitions, ensure_datasets, experiment_jobs,
+                                         table_methods)
 from geods_cli.tables.jobs import with_loss_regression
 from geods_cli.tables.schema import ReproduceConfig, check_reproduce
 from geods_cli.tables.sweep import launch
@@ -75,8 +84,6 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         jobs += abl_jobs
     lasa_jobs, shapes = [], []
     if "lasa" in wanted:
-        from geods_cli.tables.lasa import lasa_experiment
-
         lexp, shapes, info = lasa_experiment(cfg.lasa, cfg.data_root)
         lasa_jobs = experiment_jobs(lexp, jobs_root, cfg.data_root, row_info=info)
         jobs += lasa_jobs
@@ -95,7 +102,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     summary: dict = {"profile": cfg.profile, "jobs": len(records), "jobs_failed": sum(r["status"] == "error" for r in records)}
     tables = []
     if "evaluation" in wanted:
-        t = B.evaluation_table(eval_records, rows=_row_datasets(eval_jobs), methods=_methods(cfg.evaluation),
+        t = B.evaluation_table(eval_records, rows=_row_datasets(eval_jobs), methods=table_methods(cfg.evaluation),
                                protocol=describe_repetitions(cfg.evaluation))
         tables.append(t)
         summary.update(_eval_checks(t.rows))
@@ -113,27 +120,20 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
             for m, r in ratios(timing).items():
                 summary[f"ef_time_ratio_{m}"] = r
-        tables.append(B.training_table(eval_records, timing, machine, methods=_methods(cfg.evaluation)))
+        tables.append(B.training_table(eval_records, timing, machine, methods=table_methods(cfg.evaluation)))
     if "ablation" in wanted:
         tables.append(B.ablation_table(abl_records, layers=cfg.ablation.grid.layers, widths=cfg.ablation.grid.widths))
     if "lasa" in wanted:
-        from geods_cli.tables.lasa import to_mm
-
-        from geods_cli.tables.lasa import stability_note
-
         workers = cfg.sweep.n_jobs  # the post-sweep measurements use as many processes as the sweep
         measure = bool(cfg.sweep.measure)  # sweep.measure=false: the post-sweep measurements from the cache only
-        lasa_records = _followup(lasa_records + _deployed(lasa_records, cfg.lasa, workers, measure), cfg.lasa, workers,
-                                 measure)
-        from geods_cli.tables.posthoc import pending
-
+        lasa_records = measured_records(lasa_records, cfg.lasa, workers, measure)
         for what, left, of in pending():
             print(f"[geods reproduce] sweep.measure=false: {what}: {left} of {of} not measured yet, left out of the "
                   "table (rerun without sweep.measure=false to measure them)", file=sys.stderr)
-        t = B.lasa_table([to_mm(with_loss_regression(r)) for r in lasa_records], shapes, methods=_methods(cfg.lasa),
-                         stability_note=stability_note(cfg.lasa))
+        t = lasa_table([to_mm(with_loss_regression(r)) for r in lasa_records], shapes, methods=table_methods(cfg.lasa),
+                       stability_note=stability_note(cfg.lasa))
         tables.append(t)
-        summary.update(_lasa_checks(t.rows, _methods(cfg.lasa)))
+        summary.update(summary_checks(t.rows))
     numerics = B.numerics_counts(records)
     summary["job_numerics"] = json.dumps(numerics)
     note = B.numerics_note(numerics)
@@ -144,13 +144,13 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     if cfg.figures:
         _figures(tables, out)
         if "lasa" in wanted:
-            from geods_cli.tables import lasa as L
-
             try:
-                L.figures(lasa_records, shapes, _methods(cfg.lasa), cfg.figure_rep, out / runs.FIGURES / "lasa")
+                write_figures(lasa_records, shapes, table_methods(cfg.lasa), cfg.figure_rep, out / runs.FIGURES / "lasa")
             except Exception as err:  # noqa: BLE001 - a figure must not lose the tables
                 log.warning("LASA figures failed: %s", err)
     write_jobs_csv(records, out / "jobs.csv")
+    if cfg.docs_dir:
+        _results_pages(tables, cfg, machine, out)
     for r in records:
         if r.get("status") in ("done", "diverged") and r.get("diverged"):
             summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
@@ -181,71 +181,6 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     return out
 
 
-def _methods(exp) -> list[str]:
-    """The table's method columns: the trained methods selected, then the deployed ones (if any)."""
-    out = [m for m in exp.methods if not exp.only_methods or m in exp.only_methods]
-    trained = list(out)
-    sf, d = exp.speed_floor, exp.deploy
-    if sf.enabled and sf.base in trained:
-        out.append(sf.label)
-    if d.enabled and d.base in trained and d.reference in trained:
-        out.append(d.label)
-    return out
-
-
-def _deployed(records: list[dict], exp, n_jobs: int | None = None, compute: bool = True) -> list[dict]:
-    """Records of the deployment columns (see :mod:`geods_cli.tables.deploy`); none when disabled.
-    ``compute`` False: the cached measurements only."""
-    from geods_cli.tables import deploy as DP
-
-    out: list[dict] = []
-    sf, d = exp.speed_floor, exp.deploy
-    columns = []
-    if sf.enabled:
-        columns.append((sf.label, lambda: DP.floored_records(records, base=sf.base, label=sf.label, floor=sf.floor,
-                                                             n_jobs=n_jobs, compute=compute)))
-    if d.enabled:
-        columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
-                                                             directional=d.directional, in_metric=d.in_metric, norm=d.norm,
-                                                             energy_cap=d.energy_cap, energy_floor=d.energy_floor,
-                                                             descent_budget=d.descent_budget,
-                                                             speed_scale=d.speed_scale,
-                                                             gate_at_rest=d.gate_at_rest, gate_mode=d.gate_mode,
-                                                             eval_substeps=d.eval_substeps,
-                                                             n_jobs=n_jobs, compute=compute)))
-    for label, measure in columns:
-        try:
-            out += measure()
-        except Exception as err:  # noqa: BLE001 - a failed measurement must not lose the trained columns
-            runs.log.warning("deployment column %s failed: %s", label, err)
-            print(f"[geods reproduce] the {label} column failed ({err}); the table shows it missing", file=sys.stderr)
-    return out
-
-
-def _followup(records: list[dict], exp, n_jobs: int | None = None, compute: bool = True) -> list[dict]:
-    """``records`` with the grid follow-ups' fields: the failed starts to a longer horizon
-    (``followup``), with a finer step (``refine``) and through the model's exact flow (``exact``; see
-    :mod:`geods_cli.tables.followup`); ``compute`` False: the cached re-runs only."""
-    from geods_cli.tables.followup import followup_records
-
-    f, rf = exp.followup, exp.refine
-    passes = []
-    if f.horizon is not None:
-        passes.append((f"to {f.horizon:g} s", dict(horizon=f.horizon, methods=f.methods)))
-    if rf.dt is not None:
-        passes.append((f"at dt {rf.dt:g} s", dict(dt=rf.dt, methods=rf.methods)))
-    if exp.exact.methods:
-        passes.append(("in the exact flow", dict(exact=True, methods=exp.exact.methods)))
-    for what, kwargs in passes:
-        try:
-            records = followup_records(records, n_jobs=n_jobs, compute=compute, **kwargs)
-        except Exception as err:  # noqa: BLE001 - a failed follow-up must not lose the table
-            runs.log.warning("stability follow-up %s failed: %s", what, err)
-            print(f"[geods reproduce] the stability follow-up {what} failed ({err}); the table omits it",
-                  file=sys.stderr)
-    return records
-
-
 def _row_datasets(jobs) -> dict[str, str]:
     out: dict[str, str] = {}
     for spec, _ in jobs:
@@ -254,7 +189,7 @@ def _row_datasets(jobs) -> dict[str, str]:
 
 
 def _eval_checks(rows: list[dict]) -> dict:
-    """Done-means checks of issue 3: DTWD (paper_code) within published mean + 1 std."""
+    """The evaluation table's checks: rows whose DTWD (paper_code) is within the published mean + 1 std."""
     out = {}
     for method in dict.fromkeys(r["method"] for r in rows):  # every method with a published column
         sel = [r for r in rows if r["method"] == method and r["metric"] == "dtwd" and r["convention"] == "paper_code"
@@ -266,29 +201,6 @@ def _eval_checks(rows: list[dict]) -> dict:
     out["excluded_runs"] = sum(int(r["excluded"]) for r in rows if r["metric"] == "dtwd" and r["convention"] == "paper_code")
     out["regressed_runs"] = sum(int(r.get("regressed") or 0) for r in rows
                                 if r["metric"] == "dtwd" and r["convention"] == "paper_code")
-    return out
-
-
-def _lasa_checks(rows: list[dict], methods: list[str]) -> dict:
-    out = {}
-    for r in rows:
-        if r["shape"] != "summary":
-            continue
-        if r["metric"] == "dtwd_wins":
-            out[f"lasa_{r['method']}_dtwd_wins"] = r["mean"]
-        elif r["metric"] == "dtwd_mean_rank":
-            out[f"lasa_{r['method']}_dtwd_mean_rank"] = r["mean"]
-        elif r["metric"] == "unstable_starts":
-            out[f"lasa_{r['method']}_unstable_starts"] = r["stability_failed"]
-            out[f"lasa_{r['method']}_grid_starts"] = r["stability_starts"]
-            if r.get("stability_followup_failed") is not None:
-                out[f"lasa_{r['method']}_unstable_starts_at_{r['stability_followup_horizon']:g}s"] = r["stability_followup_failed"]
-            if r.get("stability_refined_failed") is not None:
-                out[f"lasa_{r['method']}_unstable_starts_at_dt_{r['stability_refined_dt']:g}"] = r["stability_refined_failed"]
-            if r.get("stability_exact_failed") is not None:
-                out[f"lasa_{r['method']}_unstable_starts_in_exact_flow"] = r["stability_exact_failed"]
-            if r.get("stability_stuck_at_rest") is not None:
-                out[f"lasa_{r['method']}_starts_held_at_rest"] = r["stability_stuck_at_rest"]
     return out
 
 
@@ -327,3 +239,25 @@ def _figures(tables, out: Path) -> None:
                                     widths=tuple(sorted({r["width"] for r in t.rows})))
         except Exception as err:  # noqa: BLE001 - a figure must not lose the tables
             runs.log.warning("figure for %s failed: %s", t.name, err)
+
+
+PAGE_TITLES = {"evaluation": "Evaluation", "training": "Training", "ablation": "Ablation", "lasa": "LASA"}
+
+
+def _results_pages(tables, cfg: ReproduceConfig, machine: dict, out: Path) -> None:
+    """Rewrite ``<docs_dir>/<table>.md`` for each table built (:mod:`geods_cli.results_page`)."""
+    import shlex
+
+    from geods_cli.results_page import machine_line, write_results_page
+
+    from_cli = Path(sys.argv[0]).name == "geods"
+    command = "geods " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if from_cli else "geods reproduce (from Python)"
+    for t in tables:
+        sections = [(t.title, t.markdown)] + ([("Notes", "\n".join(f"- {n}" for n in t.notes))] if t.notes else [])
+        figures = sorted((out / runs.FIGURES).glob(f"{t.name}*.png"))
+        if t.name == "lasa":
+            figures = sorted((out / runs.FIGURES / "lasa").glob("overview_*.png"))
+        page = write_results_page(Path(cfg.docs_dir), t.name, PAGE_TITLES.get(t.name, t.name), command,
+                                  machine_line(machine), sections, figures, run_dir=out)
+        runs.log.info("wrote %s", page)
+

@@ -111,19 +111,3 @@ def test_settle_time_of_a_flat_gradient_flow():
     expected = np.log(np.maximum(np.linalg.norm(res.starts, axis=1), 1e-12) / 0.04).clip(min=0)  # |x| = |x0| e^-t
     np.testing.assert_allclose(res.settle_time, expected, atol=0.03)
     assert res.as_metrics()["stability_max_settle_time"] == pytest.approx(expected.max(), abs=0.03)
-
-
-def test_lasa_caption_names_the_grid_settings():
-    from geods_cli.tables.lasa import stability_note
-    from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, StabilityConfig
-
-    note = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True, horizon=1500.0, method="rk4")))
-    assert "1500 s" in note and "rk4" in note and "no modifier" in note
-    assert stability_note(ExperimentConfig()) == ""
-    both = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True), deploy=DeployConfig(enabled=True),
-                                           speed_floor=SpeedFloorConfig(enabled=True, floor=0.25)))
-    assert "except (no retraining)" in both and "0.25 × |K(x − x*)|" in both and "λ_dir = 20" in both
-    assert "energy" not in both and "steps per sample" not in both
-    opts = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True),
-                                           deploy=DeployConfig(enabled=True, energy_cap=0.25, eval_substeps=5)))
-    assert "energy above 0.25 ×" in opts and "in 5 steps per sample" in opts

@@ -1,5 +1,5 @@
-"""``geods simulate`` end to end on a tiny trained Franka model, its input errors, and the robot
-table builder (geods_cli.robot.table)."""
+"""``geods simulate`` end to end on a tiny trained Franka model, its input errors, and the retimed
+Franka demonstrations it is trained on."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ QUICK_SIM = ["sim.timeout=0.3", "sim.approach_timeout=4.0", "sim.figures=false",
 @pytest.fixture(scope="module")
 def tiny_runs(tmp_path_factory, franka_demos):
     """A tiny first-order run and a second-order run started from it (incremental learning)."""
-    from geods_cli.cli import run_command
+    from geods_cli.commands import run_command
 
     root = tmp_path_factory.mktemp("franka")
     first = run_command("train", [*TINY, "model=first_order", f"run_dir={root / 'first'}"])
@@ -26,7 +26,7 @@ def tiny_runs(tmp_path_factory, franka_demos):
 def test_simulate_task_end_to_end(tiny_runs, tmp_path):
     """Train → simulate: the run folder holds the metrics scripts rely on, for the run's 3 test
     demonstrations (short learned phase, so no convergence is asked for)."""
-    from geods_cli.cli import run_command
+    from geods_cli.commands import run_command
 
     first, second = tiny_runs
     out = run_command("simulate", [f"run={first}", "controller=qp_ik", *QUICK_SIM, f"run_dir={tmp_path / 'ik'}"])
@@ -36,7 +36,7 @@ def test_simulate_task_end_to_end(tiny_runs, tmp_path):
         assert key in m, key
     assert m["controller"] == "qp_ik" and m["n_demos"] == 3 and m["train_run"] == str(first)
     assert m["qp_failures"] == 0
-    from geods_cli.robot.simulate import load_demos
+    from geods_cli.robot.demos import load_demos
 
     if load_demos()[0].joints is not None:
         # starts at the recorded joint configuration; without the raw recordings (a clone with no
@@ -52,7 +52,7 @@ def test_simulate_task_end_to_end(tiny_runs, tmp_path):
 
 
 def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
-    from geods_cli.cli import run_command
+    from geods_cli.commands import run_command
     from geods_cli.errors import ConfigError
 
     first, second = tiny_runs
@@ -63,60 +63,9 @@ def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
     with pytest.raises(ConfigError, match="directional.run"):  # a second-order run without init_from
         run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=1",
                                  f"directional.run={second}", f"run_dir={tmp_path / 'c'}"])
-    with pytest.raises(ConfigError, match="unknown controller"):
+    with pytest.raises(ConfigError, match="controller = 'pid' is not one of operational_space, qp_ik, qp_id"):
         run_command("simulate", [f"run={first}", "controller=pid", f"run_dir={tmp_path / 'd'}"])
     assert not any((tmp_path / n).exists() for n in "abcd")  # no run folder for rejected input
-
-
-def _fake_run(folder, **metrics):
-    folder.mkdir(parents=True)
-    (folder / "metrics.json").write_text(json.dumps(metrics))
-    return folder
-
-
-def test_robot_table(tmp_path):
-    from geods_cli.robot.table import PUBLISHED_SIM, robot_table
-
-    base = dict(n_demos=3, converged=1.0, limit_violations=0, qp_failures=0, tick_p99_us=400.0,
-                torque_saturation_ticks=0, final_error=0.005, train_run="runs/train/x")
-    dirs = [
-        _fake_run(tmp_path / "os", controller="operational_space", scenario="nominal", dtwd=1.0, dtwd_std=0.1,
-                  tick_median_us=100.0, **base),
-        _fake_run(tmp_path / "ik1", controller="qp_ik", scenario="nominal", dtwd=2.0, dtwd_std=0.2,
-                  tick_median_us=250.0, **base),
-        _fake_run(tmp_path / "ik2", controller="qp_ik", scenario="nominal", dtwd=3.0, dtwd_std=0.2,
-                  tick_median_us=250.0, **base),
-        _fake_run(tmp_path / "push", controller="qp_id", scenario="push", dtwd=2.5, push_peak_deviation=0.03,
-                  push_recovery_time=0.8, push_recovered=1.0, tick_median_us=400.0, **base),
-    ]
-    out = robot_table(dirs, tmp_path / "table")
-    md = (out / "robot.md").read_text()
-    assert "Operational space" in md and "1.00 ± 0.10" in md and "2.26 ± 0.22" in md and "1.21 ± 0.07" in md
-    assert "2.50 ± 0.50" in md  # two QP-IK runs: mean ± std over runs
-    assert "Reactivity scenarios" in md and "push" in md
-    rows = (out / "robot.csv").read_text().splitlines()
-    assert rows[0].startswith("controller,order,n_runs")
-    by = {r.split(",")[0]: r.split(",") for r in rows[1:]}
-    assert set(by) == {"operational_space", "qp_ik", "qp_id"}
-    header = rows[0].split(",")
-    os_row = dict(zip(header, by["operational_space"]))
-    assert float(os_row["rate_hz"]) == pytest.approx(1e4) and os_row["within_published_sim"] == "true"
-    assert float(os_row["published_sim"]) == PUBLISHED_SIM["operational_space"][0]
-    assert dict(zip(header, by["qp_id"]))["dtwd"] == ""  # no nominal QP-ID run: empty, not zero
-    assert "\\pm" in (out / "robot.tex").read_text()
-    assert (out / "robot_scenarios.csv").read_text().count("\n") == 2
-    assert (out / "figures" / "robot.png").stat().st_size > 0 and (out / "figures" / "robot.pdf").is_file()
-
-
-def test_robot_table_rejects_other_folders(tmp_path):
-    from geods_cli.errors import RunError
-    from geods_cli.robot.table import robot_table
-
-    with pytest.raises(RunError, match="metrics.json"):
-        robot_table([tmp_path], tmp_path / "t")
-    bad = _fake_run(tmp_path / "train", final_loss=1.0)
-    with pytest.raises(RunError, match="not a geods simulate run"):
-        robot_table([bad], tmp_path / "t")
 
 
 @pytest.fixture(scope="module")

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from geods_cli.data import Dataset, Trajectory, load_dataset, save_dataset
-from geods_cli.data.dataset import MIN_SAMPLES, read_trajectory_csv
+from geods_cli.data.csv_io import read_trajectory_csv
+from geods_cli.data.dataset import MIN_SAMPLES
 from geods_cli.errors import DataError
 
 

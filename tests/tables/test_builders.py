@@ -101,9 +101,6 @@ def test_a_run_that_ended_far_above_its_lowest_loss_is_marked_and_kept_in_the_me
     row_b = next(ln for ln in t.markdown.splitlines() if ln.startswith("| b |"))
     assert row_b.count("↑1") == 3  # RMSE, CS and DTWD of EF
     assert "$^{\\uparrow1}$" in t.latex and "↑k" in t.markdown
-    lasa = B.lasa_table([{**r, "row": "Angle"} for r in recs], ["Angle"], methods=["euclideanizing_flow", "first_order"])
-    assert "↑1" in lasa.markdown and {r["regressed"] for r in _csv_rows(lasa) if r["method"] == "euclideanizing_flow"
-                                       and r["shape"] == "Angle"} == {"1"}
 
 
 def test_missing_cell_reads_dash():
@@ -148,43 +145,6 @@ def test_ablation_table_grid_and_units():
     assert md_rows and "0.3 ± 0.1 [0.133 ± 0.020]" in md_rows[0]
 
 
-def test_lasa_table_wins_and_ranks():
-    recs = []
-    for shape, vals in (("Angle", (3.0, 1.0, 2.0)), ("Sshape", (3.0, 2.0, 1.0)), ("GShape", (1.0, 1.0, 5.0))):
-        for m, v in zip(P.METHODS, vals):
-            recs.append({"row": shape, "method": m, "rep": 0, "status": "done", "dtwd_paper_code": v, "rmse_paper_code": v,
-                         "cs_paper_code": 0.1, "stability_failed": 1 if m == "euclideanizing_flow" else 0, "stability_starts": 100})
-    t = B.lasa_table(recs, ["Angle", "Sshape", "GShape"])
-    rows = _csv_rows(t)
-    summ = {(r["method"], r["metric"]): r for r in rows if r["shape"] == "summary"}
-    assert float(summ[("first_order", "dtwd_wins")]["mean"]) == pytest.approx(1.5)   # Angle + half of the GShape tie
-    assert float(summ[("second_order", "dtwd_wins")]["mean"]) == pytest.approx(1.0)
-    assert float(summ[("euclideanizing_flow", "dtwd_wins")]["mean"]) == pytest.approx(0.5)
-    assert float(summ[("first_order", "dtwd_mean_rank")]["mean"]) == pytest.approx((1 + 2 + 1.5) / 3)
-    assert summ[("euclideanizing_flow", "unstable_starts")]["stability_failed"] == "3"
-    assert "**1 ± 0**" in t.markdown
-    lines = [ln for ln in t.markdown.splitlines() if ln.startswith("| ")]
-    assert len(lines) == 1 + 3 + 1 and all(len(ln.split("|")) == len(lines[0].split("|")) for ln in lines)
-
-
-def test_lasa_table_column_never_measured_has_no_wins_or_rank():
-    """A column with no finished cell on any shape (e.g. a deployment not measured yet) is "—" in the
-    summary and None in the CSV, not "wins 0, mean rank <last>": it was not beaten, it is missing."""
-    recs = []
-    for shape, vals in (("Angle", (3.0, 1.0)), ("Sshape", (1.0, 2.0))):
-        for m, v in zip(P.METHODS[:2], vals):
-            recs.append({"row": shape, "method": m, "rep": 0, "status": "done", "dtwd_paper_code": v, "rmse_paper_code": v,
-                         "cs_paper_code": 0.1, "stability_failed": 0, "stability_starts": 100})
-    t = B.lasa_table(recs, ["Angle", "Sshape"], methods=list(P.METHODS))
-    summ = {(r["method"], r["metric"]): r for r in _csv_rows(t) if r["shape"] == "summary"}
-    absent = P.METHODS[2]
-    assert summ[(absent, "dtwd_wins")]["mean"] == "" and summ[(absent, "dtwd_mean_rank")]["mean"] == ""
-    assert float(summ[(P.METHODS[0], "dtwd_wins")]["mean"]) == pytest.approx(1.0)
-    assert float(summ[(P.METHODS[0], "dtwd_mean_rank")]["mean"]) == pytest.approx(1.5)
-    line = next(ln for ln in t.markdown.splitlines() if ln.startswith("| **summary**"))
-    assert line.split("|")[2 + 2].strip() == "—" and "wins 1, mean rank 1.5" in line
-
-
 def test_write_table_three_files(tmp_path):
     t = B.evaluation_table(_records())
     paths = B.write_table(t, tmp_path / "out")
@@ -227,7 +187,7 @@ def test_machine_description_names_the_cpu_kernels(monkeypatch, tmp_path):
 
 
 def test_numerics_names_torch_its_kernels_the_cpu_vendor_and_the_threads(monkeypatch, tmp_path):
-    """The string a job record carries: what decides a training's bits (docs/reproduction.md)."""
+    """The string a job record carries: what decides a training's bits (docs/findings.md §4)."""
     import torch
 
     from geods_cli import runs

@@ -4,8 +4,8 @@ import pytest
 import torch
 
 from geods_cli.dynamics import FirstOrderDS, GeodesicDS, SecondOrderDS, SPDMatrix
+from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams
 from geods_cli.dynamics.modifiers import (
-    DirectionalDissipation,
     ExponentialDissipation,
     HybridDS,
     bump,
@@ -130,7 +130,7 @@ def test_directional_dissipation_vanishes_when_aligned():
     psi, ker, k, dmp, att, x, v = _setup()
     base = SecondOrderDS(psi, k, dmp, att)
     ref = FirstOrderDS(psi, SPDMatrix(2, "spherical", 1.0, False).double(), att)
-    mod = DirectionalDissipation(base, ref, strength=20.0)
+    mod = DirectionalDissipation(base, ref, DirectionalParams(strength=20.0))
     aligned = 3.7 * ref(x)
     torch.testing.assert_close(mod(x, aligned), base(x, aligned), atol=1e-12, rtol=0)
     term = mod(x, v) - base(x, v)
@@ -157,7 +157,7 @@ def test_modifiers_compose_and_rebuild():
     psi, ker, k, dmp, att, x, v = _setup()
     ref = FirstOrderDS(psi, k, att)
     base = SecondOrderDS(psi, k, dmp, att)
-    wrapped = ExponentialDissipation(DirectionalDissipation(base, ref, 15.0), 150.0, 50.0)
+    wrapped = ExponentialDissipation(DirectionalDissipation(base, ref, DirectionalParams(15.0)), 150.0, 50.0)
     deformed = deform(wrapped, ker)  # deforms the inner system and keeps both wrappers
     assert isinstance(deformed, ExponentialDissipation) and isinstance(deformed.base, DirectionalDissipation)
     inner = manifold_of(deformed)

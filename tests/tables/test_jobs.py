@@ -230,7 +230,7 @@ def test_exhaustive_splits_set_the_split_index(tmp_path, data_root):
     without = {**spec, "train": {**spec["train"], "data": {k: v for k, v in spec["train"]["data"].items()
                                                           if k != "split_index"}}}
     assert job_key(without) == spec["key"]  # jobs of the seeded split keep the keys they had before the option
-    with pytest.raises(ConfigError, match=r"ev.splits must be one of \['random', 'exhaustive'\], got 'all'"):
+    with pytest.raises(ConfigError, match=r"ev.splits = 'all' is not one of random, exhaustive"):
         check_experiment(ExperimentConfig(**kw, splits="all"), "ev")
 
 
@@ -256,7 +256,7 @@ def test_the_evaluation_table_says_what_its_repetitions_are():
 def test_reproduce_configs_compose(data_root):
     """Every experiment of both profiles composes into valid train configs (the full ones are
     only composed here; the quick ones run end to end in the slow test)."""
-    from geods_cli.cli import compose
+    from geods_cli.compose import compose
     from geods_cli.config import typed
     from geods_cli.errors import ConfigError
     from geods_cli.tables.schema import ReproduceConfig, check_reproduce
@@ -283,7 +283,7 @@ def test_reproduce_configs_compose(data_root):
     assert len(abl) == 36 and abl[-1][0]["train"]["model"]["psi"]["hidden"] == [256] * 6
     assert not abl[0][0]["train"]["model"]["stiffness"]["learnable"]
     assert abl[0][0]["train"]["model"]["damping"]["structure"] == "spherical"
-    with pytest.raises(ConfigError, match="unknown table"):
+    with pytest.raises(ConfigError, match=r"tables\[0\] = 'nope' is not one of evaluation, training, ablation, lasa"):
         check_reproduce(replace(full, tables=["nope"]))
     # every setting of the LASA deployment columns can be overridden on the command line, in both profiles
     from dataclasses import fields
@@ -302,9 +302,9 @@ def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workd
     the jobs not finished are counted as missing."""
     import csv
 
-    from geods_cli.cli import compose
+    from geods_cli.compose import compose
     from geods_cli.config import typed
-    from geods_cli.tables import COMMANDS
+    from geods_cli.commands import COMMANDS
 
     schema, task = COMMANDS["reproduce"]
     cfg = typed(schema, compose("reproduce", [
@@ -320,9 +320,9 @@ def test_a_table_of_jobs_cached_under_different_numerics_says_so(tmp_path, data_
     """Cached jobs keep their key across machines (their settings are the same) but not their bits: a table
     whose trainings ran under different numerics (kernels, vendor, threads) says so in every table, in
     metrics.json and on stderr; one whose trainings agree names theirs."""
-    from geods_cli.cli import compose
+    from geods_cli.compose import compose
     from geods_cli.config import typed
-    from geods_cli.tables import COMMANDS
+    from geods_cli.commands import COMMANDS
 
     schema, task = COMMANDS["reproduce"]
     base = ["profile=quick", f"jobs_dir={tmp_path / 'jobs'}", f"data_root={data_root}", "tables=[evaluation]",
@@ -362,10 +362,10 @@ def test_a_table_of_jobs_cached_under_different_numerics_says_so(tmp_path, data_
 def test_sweep_measure_is_a_config_key():
     """sweep.measure=false (the LASA table's post-sweep measurements from the cache only) is a key of
     the reproduce config, true by default; a misspelt key is refused."""
-    from geods_cli.cli import compose
+    from geods_cli.compose import compose
     from geods_cli.config import typed
     from geods_cli.errors import ConfigError
-    from geods_cli.tables import COMMANDS
+    from geods_cli.commands import COMMANDS
 
     schema, _ = COMMANDS["reproduce"]
     assert typed(schema, compose("lasa", [])).sweep.measure is True
@@ -375,15 +375,14 @@ def test_sweep_measure_is_a_config_key():
 
 
 def test_a_regression_factor_of_one_or_less_is_refused():
-    from geods_cli.cli import compose
+    from geods_cli.compose import compose
     from geods_cli.config import typed
     from geods_cli.errors import ConfigError
-    from geods_cli.tables import COMMANDS
+    from geods_cli.commands import COMMANDS
     from geods_cli.tables.schema import check_experiment
 
     schema, _ = COMMANDS["reproduce"]
     cfg = typed(schema, compose("reproduce", ["evaluation.recovery.regression_factor=null"]))
     check_experiment(cfg.evaluation, "evaluation")  # off: fine
-    cfg = typed(schema, compose("reproduce", ["evaluation.recovery.regression_factor=0.5"]))
-    with pytest.raises(ConfigError, match="regression_factor must be > 1"):
-        check_experiment(cfg.evaluation, "evaluation")
+    with pytest.raises(ConfigError, match=r"evaluation.recovery.regression_factor = 0.5 is out of range \(must be > 1\)"):
+        typed(schema, compose("reproduce", ["evaluation.recovery.regression_factor=0.5"]))

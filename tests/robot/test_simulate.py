@@ -1,4 +1,4 @@
-"""The simulation protocol: outputs, push recovery, obstacle clearance, demo data."""
+"""The simulation protocol: its files, scoring, push recovery, obstacle clearance, demo data."""
 
 from __future__ import annotations
 
@@ -8,12 +8,17 @@ import numpy as np
 import pytest
 
 
-def test_simulate_writes_a_self_describing_folder(tmp_path, short_demo, short_settings):
-    from geods_cli.robot.simulate import linear_ds, simulate
+def test_simulation_writes_a_self_describing_folder(tmp_path, short_demo, short_settings):
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.report import write_simulation
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(2.0)
     settings = short_settings("operational_space", figures=True, frames=1)
-    m = simulate(first, second, [short_demo], settings, out_dir=tmp_path)
+    sim = simulate(first, second, [short_demo], settings, frames_dir=tmp_path / "frames")
+    assert [ep.name for ep in sim.episodes] == ["short"] and sim.nominals == [None]
+    write_simulation(tmp_path, sim)
+    m = sim.metrics
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["dtwd"] == pytest.approx(m["dtwd"])
     for key in ("dtwd", "dtwd_paper_text", "dtwd_per_point", "final_error", "limit_violations",
@@ -38,7 +43,8 @@ def test_dtwd_grows_with_distance_from_the_demonstration(model, world, short_dem
     from dataclasses import replace
 
     from geods_cli.robot.controllers import make_controller
-    from geods_cli.robot.simulate import episode_metrics, linear_ds, run_episode
+    from geods_cli.robot.episode import linear_ds, run_episode
+    from geods_cli.robot.scoring import episode_metrics
 
     first, second = linear_ds(2.0)
     s = short_settings("qp_id")
@@ -52,13 +58,17 @@ def test_dtwd_grows_with_distance_from_the_demonstration(model, world, short_dem
 
 
 def test_push_is_rejected_and_recovered(short_demo, short_settings):
-    from geods_cli.robot.simulate import PushSettings, linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.settings import PushSettings
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(1.0)
     settings = short_settings(
         "operational_space", timeout=8.0,
         push=PushSettings(enabled=True, force=(0.0, 0.0, 30.0), start=0.5, duration=0.1))
-    m = simulate(first, second, [short_demo], settings)
+    sim = simulate(first, second, [short_demo], settings)
+    assert sim.nominals[0] is not None and sim.episodes[0].push_window is not None
+    m = sim.metrics
     assert m["push_recovered"] == 1.0 and m["converged"] == 1.0
     assert m["push_peak_deviation"] > 0.01  # the push did displace the flange
     assert m["push_recovery_time"] < 5.0
@@ -68,7 +78,9 @@ def test_push_is_rejected_and_recovered(short_demo, short_settings):
 def test_obstacle_clearance_is_measured(short_demo, short_settings):
     """A linear DS ignores the sphere: on the straight path the clearance is the distance from
     the line minus the radius (negative when the sphere sits on the line)."""
-    from geods_cli.robot.simulate import ObstacleSettings, linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.settings import ObstacleSettings
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(2.0)
     start = short_demo.positions[0] - short_demo.positions[-1]  # DS coordinates of the start
@@ -77,17 +89,18 @@ def test_obstacle_clearance_is_measured(short_demo, short_settings):
     normal /= np.linalg.norm(normal)
     off = simulate(first, second, [short_demo], short_settings(
         "qp_id", obstacle=ObstacleSettings(enabled=True, center=tuple(mid + 0.1 * normal),
-                                           radius=0.04)))
+                                           radius=0.04))).metrics
     assert off["obstacle_min_clearance"] == pytest.approx(0.06, abs=0.01)
     assert off["obstacle_collisions"] == 0
     on = simulate(first, second, [short_demo], short_settings(
-        "qp_id", obstacle=ObstacleSettings(enabled=True, center=tuple(mid), radius=0.04)))
+        "qp_id", obstacle=ObstacleSettings(enabled=True, center=tuple(mid), radius=0.04))).metrics
     assert on["obstacle_min_clearance"] < -0.03 and on["obstacle_collisions"] == 1
 
 
 def test_bad_demonstrations_are_rejected(short_settings):
     from geods_cli.errors import DataError
-    from geods_cli.robot.simulate import linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(1.0)
     with pytest.raises(DataError, match="shape"):
@@ -114,12 +127,17 @@ def test_linear_ds_on_the_franka_test_demos(name, franka_demos, tmp_path):
     """The full protocol (start at the recorded joints, raise 10 cm, linear DS to the
     attractor) on demonstrations 5–7: every run converges within the limits."""
     from geods_cli.robot.controllers import ControllerSettings
-    from geods_cli.robot.simulate import SimulateSettings, linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.report import write_simulation
+    from geods_cli.robot.settings import SimulateSettings
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(0.5)
     settings = SimulateSettings(controller=ControllerSettings(name=name), progress=False,
                                 timeout=25.0)
-    m = simulate(first, second, franka_demos[4:7], settings, out_dir=tmp_path)
+    sim = simulate(first, second, franka_demos[4:7], settings, frames_dir=tmp_path / "frames")
+    write_simulation(tmp_path, sim)
+    m = sim.metrics
     assert m["converged"] == 1.0
     assert m["limit_violations"] == 0
     assert m["qp_failures"] == 0
@@ -129,13 +147,15 @@ def test_linear_ds_on_the_franka_test_demos(name, franka_demos, tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ("qp_ik", "qp_id"))
 def test_push_recovery_for_the_qp_controllers(name, short_demo, short_settings):
-    from geods_cli.robot.simulate import PushSettings, linear_ds, simulate
+    from geods_cli.robot.episode import linear_ds
+    from geods_cli.robot.settings import PushSettings
+    from geods_cli.robot.simulate import simulate
 
     first, second = linear_ds(1.0)
     settings = short_settings(
         name, timeout=8.0,
         push=PushSettings(enabled=True, force=(0.0, 0.0, 30.0), start=0.5, duration=0.1))
-    m = simulate(first, second, [short_demo], settings)
+    m = simulate(first, second, [short_demo], settings).metrics
     assert m["push_recovered"] == 1.0
     assert m["push_peak_deviation"] > 0.002
     assert m["limit_violations"] == 0 and m["qp_failures"] == 0

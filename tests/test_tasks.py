@@ -1,14 +1,14 @@
 """The paper's row a (arm2_demo1) reproduced within its error bars (slow: full training budgets).
 
 Thresholds: the published mean + 2 std under the paper_code convention — first order
-0.20 ± 0.16 → 0.52, second order 0.15 ± 0.06 → 0.27 (DESIGN.md §4).
+0.20 ± 0.16 → 0.52, second order 0.15 ± 0.06 → 0.27 (docs/design.md §4).
 """
 
 import json
 
 import pytest
 
-from geods_cli.cli import run_command
+from geods_cli.commands import run_command
 
 
 @pytest.mark.slow

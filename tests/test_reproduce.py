@@ -11,9 +11,9 @@ from pathlib import Path
 
 import pytest
 
-from geods_cli.cli import compose
+from geods_cli.compose import compose
 from geods_cli.config import typed
-from geods_cli.tables import COMMANDS
+from geods_cli.commands import COMMANDS
 from geods_cli.tables.builders import EVAL_COLUMNS
 
 pytestmark = pytest.mark.slow
@@ -42,9 +42,16 @@ def test_reproduce_quick_profile_end_to_end(tmp_path, workdir):
     assert m["ef_time_ratio_first_order"] > 0
     # a second reproduction reuses every job: same numbers, no new training
     trains = sorted((tmp_path / "jobs").rglob("train/metrics.json"))
-    out2 = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables2'}", "tables=[evaluation]")
+    out2 = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables2'}", "tables=[evaluation]",
+                f"docs_dir={tmp_path / 'docs'}")
     assert sorted((tmp_path / "jobs").rglob("train/metrics.json")) == trains
     assert (out2 / "evaluation.csv").read_text() == (out / "evaluation.csv").read_text()
+    # docs_dir: the results page of the table built, with its header and the run's table
+    page = (tmp_path / "docs" / "evaluation.md").read_text()
+    assert page.startswith("<!-- written by: geods ") and "# Evaluation results" in page
+    assert (out2 / "evaluation.md").read_text().strip().splitlines()[0] in page
+    assert (tmp_path / "docs" / "evaluation" / "evaluation_dtwd.png").is_file()
+    assert not (tmp_path / "docs" / "training.md").exists()
 
 
 def test_lasa_quick_profile_end_to_end(tmp_path, workdir):

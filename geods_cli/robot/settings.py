@@ -1,0 +1,144 @@
+"""Settings of the simulation protocol (:func:`geods_cli.robot.simulate.simulate`): controller,
+world, frames, approach and hand-over, convergence, scoring, and the push and obstacle scenarios."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+
+from geods_cli.config import NonNegative, NonNegativeInt, Positive, PositiveInt
+from geods_cli.robot.controllers import ControllerSettings
+from geods_cli.robot.demos import ATTRACTOR
+from geods_cli.robot.world import WorldSettings
+
+__all__ = ["ObstacleSettings", "PushSettings", "SimulateSettings", "TASK_OFFSET"]
+
+TASK_OFFSET = (0.0, 0.0, 0.1)
+"""The authors raise the task 10 cm in simulation."""
+
+
+@dataclass
+class PushSettings:
+    """A push: constant external force on the flange for a short time during the learned phase.
+
+    Attributes
+    ----------
+    enabled : bool
+    force : 3 floats
+        World-frame force (N) at the flange origin.
+    start : float
+        Seconds after the hand-over to the learned DS.
+    duration : float
+        Seconds the force acts (impulse = force × duration).
+    recovery_distance : float
+        The robot has recovered once its path is back within this distance (m) of the unpushed
+        path and stays there.
+    """
+
+    enabled: bool = False
+    force: tuple[float, float, float] = (0.0, 0.0, 30.0)
+    start: NonNegative = 1.5
+    duration: NonNegative = 0.1
+    recovery_distance: Positive = 0.01
+
+
+@dataclass
+class ObstacleSettings:
+    """A spherical obstacle (visual only; the DS callables must avoid it).
+
+    Attributes
+    ----------
+    enabled : bool
+    center : 3 floats
+        Centre in DS coordinates (the frame of the DS callables).
+    radius : float
+        Radius (m); clearance = distance of the flange origin to the centre − radius.
+    """
+
+    enabled: bool = False
+    center: tuple[float, float, float] = (0.2, 0.65, 0.0)
+    radius: Positive = 0.05
+
+
+@dataclass
+class SimulateSettings:
+    """Settings of :func:`geods_cli.robot.simulate.simulate`.
+
+    Attributes
+    ----------
+    controller : ControllerSettings
+        ``controller.name`` picks the controller; its order picks ``ds_first`` or ``ds_second``.
+    world : WorldSettings
+    attractor : 3 floats
+        Attractor in the robot frame before the offset (mean end point of the recordings).
+    task_offset : 3 floats
+        Shift of the task in simulation (m).
+    align_demo_end : bool
+        Shift each demonstration so its own last point is the attractor (the training
+        preprocessing, docs/design.md §4); False keeps the recorded positions (+ offset).
+    start : {"demo", "home", "middle"}
+        Initial configuration (see :mod:`geods_cli.robot.episode`; "middle" = middle of the
+        joint ranges, the authors' choice).
+    approach_gain, approach_speed : float
+        Gain g (1/s) and speed cap (m/s) of the approach DS.
+    switch_distance, switch_speed : float
+        Hand-over thresholds (m, m/s).
+    approach_timeout : float
+        Seconds allowed for the approach.
+    timeout : float
+        Seconds allowed for the learned phase.
+    tolerance, settle_speed : float
+        Convergence: distance to the attractor (m) and speed (m/s).
+    dtw_points : int
+        Arc-length subsampling of both paths before DTW (authors 1000).
+    record_hz : float
+        Rate of the saved time series (metrics use every tick).
+    push : PushSettings
+    obstacle : ObstacleSettings
+    figures : bool
+        :func:`geods_cli.robot.report.write_simulation` also draws the figures (PNG + PDF).
+    frames : int
+        Rendered PNG frames per episode into the ``frames_dir`` given to ``simulate`` (0 = none;
+        ER_TINY_RENDERER, slow).
+    progress : bool
+        Show a rich progress bar on stderr.
+    """
+
+    controller: ControllerSettings = field(default_factory=ControllerSettings)
+    world: WorldSettings = field(default_factory=WorldSettings)
+    attractor: tuple[float, float, float] = ATTRACTOR
+    task_offset: tuple[float, float, float] = TASK_OFFSET
+    align_demo_end: bool = True
+    start: Literal["demo", "home", "middle"] = "demo"
+    approach_gain: Positive = 2.0
+    approach_speed: Positive = 0.25
+    switch_distance: Positive = 0.005
+    switch_speed: Positive = 0.01
+    approach_timeout: Positive = 10.0
+    timeout: Positive = 30.0
+    tolerance: Positive = 0.01
+    settle_speed: Positive = 0.01
+    dtw_points: PositiveInt = 1000
+    record_hz: Positive = 100.0
+    push: PushSettings = field(default_factory=PushSettings)
+    obstacle: ObstacleSettings = field(default_factory=ObstacleSettings)
+    figures: bool = True
+    frames: NonNegativeInt = 0
+    progress: bool = True
+
+    @classmethod
+    def paper(cls, controller: str = "operational_space", **kw) -> "SimulateSettings":
+        """The authors' simulation protocol (``src/sim_*.cpp``): start at the middle of the
+        joint ranges, approach gain 5 (operational space), 1 (QP-IK), √3 (QP-ID), hand over
+        within 5 cm (1 cm for QP-IK) at any speed, stop within 5 cm of the attractor, and the
+        controller settings of :meth:`ControllerSettings.paper`. Keyword arguments override."""
+        gain = {"operational_space": 5.0, "qp_ik": 1.0, "qp_id": float(np.sqrt(3.0))}
+        base = dict(
+            controller=ControllerSettings.paper(controller), start="middle",
+            approach_gain=gain.get(controller, 2.0), approach_speed=1e9,
+            switch_distance=0.01 if controller == "qp_ik" else 0.05, switch_speed=1e9,
+            tolerance=0.05, settle_speed=1e9, timeout=40.0)
+        base.update(kw)
+        return cls(**base)
