@@ -5,10 +5,10 @@
 #   geods reproduce sweep.launcher=slurm     # conf/hydra/launcher/slurm.yaml (pip install hydra-submitit-launcher)
 # Finished jobs under jobs_dir are reused: rerunning an interrupted reproduction continues it.
 defaults:
-  - protocol@evaluation: evaluation      # rows a-f x EF/1st/2nd x 5 reps (also the training table's runs)
-  - protocol@ablation: ablation          # second order, layers x width, K and D spherical and fixed
-  - protocol@lasa: lasa                  # used by tables=[lasa] (geods lasa)
-  - protocol@training: training          # side-by-side seconds/epoch of the training table
+  - protocols@evaluation: evaluation      # rows a-f x EF/1st/2nd x 5 reps (also the training table's runs)
+  - protocols@ablation: ablation          # second order, layers x width, K and D spherical and fixed
+  - protocols@lasa: lasa                  # used by tables=[lasa] (geods lasa)
+  - protocols@training: training          # side-by-side seconds/epoch of the training table
   - profile: full                          # full | quick (switches every experiment above to its _quick twin)
   - hydra: geods
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt

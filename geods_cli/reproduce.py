@@ -4,7 +4,7 @@
 This task sits above both :mod:`geods_cli.tables` (jobs, sweeps, the arm tables) and
 :mod:`geods_cli.lasa` (the LASA rows, deployed columns, table and figures).
 
-1. compose every job of the experiments (``conf/protocol/*.yaml``) and generate the datasets;
+1. compose every job of the experiments (``conf/protocols/*.yaml``) and generate the datasets;
 2. run the unfinished jobs through the Hydra launcher (joblib by default; finished jobs under
    ``jobs_dir`` are reused, so an interrupted reproduction continues where it stopped);
 3. time the methods side by side in this process (training table);

@@ -218,6 +218,7 @@ def test_the_defaults_of_every_schema_validate():
     ("generate", []), ("train", []), ("evaluate", ["run=x"]), ("obstacles", []), ("simulate", ["run=x"]),
     ("reproduce", []), ("reproduce", ["profile=quick"]), ("lasa", []), ("lasa", ["profile=quick"]),
     ("export", ["run=x"]),
+    ("simulate", ["run=x", "protocol=paper"]),  # a key, not the name of a config group
 ])
 def test_every_command_composes_and_validates_with_its_defaults(command, overrides):
     from omegaconf import OmegaConf

@@ -3,7 +3,7 @@
 Modules (one concept each):
 
 - :mod:`~geods_cli.tables.published` — the paper's numbers (evaluation, training, ablation, robot);
-- :mod:`~geods_cli.tables.schema` — typed configs (``conf/reproduce.yaml``, ``conf/protocol/``);
+- :mod:`~geods_cli.tables.schema` — typed configs (``conf/reproduce.yaml``, ``conf/protocols/``);
 - :mod:`~geods_cli.tables.experiment` — experiment → jobs (composed ``geods train`` configs);
 - :mod:`~geods_cli.tables.jobs` — one job: train with divergence recovery, evaluate, reuse;
 - :mod:`~geods_cli.tables.sweep` — jobs through a Hydra launcher (joblib, basic, SLURM) or inline;

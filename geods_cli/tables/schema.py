@@ -1,7 +1,7 @@
 """Typed configuration of the table commands (``geods reproduce``; ``geods lasa`` is the same
 command with ``tables=[lasa]``).
 
-An *experiment* (``conf/protocol/<name>.yaml``) is the versioned set of hyperparameters behind
+An *experiment* (``conf/protocols/<name>.yaml``) is the versioned set of hyperparameters behind
 one table: rows × methods × repetitions, each cell one ``geods train`` run (plus evaluation),
 given as ``geods train`` overrides, so every number in a table traces back to a command a user
 can type. Validated with :func:`geods_cli.config.typed` like every other command config.

@@ -3,7 +3,7 @@
 The same tiny sweep of the quick profile (row a, the first order, two repetitions of 400 epochs,
 evaluated) runs uninterrupted on a fresh jobs folder, and then:
 
-- killed with SIGKILL (its whole process group, as a crash or an out-of-memory kill of the session
+- killed with SIGKILL (its whole process group, as a crash or an out-of-memory kill of the job
   would) at several moments on one jobs folder, then rerun to the end;
 - as two processes on one jobs folder, the second started while the first runs its first job;
 - through hydra-submitit-launcher's local executor (``sweep.launcher=submitit_local``), the code path

@@ -5,12 +5,12 @@
 # Every cell is `geods train <common> <row> <method> seed=<rep>` + `geods evaluate`.
 defaults:
   - _self_
-  - rows@rows: arm2          # protocol/rows/arm2.yaml: rows a-f = arm2_demo1..6 (a group, so that an overlay can
+  - rows@rows: arm2          # protocols/rows/arm2.yaml: rows a-f = arm2_demo1..6 (a group, so that an overlay can
                              # replace the whole set: merging a mapping only adds keys)
 
 name: evaluation
 description: "Evaluation results (paper Table): rows a-f = arm2_demo1..6, 5 random 4/3 splits"
-rows: {}                     # from the defaults list above (protocol/rows/arm2.yaml)
+rows: {}                     # from the defaults list above (protocols/rows/arm2.yaml)
 methods:
   euclideanizing_flow: [model=euclideanizing_flow]   # 10 layers x 200 features, lengthscale 1.5
   # psi 2x64 tanh starting flat (the paper's text's near-zero init: output layer std 1e-3); the authors' code uses

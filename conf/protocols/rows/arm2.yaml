@@ -1,4 +1,4 @@
-# The rows of the evaluation table: the six two-link-arm sets a-f (protocol/evaluation.yaml).
+# The rows of the evaluation table: the six two-link-arm sets a-f (protocols/evaluation.yaml).
 a: [dataset=arm2_demo1]
 b: [dataset=arm2_demo2]
 c: [dataset=arm2_demo3]

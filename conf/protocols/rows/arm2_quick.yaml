@@ -1,0 +1,3 @@
+# The rows of the quick evaluation table: the first two two-link-arm sets (protocols/evaluation_quick.yaml).
+a: [dataset=arm2_demo1]
+b: [dataset=arm2_demo2]
