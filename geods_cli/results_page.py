@@ -12,7 +12,9 @@ command wrote it, on which machine and when::
     Machine: <machine>
     Date: <YYYY-MM-DD>
 
-followed by the tables, their notes and the figures (PNG copies in ``docs/results/<name>/``).
+followed by the tables, their notes and the figures (PNG copies in ``docs/results/<name>/``). The
+text of the previous page from the line :data:`KEEP` on (the hand-written notes on where the
+results differ from the paper, and why) is carried over to the end of the new page.
 The run directory the page was written from stays the full record (LaTeX, CSV, PDFs, jobs).
 """
 
@@ -23,9 +25,10 @@ import shutil
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["HEADER", "machine_line", "this_machine", "write_results_page"]
+__all__ = ["HEADER", "KEEP", "machine_line", "this_machine", "write_results_page"]
 
 HEADER = "<!-- written by: {command} -->"
+KEEP = "<!-- kept: the notes below survive a rewrite of this page by its command -->"
 MAX_WIDTH = 1000  # px: figures are downscaled to this width on the page (docs/ stays small)
 
 
@@ -97,6 +100,9 @@ def write_results_page(docs_dir: Path, name: str, title: str, command: str, mach
             _copy_png(png, fig_dir / png.name)
             lines += [f"![{png.stem}]({name}/{png.name})", ""]
     page = docs_dir / f"{name}.md"
+    old = page.read_text() if page.is_file() else ""
+    if KEEP in old:
+        lines += ["", old[old.index(KEEP):].rstrip("\n")]
     tmp = page.with_suffix(".md.tmp")
     tmp.write_text("\n".join(lines).rstrip("\n") + "\n")
     tmp.replace(page)  # a page is never half written

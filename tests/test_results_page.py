@@ -51,3 +51,17 @@ def test_wide_figures_are_downscaled(tmp_path):
 def test_machine_line_skips_missing_keys():
     assert machine_line({"cpu": "AMD", "cores": 2, "torch": "2.13.0"}) == "AMD, 2, torch 2.13.0"
     assert machine_line({}) == "not recorded"
+
+
+def test_notes_after_the_keep_line_survive_a_rewrite(tmp_path):
+    from geods_cli.results_page import KEEP
+
+    docs = tmp_path / "docs"
+    docs.mkdir()
+    (docs / "robot.md").write_text(f"old header\n\n## Table\n\nold numbers\n\n{KEEP}\n\n## Where it differs\n\nbecause.\n")
+    text = write_results_page(docs, "robot", "Robot", "c", "m", [("Table", "new numbers")]).read_text()
+    assert "old numbers" not in text and "new numbers" in text
+    assert text.rstrip().endswith(f"{KEEP}\n\n## Where it differs\n\nbecause.")
+    assert text.count(KEEP) == 1
+    text2 = write_results_page(docs, "robot", "Robot", "c", "m", [("Table", "newer")]).read_text()
+    assert text2.count(KEEP) == 1 and "because." in text2
