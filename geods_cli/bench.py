@@ -181,40 +181,69 @@ def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
     return rows
 
 
+def _write_csv(rows: list[tuple], path) -> None:
+    import csv
+    from pathlib import Path
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["section", "what", "path", "value", "unit"])
+        w.writerows(rows)
+
+
 def main(argv=None) -> None:
+    from datetime import datetime
+
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     p.add_argument("--no-robot", action="store_true", help="skip the robot control-tick breakdown")
     p.add_argument("--no-export", action="store_true", help="skip the exported-policy latencies")
+    p.add_argument("--csv", default=None, help="where the numbers go as CSV (default runs/bench/<timestamp>.csv)")
     args = p.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
+    rows: list[tuple] = []  # (section, what, path, value, unit): everything printed, for the CSV
     print(f"geods bench — {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads, float32, psi 2x64 tanh, 3800 points")
     print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s}")
     for name, c, o in bench_training(repeats=args.repeats) + bench_field(repeats=args.repeats):
         print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
+        rows += [("step", name, "closed form", c, "ms"), ("step", name, "autodiff oracle", o, "ms")]
     sec, fast = bench_rollout()
     print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
           f"batched numpy {fast:.2f} s = {1e6 * fast / 2000:.0f} us/step, {sec / fast:.1f}x")
+    rows += [("rollout", "order 2, 100 starts x 2000 steps", "torch", sec, "s"),
+             ("rollout", "order 2, 100 starts x 2000 steps", "batched numpy", fast, "s")]
     sec, fast = bench_flow_rollout()
     print(f"rollout EF (10 x 200), 100 starts x 1000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 1000:.0f} us/step, "
           f"numpy flow {fast:.2f} s = {1e6 * fast / 1000:.0f} us/step, {sec / fast:.1f}x")
+    rows += [("rollout", "EF 10x200, 100 starts x 1000 steps", "torch", sec, "s"),
+             ("rollout", "EF 10x200, 100 starts x 1000 steps", "numpy flow", fast, "s")]
     c_torch, c_numpy = bench_cos()
     print(f"cos, float64 (100, 200): torch {c_torch:.2f} ns/element, numpy {c_numpy:.2f} ns/element, "
           f"{c_numpy / c_torch:.1f}x (an EF grid step takes 2 x 10 layers of these)")
+    rows += [("cos", "float64 (100, 200)", "torch", c_torch, "ns/element"),
+             ("cos", "float64 (100, 200)", "numpy", c_numpy, "ns/element")]
     if not args.no_export:
         print(f"{'single-state policy query':38s} {'path':>18s} {'p50 us':>9s} {'p99 us':>9s}")
         for what, path, lat in bench_policy():
             print(f"{what:38s} {path:>18s} {lat['p50_us']:9.1f} {lat['p99_us']:9.1f}")
+            rows += [("single-state query", what, path, lat["p50_us"], "us p50"),
+                     ("single-state query", what, path, lat["p99_us"], "us p99")]
     if not args.no_robot:
         try:
             from geods_cli.robot.bench import bench_controllers
         except ImportError:
             print("robot: not installed (skipped)")
         else:
-            bench_controllers()
+            for name, parts in bench_controllers().items():
+                rows += [("control tick", name, part, value, part.rsplit("_", 1)[-1]) for part, value in parts.items()]
+    out = args.csv or f"runs/bench/{datetime.now():%Y-%m-%d_%H-%M-%S}.csv"
+    _write_csv(rows, out)
+    print(f"written: {out}")
 
 
 if __name__ == "__main__":

@@ -108,6 +108,10 @@ class TrainSettings:
     threads: Optional[NonNegativeInt] = None  # 0 or null: leave torch's thread count
     loss: Literal["mse", "smooth_l1"] = "mse"
     keep_best: bool = False  # return the lowest-training-loss iterate instead of the last (see training.py)
+    # stop when the lowest loss improved by less than the fraction stall_improvement over the last
+    # stall_window iterations (null: off; the paper's budget runs to max_epochs or tol)
+    stall_window: Optional[PositiveInt] = None
+    stall_improvement: Annotated[float, Interval(ge=0, lt=1)] = 0.01
 
 
 @dataclass

@@ -3,8 +3,11 @@
 Runs the same commands a user would type (``geods generate``, ``geods train``, ``geods evaluate``)
 on the shipped default (the paper's ``arm2_demo1`` set, row a of its table) and writes
 ``runs/main/<timestamp>/`` with a metrics table (Markdown, LaTeX, CSV) beside the published
-numbers and a comparison figure. Extra ``key=value`` arguments are passed to both trainings
-(e.g. ``python -m geods_cli.main_job dataset=arm2_demo3``).
+numbers and a comparison figure. Both trainings use ``train=fast`` (the paper's optimiser, stopped
+when the loss no longer improves), and the second order starts from the first-order run
+(``init_from``, the paper's incremental learning). Extra ``key=value`` arguments are passed to both
+trainings (e.g. ``python -m geods_cli.main_job dataset=arm2_demo3``; ``train=paper``: the paper's
+full budget).
 """
 
 from __future__ import annotations
@@ -27,10 +30,12 @@ def main(argv: list[str]) -> Path:
 
     if dataset.startswith("arm2") and not (dataset_folder(dataset) / "dataset.yaml").is_file():
         run_command("generate", [f"dataset={dataset}"])
+    preset = [] if any(a.startswith("train=") for a in extra) else ["train=fast"]
     results = {}
     for kind in ("first_order", "second_order"):
         print(f"[geods] training {kind} on {dataset}", file=sys.stderr)
-        train_dir = run_command("train", [f"dataset={dataset}", f"model={kind}", *extra])
+        start = [f"init_from={results['first_order'][0]}"] if kind == "second_order" else []
+        train_dir = run_command("train", [f"dataset={dataset}", f"model={kind}", *preset, *start, *extra])
         eval_dir = run_command("evaluate", [f"run={train_dir}"])
         results[kind] = (train_dir, eval_dir, runs.read_metrics(train_dir), runs.read_metrics(eval_dir))
 

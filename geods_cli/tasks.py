@@ -147,7 +147,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         cfg = typed(TrainConfig, saved)
         ck = runs.load_checkpoint(run_dir)
         hist = ck["history"]
-        if hist.get("stop_reason") in ("converged", "max_epochs") and ck["epoch"] >= 1:
+        if hist.get("stop_reason") in ("converged", "stalled", "max_epochs") and ck["epoch"] >= 1:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
@@ -252,7 +252,7 @@ def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool)
                 bar.update(task, completed=epoch, loss=loss, lr=lr)
 
         hist = fit(model, data, settings, state=state, on_epoch=on_epoch, on_checkpoint=checkpoint)
-        bar.update(task, completed=len(hist.loss), total=len(hist.loss) if hist.stop_reason == "converged" else settings.max_epochs)
+        bar.update(task, completed=len(hist.loss), total=len(hist.loss) if hist.stop_reason in ("converged", "stalled") else settings.max_epochs)
         return hist
 
 

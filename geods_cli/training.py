@@ -7,9 +7,11 @@ run layer) decides where state lands. Losses (the paper's, docs/design.md §4):
 * second order: MSE(f(x_m, ẋ_m), ẍ_m)
 
 with Adam (weight decay λ = 1e-6, the paper's only regulariser) and ReduceLROnPlateau stepped
-every iteration; training stops after ``max_epochs`` iterations or when |Δloss| ≤ ``tol`` for
+every iteration; training stops after ``max_epochs`` iterations, when |Δloss| ≤ ``tol`` for
 ``tol_patience`` consecutive iterations (in float32 two equal losses of an oscillating run would
-otherwise stop it by chance).
+otherwise stop it by chance), or, with ``stall_window`` = W set, when it no longer improves: the
+lowest loss after iteration k is at least (1 − ``stall_improvement``) times the lowest loss after
+iteration k − W (stop reason ``stalled``; :func:`stalled`).
 
 The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
 full-batch loss spikes now and then (docs/findings.md §3), and the last iterate can land on
@@ -21,6 +23,7 @@ the same iterates, bit for bit.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -179,6 +182,7 @@ def fit(
         )
 
     good = snapshot()
+    lowest = list(itertools.accumulate(history.loss, min))  # running minimum of the loss (the stall rule)
     calm = trailing_calm(history.loss, settings.tol)  # consecutive iterations with |Δloss| ≤ tol (a resume continues the count)
     t0 = time.perf_counter() - (history.seconds[-1] if history.seconds else 0.0)
     reference = history.loss[0] if history.loss else None
@@ -216,6 +220,10 @@ def fit(
             if calm >= settings.tol_patience:
                 history.stop_reason = "converged"
                 break
+            lowest.append(value if not lowest else min(lowest[-1], value))
+            if settings.stall_window and stalled(lowest, settings.stall_window, settings.stall_improvement):
+                history.stop_reason = "stalled"
+                break
             if settings.checkpoint_every and epoch % settings.checkpoint_every == 0:
                 good = snapshot()
                 if on_checkpoint:
@@ -237,6 +245,14 @@ def fit(
 
 def _params(model: torch.nn.Module) -> dict:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
+
+
+def stalled(lowest: list[float], window: int, improvement: float) -> bool:
+    """True when the running minimum of the loss, ``lowest[i] = min(loss[:i + 1])``, improved by less
+    than the fraction ``improvement`` over the last ``window`` iterations:
+    lowest[-1] > (1 − improvement) · lowest[-1 − window]. A function of the history alone, so a
+    resumed training stops where an uninterrupted one does."""
+    return len(lowest) > window and lowest[-1] > (1.0 - improvement) * lowest[-1 - window]
 
 
 def trailing_calm(losses: list[float], tol: float) -> int:

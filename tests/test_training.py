@@ -177,3 +177,30 @@ def test_resume_inside_a_convergence_run_stops_where_the_uninterrupted_one_does(
         fit(_model(), _data(), settings, on_epoch=on_epoch, on_checkpoint=lambda s: saved.update(state=s))
     resumed = fit(_model(seed=99), _data(), settings, state=saved["state"])
     assert resumed.stop_reason == "converged" and resumed.loss == full.loss
+
+
+def test_stalled_compares_the_running_minimum_over_the_window():
+    from geods_cli.training import stalled
+
+    assert not stalled([1.0, 0.5], 2, 0.1)  # shorter than the window
+    assert stalled([1.0, 0.95, 0.95, 0.95], 2, 0.1)  # 0.95 > 0.9 · 0.95: < 10 % better in 2 iterations
+    assert not stalled([1.0, 0.95, 0.9, 0.8], 2, 0.1)  # 0.8 ≤ 0.9 · 0.95
+
+
+def test_stall_rule_stops_early_and_resumes_to_the_same_stop():
+    settings = TrainSettings(max_epochs=400, checkpoint_every=1, dtype="float64", tol=0.0,
+                             stall_window=20, stall_improvement=0.05)
+    full = fit(_model(), _data(), settings)
+    assert full.stop_reason == "stalled" and 20 < len(full.loss) < 400
+    lowest = [min(full.loss[: i + 1]) for i in range(len(full.loss))]
+    assert lowest[-1] > 0.95 * lowest[-21] and lowest[-2] <= 0.95 * lowest[-22]  # stopped at the first stall
+    saved = {}
+
+    def on_epoch(epoch, loss, lr):
+        if epoch == len(full.loss) - 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        fit(_model(), _data(), settings, on_epoch=on_epoch, on_checkpoint=lambda s: saved.update(state=s))
+    resumed = fit(_model(seed=99), _data(), settings, state=saved["state"])
+    assert resumed.stop_reason == "stalled" and resumed.loss == full.loss

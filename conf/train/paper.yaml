@@ -14,3 +14,5 @@ grad_clip: null            # max gradient norm, null: off
 threads: null              # torch threads, null: torch default
 keep_best: false           # true: return the iterate with the lowest training loss, not the last one
                            # (the authors' code returns the last; Adam's loss spikes can end on one)
+stall_window: null         # W: stop when the lowest loss improved by less than stall_improvement over the last W
+stall_improvement: 0.05    # iterations (a fraction); null: off, the paper's budget (max_epochs or tol)

@@ -121,6 +121,9 @@ def job_key(spec: dict) -> str:
         train.get("data", {}).pop("settle_tail", None)
     if not train.get("train", {}).get("keep_best", True):  # the last iterate (the default): keys unchanged
         train["train"].pop("keep_best")
+    if train.get("train", {}).get("stall_window", 0) is None:  # no stall rule (the paper's budget): keys unchanged
+        train["train"].pop("stall_window")
+        train["train"].pop("stall_improvement", None)
     if train.get("data", {}).get("split_index") is None:  # the seeded split (the default): keys unchanged
         train.get("data", {}).pop("split_index", None)
     for part in ("stiffness", "damping"):  # the fixed start (the default): keys of older jobs unchanged
