@@ -6,7 +6,8 @@ calls it and writes ``metrics.json`` from the returned flat dict. This module wr
 scenario's own artefacts into ``run_dir``:
 
 * ``starts.csv``       one row per start (initial state, per-start metrics);
-* ``summary.md``       the scenario's numbers as a Markdown table;
+* ``summary.md``       the scenario's numbers as a Markdown table, headed by a warning line when any
+  rollout entered an obstacle (the same line goes to stderr);
 * ``rollouts.npz``     t (S,), x (S, B, d) with and without the obstacle (every 5th record);
 * ``figures/*.png|pdf`` field with obstacles and rollouts, det G with metric ellipses, the
   deformed embedded surface, metric and Christoffel ellipses along a streamline (2-D only).
@@ -17,6 +18,7 @@ from __future__ import annotations
 import copy
 import csv
 import math
+import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -252,13 +254,24 @@ def _fmt(v) -> str:
     return str(v)
 
 
-def _write_summary(path: Path, s: ObstacleSettings, metrics: dict, field: Field) -> None:
+def entered_warning(name: str, metrics: dict) -> str:
+    """One line when any rollout of the scenario entered an obstacle (``penetrated`` > 0), else ""."""
+    share, n = float(metrics.get("penetrated") or 0.0), int(metrics.get("n_starts") or 0)
+    if not share > 0:
+        return ""
+    return (f"{round(share * n)} of {n} rollouts ({100 * share:.0f} %) enter the obstacle in scenario '{name}' "
+            "(min_clearance < 0; see summary.md)")
+
+
+def _write_summary(path: Path, s: ObstacleSettings, metrics: dict, field: Field, warning: str = "") -> None:
     lines = [f"# Obstacle scenario `{s.name}`", "",
              f"field `{field.source}`, obstacle `{s.obstacle.shape}`, method `{s.method}`, motion `{s.motion}`, "
              f"kernel `{s.kernel.type}` (η = {s.kernel.weight}, ε = {s.kernel.epsilon}), "
              f"{metrics['n_starts']} starts ({s.starts.kind}), {s.rollout.duration} s at dt = {s.rollout.dt}", "",
              "| metric | value |", "|---|---|"]
     lines += [f"| {k} | {_fmt(v)} |" for k, v in metrics.items()]
+    if warning:
+        lines[2:2] = [f"**Warning:** {warning}.", ""]
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -292,7 +305,10 @@ def run_obstacles(settings: ObstacleSettings, run_dir: Path, field_system=None) 
     free_len = (ro_free.x[1:] - ro_free.x[:-1]).norm(dim=-1).sum(0).numpy()
     metrics = summarise(m, free_len, sc.included)
     _write_starts_csv(run_dir / "starts.csv", sc, m, free_len)
-    _write_summary(run_dir / "summary.md", settings, metrics, sc.field)
+    warning = entered_warning(settings.name, metrics)
+    if warning:
+        print(f"geods obstacles: warning: {warning}", file=sys.stderr, flush=True)
+    _write_summary(run_dir / "summary.md", settings, metrics, sc.field, warning)
     np.savez_compressed(run_dir / "rollouts.npz", t=ro.t[::RECORD_STRIDE].numpy(), x=ro.x[::RECORD_STRIDE].numpy(),
                         x_free=ro_free.x[::RECORD_STRIDE].numpy(), included=sc.included)
     if settings.plots.enabled and sc.system.dim == 2:

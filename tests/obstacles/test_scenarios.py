@@ -162,3 +162,18 @@ def test_learned_arm2_field_direct_deformation_keeps_out_of_a_ball_on_a_test_dem
     assert not direct.penetrated.any() and direct.reached.all()
     _, _, classical = _measure(suite_settings("arm2_classical_32", NO_PLOTS, arm2_run=train))
     assert classical.reached.all()  # stability kept; it may cut through the ball (reported, not asserted)
+
+
+def test_a_run_whose_rollouts_enter_the_obstacle_warns_in_one_line_and_in_its_summary(tmp_path, capsys):
+    base = {"motion": "first", "starts": {"count": 6}, "rollout": {"duration": 3.0}, **NO_PLOTS}
+    entered = run_obstacles(settings_from_dict({"name": "bare", "kernel": {"weight": 0.0}, **base}), tmp_path / "a")
+    err = capsys.readouterr().err.strip().splitlines()
+    assert entered["penetrated"] > 0  # no deformation: the flat field runs through the ball
+    n = round(entered["penetrated"] * entered["n_starts"])
+    assert err == [f"geods obstacles: warning: {n} of {entered['n_starts']} rollouts "
+                   f"({100 * entered['penetrated']:.0f} %) enter the obstacle in scenario 'bare' "
+                   "(min_clearance < 0; see summary.md)"]
+    assert "**Warning:**" in (tmp_path / "a" / "summary.md").read_text()
+    kept = run_obstacles(settings_from_dict({"name": "kept", **base}), tmp_path / "b")
+    assert kept["penetrated"] == 0 and "warning" not in capsys.readouterr().err
+    assert "**Warning:**" not in (tmp_path / "b" / "summary.md").read_text()
