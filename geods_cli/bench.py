@@ -181,6 +181,24 @@ def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
     return rows
 
 
+def bench_epochs(threads: int = 2, steps: int = 5, rounds: int = 3) -> dict[str, dict]:
+    """Seconds per training epoch of EF, first and second order on arm2_demo1 (the paper's
+    training set, the default configs), measured side by side in this process
+    (:func:`geods_cli.tables.timing.side_by_side`); the dataset is generated in a scratch folder."""
+    import tempfile
+    from pathlib import Path
+
+    from geods_cli.data import generate_dataset
+    from geods_cli.tables.experiment import compose_train
+    from geods_cli.tables.timing import side_by_side
+
+    with tempfile.TemporaryDirectory() as root:
+        generate_dataset("arm2_demo1", Path(root))
+        configs = {m: compose_train([f"model={m}", f"data.root={root}"], f"bench, {m}")
+                   for m in ("euclideanizing_flow", "first_order", "second_order")}
+        return side_by_side(configs, steps=steps, rounds=rounds, warmup=2, threads=threads)
+
+
 def _write_csv(rows: list[tuple], path) -> None:
     import csv
     from pathlib import Path
@@ -212,6 +230,11 @@ def main(argv=None) -> None:
     for name, c, o in bench_training(repeats=args.repeats) + bench_field(repeats=args.repeats):
         print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
         rows += [("step", name, "closed form", c, "ms"), ("step", name, "autodiff oracle", o, "ms")]
+    print(f"{'training epoch, arm2_demo1 (' + str(torch.get_num_threads()) + ' threads)':38s} {'s/epoch':>15s} {'x first order':>19s}")
+    epochs = bench_epochs(threads=torch.get_num_threads())
+    for m, t in epochs.items():
+        print(f"{m:38s} {t['seconds_per_epoch']:15.4f} {t['seconds_per_epoch'] / epochs['first_order']['seconds_per_epoch']:18.2f}x")
+        rows.append(("epoch", m, f"arm2_demo1, {t['n_points']} points", t["seconds_per_epoch"], "s"))
     sec, fast = bench_rollout()
     print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
           f"batched numpy {fast:.2f} s = {1e6 * fast / 2000:.0f} us/step, {sec / fast:.1f}x")
