@@ -155,7 +155,7 @@ def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
     from pathlib import Path
 
     from geods_cli.dynamics.fast import NumpyDS
-    from geods_cli.export import FILES, PolicyModule, _write_file, load_policy, single_state_latency
+    from geods_cli.export import FILES, PolicyModule, write_policy_file, load_policy, single_state_latency
 
     rows = []
     for order in (1, 2):
@@ -176,7 +176,7 @@ def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
         with tempfile.TemporaryDirectory() as tmp:
             for fmt in ("onnx", "torchscript"):
                 path = Path(tmp) / FILES[fmt]
-                _write_file(module, fmt, path, names, "y")
+                write_policy_file(module, fmt, path, names, "y")
                 rows.append((f"order {order}", f"{fmt} file", single_state_latency(load_policy(path), 2, order, calls)))
     return rows
 

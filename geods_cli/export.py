@@ -43,7 +43,7 @@ from geods_cli import __version__, runs
 from geods_cli.config import NonNegativeInt, Positive
 from geods_cli.errors import RunError
 
-__all__ = ["CheckSettings", "ExportConfig", "FORMATS", "PolicyModule", "export_policy", "load_policy",
+__all__ = ["CheckSettings", "ExportConfig", "FORMATS", "PolicyModule", "export_policy", "load_policy", "write_policy_file",
            "run_export", "single_state_latency"]
 
 FORMATS = ("onnx", "torchscript")
@@ -98,7 +98,7 @@ def _io(order: int, dim: int, units: str) -> tuple[list[dict], list[dict]]:
 # --------------------------------------------------------------------------- writing and loading
 
 
-def _write_file(module: PolicyModule, fmt: str, path: Path, names: list[str], out_name: str) -> None:
+def write_policy_file(module: PolicyModule, fmt: str, path: Path, names: list[str], out_name: str) -> None:
     dim = module.system.dim
     example = tuple(torch.zeros(3, dim) for _ in names)
     with warnings.catch_warnings():
@@ -243,7 +243,7 @@ def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings) -> dict:
     inputs, outputs = _io(module.order, system.dim, loaded.train.units)
     path = folder / FILES[fmt]
     try:
-        _write_file(module, fmt, path, [i["name"] for i in inputs], outputs[0]["name"])
+        write_policy_file(module, fmt, path, [i["name"] for i in inputs], outputs[0]["name"])
     except Exception as err:  # noqa: BLE001 - any exporter failure becomes the one-line refusal
         msg = str(err).strip().splitlines()[0][:160] if str(err).strip() else type(err).__name__
         raise RunError(f"the {fmt} exporter failed on {loaded.path} ({type(err).__name__}: {msg}); "

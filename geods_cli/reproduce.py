@@ -246,12 +246,9 @@ PAGE_TITLES = {"evaluation": "Evaluation", "training": "Training", "ablation": "
 
 def _results_pages(tables, cfg: ReproduceConfig, machine: dict, out: Path) -> None:
     """Rewrite ``<docs_dir>/<table>.md`` for each table built (:mod:`geods_cli.results_page`)."""
-    import shlex
+    from geods_cli.results_page import command_line, machine_line, write_results_page
 
-    from geods_cli.results_page import machine_line, write_results_page
-
-    from_cli = Path(sys.argv[0]).name == "geods"
-    command = "geods " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if from_cli else "geods reproduce (from Python)"
+    command = command_line("geods reproduce (from Python)")
     for t in tables:
         sections = [(t.title, t.markdown)] + ([("Notes", "\n".join(f"- {n}" for n in t.notes))] if t.notes else [])
         figures = sorted((out / runs.FIGURES).glob(f"{t.name}*.png"))

@@ -25,7 +25,7 @@ import shutil
 from pathlib import Path
 from typing import Sequence
 
-__all__ = ["HEADER", "KEEP", "machine_line", "this_machine", "write_results_page"]
+__all__ = ["HEADER", "KEEP", "command_line", "machine_line", "this_machine", "write_results_page"]
 
 HEADER = "<!-- written by: {command} -->"
 KEEP = "<!-- kept: the notes below survive a rewrite of this page by its command -->"
@@ -40,23 +40,28 @@ def machine_line(machine: dict) -> str:
     return ", ".join(parts) if parts else "not recorded"
 
 
+def command_line(fallback: str) -> str:
+    """The ``geods …`` command this process was started as (for a page's header), or ``fallback``
+    when it was not started by the ``geods`` entry point (a test, a Python caller)."""
+    import shlex
+    import sys
+
+    if Path(sys.argv[0]).name != "geods":
+        return fallback
+    return "geods " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
 def this_machine() -> str:
     """The machine this process runs on, in one line (CPU model, cores, memory, OS, torch)."""
     import os
     import platform
 
-    from geods_cli.runs import cpu_info
-
-    mem = None
-    try:
-        kib = next(int(ln.split()[1]) for ln in Path("/proc/meminfo").read_text().splitlines() if ln.startswith("MemTotal"))
-        mem = f"{kib / 2**20:.1f} GiB"
-    except (OSError, StopIteration, ValueError):
-        pass
     import torch
 
+    from geods_cli.runs import cpu_info, memory_total
+
     return machine_line({"cpu": cpu_info().get("model name") or platform.processor() or platform.machine(),
-                         "cores": f"{os.cpu_count()} cores", "memory": mem,
+                         "cores": f"{os.cpu_count()} cores", "memory": memory_total(),
                          "os": f"{platform.system()} {platform.release()}", "torch": torch.__version__})
 
 

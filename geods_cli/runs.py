@@ -141,6 +141,17 @@ def cpu_info() -> dict[str, str]:
     return info
 
 
+def memory_total() -> str | None:
+    """The machine's memory from ``/proc/meminfo`` ("23.5 GiB"), or None where it cannot be read."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemTotal"):
+                return f"{int(line.split()[1]) / 2**20:.1f} GiB"
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 NUMERICS_NOT_RECORDED = "not recorded"  # a training or job record from before numerics were kept
 
 

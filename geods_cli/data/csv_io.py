@@ -26,6 +26,7 @@ __all__ = [
     "csv_header",
     "parse_header",
     "open_text",
+    "read_text_lines",
     "UNREADABLE",
     "read_numeric_rows",
     "is_float",
@@ -105,6 +106,18 @@ UNREADABLE = (OSError, UnicodeDecodeError, EOFError, zlib.error)
 """What reading a file opened with :func:`open_text` raises when it is not readable text: an
 unreadable path (a folder, no permission), bytes that are not UTF-8, a gzip stream that is not
 gzip (OSError), truncated (EOFError) or corrupt (zlib.error)."""
+
+
+def read_text_lines(path: Path, kind: str = "CSV") -> list[str]:
+    """The lines of a text file (``.gz`` too), or a one-line :class:`DataError` naming the file:
+    missing, or not readable as text (``kind`` names the file type the message asks for)."""
+    try:
+        with open_text(path, "r") as fh:
+            return fh.read().splitlines()
+    except FileNotFoundError:
+        raise DataError(f"{path}: file not found; check the path") from None
+    except UNREADABLE as err:
+        raise DataError(f"{path}: cannot be read as text ({err}); give a {kind} file") from None
 
 
 def read_numeric_rows(
@@ -214,14 +227,7 @@ def read_trajectory_csv(path: Path, name: str | None = None) -> Trajectory:
         non-increasing time, too few samples), naming the file and line.
     """
     path = Path(path)
-    try:
-        with open_text(path, "r") as fh:
-            content = fh.read()
-    except FileNotFoundError:
-        raise DataError(f"{path}: file not found; check the path") from None
-    except UNREADABLE as err:
-        raise DataError(f"{path}: cannot be read as text ({err}); give a CSV file") from None
-    lines = content.splitlines()
+    lines = read_text_lines(path)
     header_idx = first_data_line(lines)
     if header_idx is None:
         raise DataError(f"{path}: file is empty; expected the header t,x1..xd,v1..vd[,a1..ad]")

@@ -26,13 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from geods_cli.data.csv_io import (
-    UNREADABLE,
     file_stem,
     first_data_line,
     is_float,
-    open_text,
     parse_header,
     read_numeric_rows,
+    read_text_lines,
     trajectory_from_columns,
 )
 from geods_cli.data.dataset import MIN_SAMPLES, Dataset, Trajectory
@@ -161,14 +160,7 @@ def read_demonstration(
         On any format problem, naming the file and line.
     """
     path = Path(path)
-    try:
-        with open_text(path, "r") as fh:
-            content = fh.read()
-    except FileNotFoundError:
-        raise DataError(f"{path}: file not found; check the path") from None
-    except UNREADABLE as err:
-        raise DataError(f"{path}: cannot be read as text ({err}); give a CSV/text file") from None
-    lines = content.splitlines()
+    lines = read_text_lines(path, "CSV/text")
     first = first_data_line(lines)
     if first is None:
         raise DataError(f"{path}: file holds no data; give at least {MIN_SAMPLES} samples")

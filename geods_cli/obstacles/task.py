@@ -116,12 +116,8 @@ def run_obstacles_task(cfg) -> Path:
 
 def _results_page(run_dir: Path, docs_dir: Path) -> Path:
     """``<docs_dir>/obstacles.md`` from the suite's ``scenarios.md`` (the figures stay in the run directory)."""
-    import shlex
-    import sys
+    from geods_cli.results_page import command_line, this_machine, write_results_page
 
-    from geods_cli.results_page import this_machine, write_results_page
-
-    from_cli = Path(sys.argv[0]).name == "geods"
-    command = "geods " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if from_cli else "geods obstacles suite=all"
+    command = command_line("geods obstacles suite=all")
     return write_results_page(docs_dir, "obstacles", "Obstacles", command, this_machine(),
                               [("Scenarios", (run_dir / "scenarios.md").read_text())], run_dir=run_dir)

@@ -20,7 +20,7 @@ import numpy as np
 import torch
 
 from geods_cli.config import TrainConfig
-from geods_cli.runs import cpu_info
+from geods_cli.runs import cpu_info, memory_total
 from geods_cli.training import DTYPES, TrainData, loss_fn, make_optimizer
 
 __all__ = ["describe_machine", "side_by_side", "time_steps"]
@@ -47,14 +47,7 @@ def describe_machine(n_jobs: int | None = None, threads_per_job: int | None = No
         capability = torch.backends.cpu.get_cpu_capability()
     except (AttributeError, RuntimeError):
         capability = ""
-    mem = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemTotal"):
-                mem = f"{int(line.split()[1]) / 2**20:.1f} GiB"
-                break
-    except OSError:
-        pass
+    mem = memory_total()
     try:
         load = ", ".join(f"{v:.2f}" for v in os.getloadavg())
     except OSError:
