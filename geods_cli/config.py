@@ -112,6 +112,9 @@ class TrainSettings:
     # stall_window iterations (null: off; the paper's budget runs to max_epochs or tol)
     stall_window: Optional[PositiveInt] = None
     stall_improvement: Annotated[float, Interval(ge=0, lt=1)] = 0.01
+    # torch.compile the loss and its backward (inductor, artefacts cached on disk); eager with one
+    # warning line where it cannot compile. Results equal eager's within float32 rounding.
+    compile: bool = False
 
 
 @dataclass

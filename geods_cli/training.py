@@ -13,6 +13,12 @@ otherwise stop it by chance), or, with ``stall_window`` = W set, when it no long
 lowest loss after iteration k is at least (1 − ``stall_improvement``) times the lowest loss after
 iteration k − W (stop reason ``stalled``; :func:`stalled`).
 
+With ``compile`` set, the loss and its backward run as one :func:`torch.compile` graph (inductor;
+its artefacts cached on disk under ``$TORCHINDUCTOR_CACHE_DIR``, by default
+``~/.cache/geods/torchinductor``, so a later process skips the compile); where compiling fails (no
+C++ compiler, an unsupported platform) training continues in eager mode after one warning line
+(:func:`loss_and_backward`). Adam and the scheduler stay eager.
+
 The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
 full-batch loss spikes now and then (docs/findings.md §3), and the last iterate can land on
 one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
@@ -24,7 +30,9 @@ the same iterates, bit for bit.
 from __future__ import annotations
 
 import itertools
+import logging
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -112,6 +120,42 @@ def loss_fn(model: torch.nn.Module, data: TrainData, kind: str = "mse") -> Tenso
     return crit(model(data.x, data.v), data.a)
 
 
+def loss_and_backward(model: torch.nn.Module, data: TrainData, kind: str, compile: bool) -> Callable[[], Tensor]:
+    """A function that computes the training loss, back-propagates it into the parameters' ``.grad``
+    and returns the (detached) loss: eager, or compiled by :func:`torch.compile` when ``compile``.
+    A compile that fails at the first call logs one warning line and the eager function takes over."""
+
+    def eager() -> Tensor:
+        loss = loss_fn(model, data, kind)
+        loss.backward()
+        return loss.detach()
+
+    if not compile:
+        return eager
+    os.environ.setdefault("TORCHINDUCTOR_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "geods", "torchinductor"))
+    compiled = torch.compile(eager, dynamic=False)
+    state = {"fn": None}
+
+    def first_then_compiled() -> Tensor:
+        if state["fn"] is not None:
+            return state["fn"]()
+        try:
+            out = compiled()
+            state["fn"] = compiled
+        except Exception as err:  # noqa: BLE001 — any compiler failure: eager is always correct
+            reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            logging.getLogger("geods").warning(
+                "train.compile: torch.compile failed (%s); training in eager mode (set train.compile=false to skip the attempt)",
+                reason[:200])
+            for p in model.parameters():
+                p.grad = None
+            state["fn"] = eager
+            out = eager()
+        return out
+
+    return first_then_compiled
+
+
 def make_optimizer(model: torch.nn.Module, s: TrainSettings):
     opt = torch.optim.Adam(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
@@ -186,11 +230,11 @@ def fit(
     calm = trailing_calm(history.loss, settings.tol)  # consecutive iterations with |Δloss| ≤ tol (a resume continues the count)
     t0 = time.perf_counter() - (history.seconds[-1] if history.seconds else 0.0)
     reference = history.loss[0] if history.loss else None
+    step_loss = loss_and_backward(model, data, settings.loss, settings.compile)
     try:
         while epoch < settings.max_epochs:
             opt.zero_grad(set_to_none=True)
-            loss = loss_fn(model, data, settings.loss)
-            value = float(loss.detach())
+            value = float(step_loss())  # the loss at the current parameters; gradients in .grad
             if reference is None:
                 reference = value
             if not math.isfinite(value) or value > settings.divergence_factor * max(reference, 1e-30):
@@ -205,7 +249,6 @@ def fit(
                 )
             if settings.keep_best and (best is None or value < best["loss"]):
                 best = {"loss": value, "epoch": epoch, "model": _params(model)}
-            loss.backward()
             if settings.grad_clip:
                 torch.nn.utils.clip_grad_norm_(model.parameters(), settings.grad_clip)
             opt.step()

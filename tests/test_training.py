@@ -204,3 +204,34 @@ def test_stall_rule_stops_early_and_resumes_to_the_same_stop():
         fit(_model(), _data(), settings, on_epoch=on_epoch, on_checkpoint=lambda s: saved.update(state=s))
     resumed = fit(_model(seed=99), _data(), settings, state=saved["state"])
     assert resumed.stop_reason == "stalled" and resumed.loss == full.loss
+
+
+def test_compile_that_fails_falls_back_to_eager_with_one_warning(monkeypatch, caplog):
+    """train.compile where torch.compile cannot work: one warning line, then the eager run, bit for bit."""
+    import logging
+
+    def broken_compile(fn, **kwargs):
+        def call():
+            raise RuntimeError("no C++ compiler found\nsecond line of the report")
+
+        return call
+
+    eager = fit(_model(), _data(), SET)
+    monkeypatch.setattr(torch, "compile", broken_compile)
+    with caplog.at_level(logging.WARNING, logger="geods"):
+        fallen = fit(_model(), _data(), TrainSettings(**{**SET.__dict__, "compile": True}))
+    assert fallen.loss == eager.loss
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 1 and "train.compile" in warnings[0] and "no C++ compiler found" in warnings[0]
+    assert "\n" not in warnings[0]
+
+
+@pytest.mark.slow
+def test_compiled_training_equals_eager_within_float32_rounding():
+    """torch.compile of loss and backward (inductor): the same loss curve up to float32 rounding."""
+    data = _data(order=1).to(torch.float32)
+    settings = TrainSettings(max_epochs=30, checkpoint_every=0)
+    eager = fit(_model("first_order"), data, settings)
+    compiled = fit(_model("first_order"), data, TrainSettings(max_epochs=30, checkpoint_every=0, compile=True))
+    assert len(compiled.loss) == 30
+    torch.testing.assert_close(torch.tensor(compiled.loss), torch.tensor(eager.loss), rtol=1e-4, atol=0)

@@ -16,3 +16,5 @@ keep_best: false           # true: return the iterate with the lowest training l
                            # (the authors' code returns the last; Adam's loss spikes can end on one)
 stall_window: null         # W: stop when the lowest loss improved by less than stall_improvement over the last W
 stall_improvement: 0.05    # iterations (a fraction); null: off, the paper's budget (max_epochs or tol)
+compile: false             # true: torch.compile the loss and backward (equal within float32 rounding; cached on disk;
+                           # eager with a warning where no compiler works)

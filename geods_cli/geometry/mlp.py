@@ -5,8 +5,17 @@ directional derivative s = d²h/dt² along a velocity v. For z = W h + b and h' 
 
     ∂z = W ∂h,   t = ∂z v,   s_z = W s_h,   ∂h' = σ'(z) ∂z,   s_h' = σ'(z) s_z + σ''(z) t²
 
-All d + 2 slots share one matrix product per layer, so a jet costs about d + 2 forward passes and
-stays differentiable by autograd for training (no double backward, no Hessian).
+Each slot (z, the d Jacobian columns, t and s) is its own contiguous (B, w) block with its own
+matrix product: a jet costs about d + 2 forward passes, and stays differentiable by autograd for
+training (no double backward, no Hessian). Separate products beat one product of the stacked
+slots on CPU: no concatenation copy, and operands that stay in cache.
+
+Without a velocity (the first-order field, the metric) and with one graph component, the gradient
+comes instead from one reverse sweep, u_L = w_out, u_l = (u_{l+1} W_{l+1}) ⊙ σ'(z_l), ∇ψ = u_1 W_1,
+as the autograd function :class:`_ReverseGradient`, whose backward is the sweep's vector–Jacobian
+product written out (docs/design.md §1): two matrix products per hidden layer forward instead of
+d + 1, and no slot copies. ``tests/geometry/test_closed_form.py`` checks both paths against
+autograd, the backward by ``gradcheck``.
 """
 
 from __future__ import annotations
@@ -20,6 +29,12 @@ from geods_cli.geometry.embedding import Embedding, Jet
 
 # name → (σ, (y, z) ↦ (σ'(z), σ''(z))) ; y = σ(z) is passed to reuse it.
 _Deriv = Callable[[Tensor, Tensor], tuple[Tensor, Tensor]]
+
+
+def _tanh(z: Tensor) -> Tensor:
+    """tanh z computed as 2σ(2z) − 1: the same function (within float32 rounding), and on CPU
+    several times faster than ``torch.tanh`` (``make bench``)."""
+    return torch.sigmoid(2.0 * z) * 2.0 - 1.0
 
 
 def _tanh_d(y: Tensor, z: Tensor) -> tuple[Tensor, Tensor]:
@@ -42,11 +57,101 @@ def _sin_d(y: Tensor, z: Tensor) -> tuple[Tensor, Tensor]:
 
 
 ACTIVATIONS: dict[str, tuple[Callable[[Tensor], Tensor], _Deriv]] = {
-    "tanh": (torch.tanh, _tanh_d),
+    "tanh": (_tanh, _tanh_d),
     "softplus": (nn.functional.softplus, _softplus_d),
     "sigmoid": (torch.sigmoid, _sigmoid_d),
     "sin": (torch.sin, _sin_d),
 }
+
+
+class _ReverseGradient(torch.autograd.Function):
+    """(ψ(x), ∇ψ(x)) of a one-output MLP by a reverse sweep, differentiable once in x and the weights.
+
+    ``apply(x, sigma, deriv, W_1, b_1, …, W_L, b_L)`` → value (B, 1), gradient (B, d). Forward, with
+    z_l the pre-activations, y_l = σ(z_l) and d_l = σ'(z_l) of the H hidden layers:
+
+        u_H = d_H ⊙ w_out,   p_l = u_{l+1} W_{l+1},   u_l = p_l ⊙ d_l,   ∇ψ = u_1 W_1
+
+    Backward (the sweep's vector–Jacobian product, written out): from ḡ = ∂ℓ/∂∇ψ,
+    ū_1 = ḡ W_1ᵀ, W̄_1 = u_1ᵀ ḡ; then down the sweep d̄_l = ū_l ⊙ p_l, p̄_l = ū_l ⊙ d_l,
+    W̄_{l+1} += u_{l+1}ᵀ p̄_l, ū_{l+1} = p̄_l W_{l+1}ᵀ (w̄_out = Σ_B p̄_H); then back up the network
+    z̄_l = ȳ_l ⊙ d_l + d̄_l ⊙ σ''(z_l), W̄_l += z̄_lᵀ y_{l−1}, b̄_l = Σ_B z̄_l, ȳ_{l−1} = z̄_l W_l,
+    with ȳ_H = v̄ w_out from the value's adjoint v̄ and x̄ = z̄_1 W_1. Products with the d-wide
+    operands are laid out d-major (faster on CPU BLAS than the textbook order).
+    """
+
+    @staticmethod
+    def forward(ctx, x, sigma, deriv, *params):
+        W, b = params[0::2], params[1::2]
+        n_hidden = len(W) - 1
+        z = torch.nn.functional.linear(x, W[0], b[0])
+        zs, ys, d1s, d2s = [], [], [], []
+        for l in range(1, n_hidden + 1):
+            y = sigma(z)
+            d1, d2 = deriv(y, z)
+            zs.append(z), ys.append(y), d1s.append(d1), d2s.append(d2)
+            z = torch.nn.functional.linear(y, W[l], b[l])
+        value = z
+        us, ps = [None] * n_hidden, [None] * n_hidden
+        ps[-1] = W[-1]
+        us[-1] = d1s[-1] * W[-1]
+        for l in range(n_hidden - 2, -1, -1):
+            ps[l] = us[l + 1] @ W[l + 1]
+            us[l] = ps[l] * d1s[l]
+        grad = (W[0].t() @ us[0].t()).t()
+        ctx.n_hidden = n_hidden
+        ctx.set_materialize_grads(False)
+        ctx.save_for_backward(x, *params, *ys, *d1s, *d2s, *us, *ps[:-1])
+        return value, grad
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, value_bar, grad_bar):
+        H = ctx.n_hidden
+        saved = ctx.saved_tensors
+        x, params = saved[0], saved[1 : 2 * H + 3]
+        ys, d1s, d2s, us = (saved[2 * H + 3 + k * H : 2 * H + 3 + (k + 1) * H] for k in range(4))
+        W = params[0::2]
+        ps = list(saved[6 * H + 3 :]) + [W[-1]]
+        gW: list = [None] * (H + 1)
+        gb: list = [None] * (H + 1)
+        dbar: list = [None] * H
+        if grad_bar is not None:
+            gW[0] = (grad_bar.t() @ us[0]).t()
+            ubar = torch.nn.functional.linear(grad_bar, W[0])
+            for l in range(H):
+                dbar[l] = ubar * ps[l]
+                pbar = ubar * d1s[l]
+                if l < H - 1:
+                    gW[l + 1] = us[l + 1].t() @ pbar
+                    ubar = torch.nn.functional.linear(pbar, W[l + 1])
+                else:
+                    gW[H] = pbar.sum(0, keepdim=True)
+        ybar = None
+        if value_bar is not None:
+            gvW = (value_bar.t() @ ys[-1])
+            gW[H] = gvW if gW[H] is None else gW[H] + gvW
+            gb[H] = value_bar.sum(0)
+            ybar = value_bar * W[-1]
+        xbar = None
+        for l in range(H - 1, -1, -1):
+            zbar = None if ybar is None else ybar * d1s[l]
+            if dbar[l] is not None:
+                zbar = dbar[l] * d2s[l] if zbar is None else zbar + dbar[l] * d2s[l]
+            if zbar is None:
+                break
+            gb[l] = zbar.sum(0)
+            inp = ys[l - 1] if l > 0 else x
+            gz = zbar.t() @ inp if l > 0 else (inp.t() @ zbar).t()
+            gW[l] = gz if gW[l] is None else gW[l] + gz
+            if l > 0:
+                ybar = zbar @ W[l]
+            elif ctx.needs_input_grad[0]:
+                xbar = (W[0].t() @ zbar.t()).t()
+        grads = [xbar, None, None]
+        for gw, gbias in zip(gW, gb):
+            grads += [gw, gbias]
+        return tuple(grads)
 
 
 class PsiMLP(Embedding):
@@ -99,32 +204,27 @@ class PsiMLP(Embedding):
         return self.layers[-1](h)
 
     def jet(self, x: Tensor, v: Tensor | None = None) -> Jet:
-        # Slots are kept slot-major, (S, B, w), so every slot is a contiguous (B, w) block:
-        # value z, the d Jacobian columns ∂z/∂x_i, and along v the first (t = ∂z v) and second
-        # (s) directional derivatives. One matrix product per layer moves all of them.
+        if v is None and self.n_out == 1 and len(self.layers) > 1:
+            params = [p for layer in self.layers for p in (layer.weight, layer.bias)]
+            value, grad = _ReverseGradient.apply(x, self._sigma, self._deriv, *params)
+            return Jet(value, grad.unsqueeze(1))
         d, b = self.dim, x.shape[0]
         first = self.layers[0]
         z = first(x)  # (B, w)
-        jz = first.weight.t().unsqueeze(1).expand(d, b, first.weight.shape[0])  # (d, B, w)
+        # value z (B, w), Jacobian columns jz = ∂z/∂x_i (d, B, w), and along v the first (t = ∂z v)
+        # and second (s) directional derivatives (B, w)
+        jz = first.weight.t().unsqueeze(1).expand(d, b, first.weight.shape[0])
         tz = None if v is None else v @ first.weight.t()
         sz = None
         for layer in self.layers[1:]:
             y = self._sigma(z)
             d1, d2 = self._deriv(y, z)
-            jh = d1 * jz
-            parts = [y.unsqueeze(0), jh]
+            w = layer.weight
             if v is not None:
                 sh = d2 * tz * tz if sz is None else d1 * sz + d2 * tz * tz
-                parts += [(d1 * tz).unsqueeze(0), sh.unsqueeze(0)]
-            slots = torch.cat(parts, 0)
-            out = (slots.reshape(-1, slots.shape[-1]) @ layer.weight.t()).reshape(slots.shape[0], b, -1)
-            # split (not indexing): its backward concatenates instead of zero-filling `out`
-            if v is None:
-                z, jz = out.split([1, d], 0)
-            else:
-                z, jz, tz, sz = out.split([1, d, 1, 1], 0)
-                tz, sz = tz[0], sz[0]
-            z = z[0] + layer.bias
+                tz, sz = torch.nn.functional.linear(d1 * tz, w), torch.nn.functional.linear(sh, w)
+            jz = torch.matmul(d1 * jz, w.t())
+            z = torch.nn.functional.linear(y, w, layer.bias)
         grad = jz.permute(1, 2, 0)  # (B, n, d)
         if v is not None and sz is None:  # no hidden layer: ψ is affine
             sz = torch.zeros_like(z)

@@ -81,7 +81,7 @@ FINAL_STATUSES = ("done", "diverged")
 
 # Keys of the train config that do not change the result (and so do not enter the job key).
 _VOLATILE_TRAIN = ("run_dir", "name", "resume")
-_VOLATILE_SETTINGS = ("threads", "checkpoint_every")
+_VOLATILE_SETTINGS = ("threads", "checkpoint_every", "compile")  # equal results within float32 rounding
 
 
 def make_spec(

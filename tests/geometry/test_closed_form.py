@@ -48,6 +48,40 @@ def test_jet_matches_autograd(d, n, activation):
     torch.testing.assert_close(jet.hvv, hvv, atol=1e-10, rtol=0)
 
 
+@pytest.mark.parametrize("hidden", [(8,), (16, 12), (5, 6, 7)])
+@pytest.mark.parametrize("activation", ["tanh", "softplus", "sin", "sigmoid"])
+def test_reverse_gradient_and_its_backward_match_autograd(hidden, activation):
+    """jet(x) of a one-output ψ is the reverse sweep with a hand-written backward: its value and
+    gradient equal autograd's, and gradcheck verifies the backward in x and every weight, for the
+    gradient alone (the first-order loss) and with the value."""
+    from geods_cli.geometry.mlp import _ReverseGradient
+
+    torch.manual_seed(0)
+    net = PsiMLP(3, hidden=hidden, activation=activation).double()
+    with torch.no_grad():
+        for p in net.parameters():
+            p.mul_(1.5)
+    x = torch.randn(6, 3, dtype=torch.float64, requires_grad=True)
+    jet = net.jet(x)
+    torch.testing.assert_close(jet.value, net(x), atol=1e-13, rtol=0)
+    jac = torch.func.vmap(torch.func.jacrev(lambda p: net(p[None])[0]))(x.detach())
+    torch.testing.assert_close(jet.grad, jac, atol=1e-13, rtol=0)
+    params = [p for layer in net.layers for p in (layer.weight, layer.bias)]
+    both = lambda x, *ps: _ReverseGradient.apply(x, net._sigma, net._deriv, *ps)  # noqa: E731
+    assert torch.autograd.gradcheck(both, [x, *params])
+    assert torch.autograd.gradcheck(lambda x, *ps: both(x, *ps)[1], [x, *params])
+    assert torch.autograd.gradcheck(lambda x, *ps: both(x, *ps)[0], [x, *params])
+
+
+def test_reverse_gradient_refuses_a_second_derivative():
+    """The hand-written backward is differentiable once: asking for more raises, never a wrong value."""
+    net = PsiMLP(2, hidden=(4,)).double()
+    x = torch.randn(3, 2, dtype=torch.float64, requires_grad=True)
+    (g,) = torch.autograd.grad(net.jet(x).grad.sum(), x, create_graph=True)
+    with pytest.raises(RuntimeError):
+        g.sum().backward()
+
+
 @pytest.mark.parametrize("d,n", CASES)
 def test_metric_inverse_det_match_oracle(d, n):
     net = _random_mlp(d, n)

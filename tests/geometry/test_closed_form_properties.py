@@ -122,9 +122,10 @@ def test_jet_is_the_autograd_value_gradient_and_second_derivative(case):
     jac = torch.func.vmap(torch.func.jacrev(lambda p: emb(p[None])[0]))(x)  # (B, n, d)
     _close(jet.grad, jac, rtol=1e-12 * slack)
     _close(jet.hvv, torch.einsum("bnij,bi,bj->bn", _hessian(emb, x), v, v), rtol=1e-11 * slack)
-    without_v = emb.jet(x)  # fewer slots in the same products: equal up to the summation order
+    without_v = emb.jet(x)  # the reverse sweep (one component) or fewer slots: equal up to rounding
     assert without_v.hvv is None
-    _close(without_v.grad, jet.grad, rtol=1e-14)
+    _close(without_v.value, jet.value, rtol=1e-14)
+    _close(without_v.grad, jet.grad, rtol=1e-12 * slack)
 
 
 @PROPERTY
