@@ -1,12 +1,15 @@
 # geods obstacles [obstacle=ball|semicircle|horseshoe|square|custom|arm2_demo] [motion=...] [key=value ...]
 # geods obstacles suite=all [arm2_run=<train run dir>]     (the scenario table of the paper's claims)
 # Composed by Hydra in the CLI; geods_cli.obstacles.task validates it (settings_from_dict). The
-# values below are the defaults. `field` is `flat` or a trained run directory (field=runs/train/<id>).
+# values below are the base; the motion and obstacle presets (conf/motion/, conf/obstacle/) apply over
+# them, in that order, so that an obstacle's working settings (kernels, damping, horizon) win; the
+# suite is built from the same presets. `field` is `flat` or a trained run directory (field=runs/train/<id>).
 defaults:
-  - obstacle: ball
   - hydra: geods
   - _self_
-  - modifier: none       # none | velocity | hybrid | dissipation | bump: presets applied over the keys below
+  - motion: first        # first | second_static | second_velocity | geodesic | hybrid (conf/motion/)
+  - obstacle: ball       # ball | semicircle | horseshoe | square | custom | arm2_demo (conf/obstacle/)
+  - modifier: none       # none | dissipation | bump: presets for a trained field, applied last
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
 
@@ -18,7 +21,7 @@ docs_dir: null           # with suite: rewrite the results page <docs_dir>/obsta
 name: scenario
 seed: 0
 field: flat
-motion: first            # first | second_static | second_velocity | geodesic | hybrid
+motion: first            # set by the motion preset above (motion=<name>)
 method: direct           # direct (ψ̂ = ψ + Σ η k) | classical (ambient obstacle metric)
 
 flat:                    # the hand-made base field of field=flat

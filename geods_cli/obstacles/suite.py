@@ -1,30 +1,26 @@
 """The scenario suite: the paper's obstacle claims, each turned into measured numbers.
 
 :data:`SUITE` maps a scenario name to its claim (what the paper's figures show) and to the
-overrides it applies on top of the defaults of :class:`~geods_cli.obstacles.settings.ObstacleSettings`.
-:func:`run_all_scenarios` runs them (each into its own sub-directory, with
+command-line overrides that set it up: the same motion and obstacle presets a user types
+(``conf/motion/``, ``conf/obstacle/``: each carries the settings under which its claim holds),
+composed by Hydra from ``conf/obstacles.yaml`` (:func:`suite_settings`), plus the few keys a row
+varies. :func:`run_all_scenarios` runs them (each into its own sub-directory, with
 :func:`~geods_cli.obstacles.runner.run_obstacles`) and writes one table as Markdown, CSV and
 LaTeX. The learned two-link-arm rows need a trained run (``arm2_run``); without it they are
-skipped and listed as such. Learned-field rows: a ball of radius 0.1 rad at half the arc length
-of the first test demonstration, kernel weight 3, 90 s horizon, tolerance 0.05 rad.
+skipped and listed as such.
 
-Flat-space geometry: attractor at the origin, K = I and the authors' Euclidean damping. Ball rows:
-a ball of radius 0.1 at (−0.5, 0), Gaussian kernel of weight 2 and value 0.5 at the radius,
-D = 2I (critical), 20 s at dt = 0.01 (semi-implicit Euler). Concave rows: 50 discs of radius 0.05
-on an arc of radius 0.2 about (−0.6, 0) whose cavity opens away from the attractor (semicircle
-±90°, horseshoe ±135°), kernels of weight 4 and value ε = 0.85 at each disc radius (σ ≈ 1.24 r:
-the steepest part of each kernel lies *outside* the disc), D = I (under-damped, so the motion
-keeps the speed the geodesic phase lives on); the same kernels, D and horizon
-(:data:`CONCAVE_HORIZON`: 60 s semicircle, 120 s horseshoe) for the first-order, harmonic and
-hybrid rows. All rows: 32 seeded starts at rest on an arc (±30°) behind the obstacle, 0.5 from its
-centre — every straight path to x* is blocked. Hybrid switch: τ_S = 1000, ℓ = 0.005 (0.02 for the
-horseshoe), approach cone cos θ_S = 0.5 (see :class:`~geods_cli.dynamics.modifiers.HybridDS`),
-integrated with RK4.
-
-Why the hybrid rows integrate with RK4: the flanks of the ridge are steep, and there the
-semi-implicit Euler step of 0.01 s is not converged for the concave scenes — it can let a start
-through that the converged flow stalls or drives into the wall, and the reverse; RK4 at 0.01 s is
-converged there.
+Flat-space geometry: attractor at the origin, K = I and the authors' Euclidean damping. Ball rows
+(``obstacle=ball``): a ball of radius 0.1 at (−0.5, 0), Gaussian kernel of weight 2 and value 0.5
+at the radius, D = 2I (critical), 20 s at dt = 0.01 (semi-implicit Euler). Concave rows
+(``obstacle=semicircle|horseshoe``): 50 discs of radius 0.05 on an arc of radius 0.2 about
+(−0.6, 0) whose cavity opens away from the attractor (±90°, ±135°), kernels of weight 4 and value
+ε = 0.85 at each disc radius, D = I, 60 s / 120 s, for the first-order, harmonic and hybrid rows
+alike. All rows: 32 seeded starts at rest on an arc (±30°) behind the obstacle, 0.5 from its
+centre — every straight path to x* is blocked. Hybrid rows (``motion=hybrid``): τ_S = 1000,
+ℓ = 0.005 (0.02 for the horseshoe), approach cone cos θ_S = 0.5 (see
+:class:`~geods_cli.dynamics.modifiers.HybridDS`), integrated with RK4: the flanks of the ridge are
+steep, and there the semi-implicit Euler step of 0.01 s is not converged — it can let a start
+through that the converged flow stalls or drives into the wall, and the reverse.
 
 How the concave rows behave: the 50 overlapping kernels add up to a ridge along the arc and a dome
 over the cavity, tens of units high. The harmonic and first-order fields stall in front of it (the
@@ -52,15 +48,15 @@ from geods_cli.obstacles.runner import run_obstacles
 from geods_cli.report import markdown_table
 from geods_cli.obstacles.settings import ObstacleSettings, settings_from_dict, settings_to_dict
 
-__all__ = ["SUITE", "SuiteEntry", "run_all_scenarios", "suite_settings", "TABLE_COLUMNS"]
+__all__ = ["SUITE", "SuiteEntry", "changed", "preset", "run_all_scenarios", "suite_settings", "TABLE_COLUMNS"]
 
 
 @dataclass(frozen=True)
 class SuiteEntry:
-    """One row of the suite: the paper's claim and the overrides that set the scenario up."""
+    """One row of the suite: the paper's claim and the command-line overrides that set it up."""
 
     claim: str
-    overrides: dict = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
     needs_run: bool = False
 
 
@@ -72,95 +68,81 @@ def _merge(base: dict, over: dict) -> dict:
     return out
 
 
-CONCAVE_HORIZON = {"semicircle": 60.0, "horseshoe": 120.0}
-"""Seconds of the concave rows (first, harmonic and hybrid alike): the hybrid's escape is slow."""
+def changed(config: dict, reference: dict) -> dict:
+    """The keys of ``config`` (nested) whose values differ from ``reference``'s: what a user set."""
+    out = {}
+    for k, v in config.items():
+        r = reference.get(k)
+        if isinstance(v, dict) and isinstance(r, dict):
+            sub = changed(v, r)
+            if sub:
+                out[k] = sub
+        elif v != r:
+            out[k] = copy.deepcopy(v)
+    return out
 
 
-def _concave(shape: str) -> dict:
-    return {
-        "obstacle": {"shape": shape, "center": [-0.6, 0.0], "size": 0.2, "radius": 0.05, "points": 50,
-                     "span": 90.0 if shape == "semicircle" else 135.0},
-        "kernel": {"weight": 4.0, "epsilon": 0.85},
-        "flat": {"damping": 1.0},
-        "rollout": {"duration": CONCAVE_HORIZON[shape]},
-    }
-
-
-def _hybrid(shape: str, level: float = 0.005) -> dict:
-    """A concave row with the hybrid switch, integrated with RK4 (see the module notes)."""
-    return _merge(_concave(shape), {"motion": "hybrid", "hybrid": {"tau": 1000.0, "level": level, "cos_ref": 0.5},
-                                    "rollout": {"method": "rk4"}})
-
-
-def _arm2(method: str, count: int) -> dict:
-    """A ball of radius 0.1 rad at half the arc length of test demonstration 0 (joint space).
-
-    The learned field is slower than the flat one (demonstrations last 20 s) and the detour
-    slows it further, hence a 90 s horizon, a 0.05 rad tolerance and a 0.002 rad/s stagnation
-    speed. Kernel weight 3: where the learned slope ∇ψ opposes the kernel's, ψ̂ = ψ + ηk is flat
-    and the obstacle invisible, so too low a weight lets a trained field into the ball, and too
-    high a one stalls the flow in front of it; 3 lies between (docs/results/obstacles.md).
-    """
-    return {
-        "method": method,
-        "obstacle": {"shape": "ball", "radius": 0.1, "on_demo": [0, 0.5]},
-        "kernel": {"weight": 3.0},
-        "starts": {"kind": "demos", "count": count, "jitter": 0.03},
-        "rollout": {"duration": 90.0},
-        "metrics": {"tolerance": 0.05, "stagnation_speed": 0.002},
-    }
+_SEMI, _SHOE, _ARM = ("obstacle=semicircle",), ("obstacle=horseshoe",), ("obstacle=arm2_demo",)
 
 SUITE: dict[str, SuiteEntry] = {
-    "ball_first": SuiteEntry("first order, direct: avoids a convex obstacle, reaches x*", {"motion": "first"}),
+    "ball_first": SuiteEntry("first order, direct: avoids a convex obstacle, reaches x*", ("motion=first",)),
     "ball_second_static": SuiteEntry(
-        "second order, static deformation: stagnates right after the obstacle", {"motion": "second_static"}),
+        "second order, static deformation: stagnates right after the obstacle", ("motion=second_static",)),
     "ball_second_velocity": SuiteEntry(
-        "second order, velocity-dependent deformation: avoids it and reaches x*", {"motion": "second_velocity"}),
+        "second order, velocity-dependent deformation: avoids it and reaches x*", ("motion=second_velocity",)),
     "ball_second_static_riemannian": SuiteEntry(
         "as second_static with the paper's Theorem-1 damping G⁻¹Dẋ (not in the paper's figures)",
-        {"motion": "second_static", "flat": {"damping_mode": "riemannian"}}),
+        ("motion=second_static", "flat.damping_mode=riemannian")),
     "ball_second_velocity_riemannian": SuiteEntry(
         "as second_velocity with the paper's Theorem-1 damping G⁻¹Dẋ (not in the paper's figures)",
-        {"motion": "second_velocity", "flat": {"damping_mode": "riemannian"}}),
+        ("motion=second_velocity", "flat.damping_mode=riemannian")),
     "ball_geodesic": SuiteEntry(
-        "geodesic (speed 0.3 toward x*): deflected, or captured when passing close to the source",
-        {"motion": "geodesic", "starts": {"speed": 0.3}}),
-    "semicircle_first": SuiteEntry("concave, first order: stagnates at the cavity",
-                                   {"motion": "first", **_concave("semicircle")}),
+        "geodesic (speed 0.3 toward x*): deflected, or captured when passing close to the source", ("motion=geodesic",)),
+    "semicircle_first": SuiteEntry("concave, first order: stagnates at the cavity", (*_SEMI, "motion=first")),
     "semicircle_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
-                                      {"motion": "second_velocity", **_concave("semicircle")}),
+                                      (*_SEMI, "motion=second_velocity")),
     "semicircle_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
-                                    _hybrid("semicircle")),
-    "horseshoe_first": SuiteEntry("concave, first order: stagnates at the cavity",
-                                  {"motion": "first", **_concave("horseshoe")}),
+                                    (*_SEMI, "motion=hybrid")),
+    "horseshoe_first": SuiteEntry("concave, first order: stagnates at the cavity", (*_SHOE, "motion=first")),
     "horseshoe_harmonic": SuiteEntry("concave, harmonic (velocity-dependent): stagnates at the cavity",
-                                     {"motion": "second_velocity", **_concave("horseshoe")}),
-    "horseshoe_hybrid": SuiteEntry(
-        "concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
-        _hybrid("horseshoe", 0.02)),
+                                     (*_SHOE, "motion=second_velocity")),
+    "horseshoe_hybrid": SuiteEntry("concave, hybrid geodesic/harmonic: slides off the obstacle, reaches x*",
+                                   (*_SHOE, "motion=hybrid")),
     "arm2_direct": SuiteEntry(
         "learned field, ball on a test demonstration, direct deformation: avoids it (the 3 test starts)",
-        _arm2("direct", 0), needs_run=True),
+        (*_ARM, "method=direct"), needs_run=True),
     "arm2_classical": SuiteEntry(
         "learned field, same ball, classical ambient metric (baseline; the 3 test starts)",
-        _arm2("classical", 0), needs_run=True),
+        (*_ARM, "method=classical"), needs_run=True),
     "arm2_direct_32": SuiteEntry(
         "as arm2_direct from 32 starts: the test starts and seeded copies jittered by N(0, 0.03²)",
-        _arm2("direct", 32), needs_run=True),
-    "arm2_classical_32": SuiteEntry("as arm2_classical from the same 32 starts", _arm2("classical", 32),
-                                    needs_run=True),
+        (*_ARM, "method=direct", "starts.count=32"), needs_run=True),
+    "arm2_classical_32": SuiteEntry("as arm2_classical from the same 32 starts",
+                                    (*_ARM, "method=classical", "starts.count=32"), needs_run=True),
 }
 
 TABLE_COLUMNS = ("n_starts", "reached", "penetrated", "min_clearance", "stagnated", "path_ratio", "t_reach_median",
                  "t_reach_max", "axis_n_starts", "axis_reached", "axis_penetrated")
 
 
+def preset(overrides=()) -> dict:
+    """The scenario keys of ``conf/obstacles.yaml`` composed with command-line ``overrides`` (the
+    presets included), as a plain dict without the command-level keys."""
+    from omegaconf import OmegaConf
+
+    from geods_cli.compose import compose
+    from geods_cli.obstacles.settings import COMMAND_KEYS
+
+    d = OmegaConf.to_container(compose("obstacles", list(overrides)), resolve=True)
+    return {k: v for k, v in d.items() if k not in COMMAND_KEYS}
+
+
 def suite_settings(name: str, base: dict | None = None, arm2_run: str | Path | None = None,
                    motion: str | None = None) -> ObstacleSettings:
-    """Settings of suite entry ``name``: defaults ← ``base`` (e.g. shorter horizons) ← the entry."""
+    """Settings of suite entry ``name``: its presets ← ``base`` (what a user changed, e.g. shorter
+    horizons) ← the learned field and its motion for the rows that need a run."""
     entry = SUITE[name]
-    d = _merge(settings_to_dict(ObstacleSettings()), base or {})
-    d = _merge(d, entry.overrides)
+    d = _merge(preset(entry.overrides), base or {})
     d["name"] = name
     if entry.needs_run:
         if arm2_run is None:
@@ -211,7 +193,7 @@ def run_all_scenarios(out_dir: Path, *, arm2_run: str | Path | None = None, name
     names : list of str, optional
         A subset of :data:`SUITE` (default: all).
     base : dict, optional
-        Overrides applied under every entry (e.g. ``{"plots": {"enabled": False}}``).
+        Keys applied over every entry's presets (e.g. ``{"plots": {"enabled": False}}``).
 
     Returns
     -------

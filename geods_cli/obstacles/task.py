@@ -106,7 +106,10 @@ def run_obstacles_task(cfg) -> Path:
             raise ConfigError(f"unknown suite entry {unknown[0]!r}; choose from {', '.join(SUITE)} or suite=all")
         run_dir = runs.start_run("obstacles", {**command, **settings_to_dict(settings)}, command["run_dir"], "suite",
                                  settings.seed)
-        base = {k: v for k, v in scenario.items() if k not in ("name", "motion", "obstacle", "field")}
+        # what the user changed on the command line applies over every entry's presets
+        from geods_cli.obstacles.suite import changed, preset
+
+        base = {k: v for k, v in changed(scenario, preset()).items() if k not in ("name", "motion", "obstacle", "field")}
         metrics = run_all_scenarios(run_dir, arm2_run=command["arm2_run"], names=names, base=base)
         if command["docs_dir"]:
             _results_page(run_dir, Path(command["docs_dir"]))

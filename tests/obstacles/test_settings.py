@@ -1,9 +1,9 @@
 """Config boundary: settings_from_dict validates keys, types, choices and ranges; conf/obstacles.yaml is valid."""
 
+import dataclasses
 from pathlib import Path
 
 import pytest
-import yaml
 
 from geods_cli.errors import ConfigError
 from geods_cli.obstacles import ObstacleSettings, settings_from_dict, settings_to_dict
@@ -61,15 +61,30 @@ def test_integers_are_accepted_as_floats_and_lists_as_tuples():
     assert s.obstacle.center == (0.0, 1.0)
 
 
-def test_shipped_yaml_is_valid_for_every_obstacle_group():
-    primary = yaml.safe_load((CONF / "obstacles.yaml").read_text())
-    # `defaults` and the command-level keys (run_dir, suite, arm2_run) are ignored
-    groups = sorted(p.stem for p in (CONF / "obstacle").glob("*.yaml"))
-    assert {"ball", "semicircle", "horseshoe", "square", "custom"} <= set(groups)
-    for name in groups:
-        d = dict(primary, obstacle=yaml.safe_load((CONF / "obstacle" / f"{name}.yaml").read_text()))
-        s = settings_from_dict(d)
-        assert s.obstacle.shape in ("ball", "semicircle", "horseshoe", "square", "custom")
+def test_every_obstacle_and_motion_preset_composes_into_valid_settings():
+    from geods_cli.obstacles.suite import preset
+
+    shapes = sorted(p.stem for p in (CONF / "obstacle").glob("*.yaml"))
+    motions = sorted(p.stem for p in (CONF / "motion").glob("*.yaml"))
+    assert {"ball", "semicircle", "horseshoe", "square", "custom", "arm2_demo"} <= set(shapes)
+    assert motions == ["first", "geodesic", "hybrid", "second_static", "second_velocity"]
+    for shape in shapes:
+        for motion in motions:
+            s = settings_from_dict(preset([f"obstacle={shape}", f"motion={motion}"]))
+            assert s.motion == motion and s.obstacle.shape in ("ball", "semicircle", "horseshoe", "square", "custom")
+
+
+def test_the_obstacle_preset_wins_over_the_motion_preset():
+    """A shape's working settings (kernels, damping, horizon) hold whatever motion is chosen."""
+    from geods_cli.obstacles.suite import preset
+
+    shoe = settings_from_dict(preset(["obstacle=horseshoe", "motion=hybrid"]))
+    assert (shoe.kernel.weight, shoe.kernel.epsilon, shoe.flat.damping) == (4.0, 0.85, 1.0)
+    assert (shoe.rollout.duration, shoe.rollout.method, shoe.hybrid.level) == (120.0, "rk4", 0.02)
+    ball = settings_from_dict(preset(["motion=hybrid"]))
+    assert (ball.obstacle.shape, ball.kernel.weight, ball.rollout.duration) == ("ball", 2.0, 60.0)
+    user = settings_from_dict(preset(["obstacle=semicircle", "motion=hybrid", "kernel.weight=3"]))
+    assert user.kernel.weight == 3.0  # the command line wins over both
 
 
 def test_every_suite_entry_builds_valid_settings():
@@ -82,28 +97,23 @@ def test_every_suite_entry_builds_valid_settings():
         assert s.name == name
 
 
-def _merge(a, b):
-    out = dict(a)
-    for k, v in (b or {}).items():
-        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
-    return out
-
-
 def test_modifier_presets_are_valid():
-    primary = yaml.safe_load((CONF / "obstacles.yaml").read_text())
-    primary["obstacle"] = yaml.safe_load((CONF / "obstacle" / "semicircle.yaml").read_text())
+    from geods_cli.obstacles.suite import preset
+
     names = sorted(p.stem for p in (CONF / "modifier").glob("*.yaml"))
-    assert {"none", "velocity", "hybrid"} <= set(names)
+    assert names == ["bump", "dissipation", "none"]
     for name in names:
-        preset = yaml.safe_load((CONF / "modifier" / f"{name}.yaml").read_text())
-        d = _merge(primary, preset)
-        if name == "dissipation":
-            d = _merge(d, {"motion": "second_velocity", "dissipation": {"reference": "a/run"}})
-        settings_from_dict(d)
-    hyb = settings_from_dict(_merge(primary, yaml.safe_load((CONF / "modifier" / "hybrid.yaml").read_text())))
+        extra = ["motion=second_velocity", "dissipation.reference=a/run"] if name == "dissipation" else []
+        settings_from_dict(preset([f"modifier={name}", *extra]))
+
+
+def test_the_readme_hybrid_command_is_the_suite_row():
+    """`geods obstacles obstacle=semicircle motion=hybrid` runs exactly the suite's semicircle_hybrid row."""
+    from geods_cli.obstacles.suite import preset
+
+    typed = settings_from_dict(preset(["field=flat", "obstacle=semicircle", "method=direct", "motion=hybrid"]))
     suite = suite_settings("semicircle_hybrid")
-    assert (hyb.motion, hyb.kernel, hyb.gate, hyb.hybrid, hyb.flat, hyb.obstacle) == (
-        suite.motion, suite.kernel, suite.gate, suite.hybrid, suite.flat, suite.obstacle)
+    assert typed == dataclasses.replace(suite, name=typed.name)
 
 
 def test_suite_results_page_holds_the_scenario_table(tmp_path):
