@@ -2,10 +2,12 @@
 
 Prints, for a ψ = 2×64 tanh MLP on 3800 points (the paper's training-set size) in float32:
 milliseconds per full-batch training step (forward + backward + Adam) of the first- and
-second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form` and
-through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff, Γ by the Koszul formula), and
-their ratio (the two timed alternately); then the field-evaluation and rollout throughput, and (when the robot stack is
-installed) the per-tick control breakdown. Timings are medians over repeated runs.
+second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form`, the same
+compiled (``train.compile``), and through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff,
+Γ by the Koszul formula: the generic computation), and their ratios (timed alternately); seconds
+per epoch and whole ``geods train`` runs of EF, first and second order on arm2_demo1; the
+field-evaluation and rollout throughput, the single-state query latencies and (when the robot
+stack is installed) the per-tick control breakdown. Timings are medians over repeated runs.
 """
 
 from __future__ import annotations
@@ -60,20 +62,24 @@ def _interleaved_ms(a, b, repeats: int, warmup: int = 2) -> tuple[float, float]:
     return 1e3 * statistics.median(ta), 1e3 * statistics.median(tb)
 
 
-def _train_step(model, x, v, a):
+def _train_step(model, x, v, a, compile: bool = False):
+    """One full-batch step (forward, backward, Adam) of ``model``, the loss and backward through
+    :func:`geods_cli.training.loss_and_backward` (eager, or compiled as ``train.compile`` does)."""
+    from geods_cli.training import TrainData, loss_and_backward
+
     opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    loss_backward = loss_and_backward(model, TrainData(x, v, a), "mse", compile)
 
     def step():
         opt.zero_grad(set_to_none=True)
-        out = model(x) if model.order == 1 else model(x, v)
-        loss = torch.nn.functional.mse_loss(out, v if model.order == 1 else a)
-        loss.backward()
+        loss_backward()
         opt.step()
 
     return step
 
 
-def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple]:
+def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20, compiled: bool = True) -> list[tuple]:
+    """(name, closed form ms, oracle ms, compiled closed form ms or None, compile seconds) per order."""
     g = torch.Generator().manual_seed(0)
     x, v, a = (torch.randn(n, 2, generator=g) for _ in range(3))
     rows = []
@@ -82,9 +88,51 @@ def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tu
         psi = PsiMLP(2, hidden)
         m = FirstOrderDS(psi, SPDMatrix(2)) if order == 1 else SecondOrderDS(psi, SPDMatrix(2), SPDMatrix(2))
         oracle_model = OracleFirst(m) if order == 1 else OracleSecond(m)
-        closed, orac = _interleaved_ms(_train_step(m, x, v, a), _train_step(oracle_model, x, v, a), repeats)
-        rows.append((f"train step, order {order}", closed, orac))
+        fast, compile_s = None, None
+        if compiled:
+            step = _train_step(m, x, v, a, compile=True)
+            t = time.perf_counter()
+            step()  # compiles (or loads the disk cache)
+            compile_s = time.perf_counter() - t
+            eager = _train_step(m, x, v, a)
+            closed, fast = _interleaved_ms(eager, step, repeats)
+            orac, _ = _interleaved_ms(_train_step(oracle_model, x, v, a), eager, repeats)
+        else:
+            closed, orac = _interleaved_ms(_train_step(m, x, v, a), _train_step(oracle_model, x, v, a), repeats)
+        rows.append((f"train step, order {order}", closed, orac, fast, compile_s))
     return rows
+
+
+def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
+    """Wall seconds of whole ``geods train`` runs on arm2_demo1 with ``train=fast`` (the stall rule):
+    first order, second order started from it (``init_from``) and EF, each as the command runs it
+    (data, training, checkpoint, run directory) in a scratch folder; epochs and stop reason beside."""
+    import json
+    import tempfile
+    from pathlib import Path
+
+    from geods_cli.data import generate_dataset
+    from geods_cli.tables.experiment import compose_train
+    from geods_cli.tasks import run_train
+
+    out = {}
+    with tempfile.TemporaryDirectory() as root:
+        generate_dataset("arm2_demo1", Path(root))
+        first = None
+        for method in ("first_order", "second_order", "euclidean_flow"):
+            model = "euclideanizing_flow" if method == "euclidean_flow" else method
+            ov = [f"model={model}", "train=fast", f"train.threads={threads}", f"data.root={root}",
+                  f"run_dir={root}/{method}"]
+            if method == "second_order":
+                ov.append(f"init_from={first}")
+            t = time.perf_counter()
+            run = run_train(compose_train(ov, f"bench, {method}"), progress=False)
+            seconds = time.perf_counter() - t
+            metrics = json.loads((Path(run) / "metrics.json").read_text())
+            out[model] = {"seconds": seconds, "epochs": metrics.get("epochs"), "stop_reason": metrics.get("stop_reason")}
+            if method == "first_order":
+                first = run
+    return out
 
 
 def bench_field(n: int = 3800, hidden=(64, 64), repeats: int = 20) -> list[tuple]:
@@ -219,6 +267,8 @@ def main(argv=None) -> None:
     p.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's choice)")
     p.add_argument("--no-robot", action="store_true", help="skip the robot control-tick breakdown")
     p.add_argument("--no-export", action="store_true", help="skip the exported-policy latencies")
+    p.add_argument("--no-compile", action="store_true", help="skip the compiled training step")
+    p.add_argument("--no-whole", action="store_true", help="skip the whole trainings (EF takes minutes)")
     p.add_argument("--csv", default=None, help="where the numbers go as CSV (default runs/bench/<timestamp>.csv)")
     args = p.parse_args(argv)
     if args.threads:
@@ -226,8 +276,15 @@ def main(argv=None) -> None:
     rows: list[tuple] = []  # (section, what, path, value, unit): everything printed, for the CSV
     print(f"geods bench — {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads, float32, psi 2x64 tanh, 3800 points")
-    print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s}")
-    for name, c, o in bench_training(repeats=args.repeats) + bench_field(repeats=args.repeats):
+    print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s} {'compiled ms':>12s} "
+          f"{'oracle/compiled':>16s} {'compile s':>10s}")
+    for name, c, o, fast, compile_s in bench_training(repeats=args.repeats, compiled=not args.no_compile):
+        more = "" if fast is None else f" {fast:12.2f} {o / fast:15.1f}x {compile_s:10.1f}"
+        print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x{more}")
+        rows += [("step", name, "closed form", c, "ms"), ("step", name, "autodiff oracle", o, "ms")]
+        if fast is not None:
+            rows += [("step", name, "closed form, compiled", fast, "ms"), ("step", name, "compile", compile_s, "s")]
+    for name, c, o in bench_field(repeats=args.repeats):
         print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
         rows += [("step", name, "closed form", c, "ms"), ("step", name, "autodiff oracle", o, "ms")]
     print(f"{'training epoch, arm2_demo1 (' + str(torch.get_num_threads()) + ' threads)':38s} {'s/epoch':>15s} {'x first order':>19s}")
@@ -235,6 +292,11 @@ def main(argv=None) -> None:
     for m, t in epochs.items():
         print(f"{m:38s} {t['seconds_per_epoch']:15.4f} {t['seconds_per_epoch'] / epochs['first_order']['seconds_per_epoch']:18.2f}x")
         rows.append(("epoch", m, f"arm2_demo1, {t['n_points']} points", t["seconds_per_epoch"], "s"))
+    if not args.no_whole:
+        print(f"{'whole geods train, arm2_demo1, train=fast':38s} {'wall s':>15s} {'epochs':>19s} {'stop':>10s}")
+        for m, t in bench_whole_trainings(threads=torch.get_num_threads()).items():
+            print(f"{m:38s} {t['seconds']:15.1f} {t['epochs']!s:>19s} {t['stop_reason']!s:>10s}")
+            rows.append(("whole training", m, "arm2_demo1, train=fast", t["seconds"], "s"))
     sec, fast = bench_rollout()
     print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
           f"batched numpy {fast:.2f} s = {1e6 * fast / 2000:.0f} us/step, {sec / fast:.1f}x")
