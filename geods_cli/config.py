@@ -159,6 +159,13 @@ class EvalSettings:
     figures: bool = True
     grid: PositiveInt = 25
     speed_floor: Optional[Positive] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
+    # the grid-start check (geods_cli.stability): check_grid**d starts over the data box enlarged by check_margin,
+    # reached when within check_tol x the data's extent of x* after check_horizon s; plain and deployed (0: off)
+    check_grid: NonNegativeInt = 10
+    check_margin: NonNegative = 0.3
+    check_tol: Positive = 0.01
+    check_horizon: Positive = 300.0
+    check_floor: Positive = 0.02  # rho of the first-order deployed form (SpeedFloor) in the check
 
 
 @dataclass

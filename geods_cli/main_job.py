@@ -47,6 +47,10 @@ def main(argv: list[str]) -> Path:
             pub = published.EVALUATION[row][metric][kind].text() if row else ""
             rows.append({"method": kind, "metric": metric, "convention": em["convention"], "value": em[metric],
                          "std_over_test": em[f"{metric}_std"], "published": pub})
+        for key in ("check_reached", "check_reached_deployed"):  # the grid-start check (plain, deployed)
+            if key in em:
+                rows.append({"method": kind, "metric": key.replace("check_", "grid starts ").replace("_", " "),
+                             "convention": "", "value": em[key], "std_over_test": "", "published": ""})
         for quantity in ("seconds_per_epoch", "final_loss"):
             pub = published.TRAINING[kind][quantity]
             rows.append({"method": kind, "metric": quantity, "convention": "", "value": tm[quantity],

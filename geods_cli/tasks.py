@@ -273,6 +273,30 @@ def _evaluated_model(loaded, settings):
                           "drop eval.speed_floor or pass a positive one for a first-order run") from None
 
 
+def grid_check(loaded, settings) -> dict:
+    """The grid-start check of a trained run (:func:`geods_cli.stability.stability_check` over all its
+    demonstrations' positions): ``check_reached`` (the share of the grid's starts that reach x* within
+    the horizon), ``check_starts``, ``check_diverged``, and for a first-order manifold system the same
+    of its deployed form, the speed floor (``check_reached_deployed``, ...)."""
+    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.dynamics.systems import FirstOrderDS
+    from geods_cli.stability import stability_check
+
+    points = np.concatenate([t.x for t in (*loaded.train.trajectories, *loaded.test.trajectories)])
+    kw = dict(grid=settings.check_grid, margin=settings.check_margin, tol=settings.check_tol,
+              horizon=settings.check_horizon, dt=settings.dt)
+    systems = {"": loaded.model}
+    if isinstance(loaded.model, FirstOrderDS):
+        systems["_deployed"] = SpeedFloor(loaded.model.to(torch.float64), settings.check_floor)
+    out = {}
+    for suffix, system in systems.items():
+        r = stability_check(system, points, **kw)
+        out.update({f"check_reached{suffix}": 1.0 - r.n_failed / r.n_starts, f"check_starts{suffix}": r.n_starts,
+                    f"check_diverged{suffix}": r.n_diverged})
+    runs.log.info("grid check: %s", json.dumps(out))
+    return out
+
+
 def run_evaluate(cfg: EvaluateConfig) -> Path:
     from geods_cli.evaluation import evaluate
     from geods_cli.plots import model_figures
@@ -289,6 +313,8 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
         "train_run": str(loaded.path), "model": loaded.config.model.kind, "dataset": loaded.config.dataset,
         "n_test": len(loaded.test), **{k: v for k, v in s.items()},
     }
+    if cfg.eval.check_grid:
+        metrics.update(grid_check(loaded, cfg.eval))
     runs.write_metrics(run_dir, metrics)
     rows = res["per_trajectory"]
     keys = list(rows[0])

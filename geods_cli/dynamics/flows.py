@@ -664,7 +664,7 @@ class EuclideanizingFlow(nn.Module):
 
         What a time-stepped rollout of this field approaches as its step goes to zero; the grid
         check uses it to tell EF's own failures (there are none: :math:`x(t) \to x^*` from every
-        start) from the integrator's (:func:`geods_cli.tables.stability.stability_check`,
+        start) from the integrator's (:func:`geods_cli.stability.stability_check`,
         ``method="exact"``).
 
         Parameters

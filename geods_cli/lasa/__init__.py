@@ -2,7 +2,7 @@
 
 All 30 shapes (``geods_cli.data.lasa_names()``), EF / first / second order, several seeds (each a
 fresh 4/3 split), the evaluation metrics plus the grid stability check of
-:mod:`geods_cli.tables.stability`, and columns measured without training: the deployed forms of
+:mod:`geods_cli.stability`, and columns measured without training: the deployed forms of
 the trained models (:mod:`geods_cli.dynamics.deployed`). ``geods lasa`` (``geods reproduce
 tables=[lasa]``, :mod:`geods_cli.reproduce`) runs it; ``conf/protocols/lasa.yaml`` is the
 protocol, docs/design.md §4.7 its description.

@@ -1,7 +1,7 @@
 """Failed grid starts, run again to a longer horizon (slow, or stuck?), with a finer step (the
 system's failure, or the integrator's?) or through the model's exact flow.
 
-The grid check (:mod:`geods_cli.tables.stability`) counts the starts still farther than 1 % of
+The grid check (:mod:`geods_cli.stability`) counts the starts still farther than 1 % of
 the data's extent from x* after its horizon. For the first-order model that count cannot mean a
 spurious attractor: ẋ = −G⁻¹K(x − x*) vanishes only at x* (G⁻¹ is positive definite), and
 φ = ½(x − x*)ᵀK(x − x*) decreases along every path. It means *slow*: where ∇ψ is steep and
@@ -43,7 +43,7 @@ model's failure (too slow for the horizon: the flow cannot stall or cycle), one 
 step's.
 
 Caveat for the deployed system: its rollouts are rounding-sensitive
-(:func:`~geods_cli.tables.stability.stability_check`), and a start re-run in a smaller batch need
+(:func:`~geods_cli.stability.stability_check`), and a start re-run in a smaller batch need
 not repeat its first path, so its follow-up counts are robust as counts, not start by start.
 """
 
@@ -92,7 +92,7 @@ def _measure(record: dict, horizon: float, dt: float | None, exact: bool, folder
     import torch
 
     from geods_cli.lasa.deploy import deployed_model
-    from geods_cli.tables.stability import stability_check
+    from geods_cli.stability import stability_check
 
     st = _settings(record)
     grid = np.load(stability_file(record))

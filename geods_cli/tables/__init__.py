@@ -9,7 +9,6 @@ Modules (one concept each):
 - :mod:`~geods_cli.tables.sweep` — jobs through a Hydra launcher (joblib, basic, SLURM) or inline;
 - :mod:`~geods_cli.tables.builders` — records → Markdown / LaTeX / CSV tables;
 - :mod:`~geods_cli.tables.figures` — DTWD bars, ablation heat maps;
-- :mod:`~geods_cli.tables.stability` — CONDOR-style grid stability check;
 - :mod:`~geods_cli.tables.timing` — seconds/epoch side by side, machine description;
 - the LASA benchmark's rows, deployed columns, table and figures: :mod:`geods_cli.lasa`;
 - :mod:`~geods_cli.tables.robot` — the robot table from ``geods simulate`` runs (and the script that
@@ -30,7 +29,6 @@ from geods_cli.tables.schema import ExperimentConfig, ReproduceConfig
 _LAZY = {
     "Table": "builders", "ablation_table": "builders", "evaluation_table": "builders",
     "training_table": "builders", "write_table": "builders",
-    "stability_check": "stability",
 }
 
 __all__ = ["ExperimentConfig", "ReproduceConfig", "SWEEP_HINT", *sorted(_LAZY)]

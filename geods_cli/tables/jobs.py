@@ -392,7 +392,8 @@ def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
             shutil.rmtree(p)
     cfg = EvaluateConfig(
         run=str(train_dir), run_dir=str(partial),
-        eval=EvalSettings(dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"], figures=False),
+        # no grid-start check here: the experiment's own `stability` section runs it (stability.json)
+        eval=EvalSettings(dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"], figures=False, check_grid=0),
     )
     run_evaluate(cfg)
     os.replace(partial, folder)
@@ -420,7 +421,7 @@ STABILITY = "stability.npz"
 
 def _stability(loaded, settings: dict, folder: Path) -> dict:
     """Grid stability check; the rollouts (every 0.4 s, float32) go to ``stability.npz``."""
-    from geods_cli.tables.stability import stability_check
+    from geods_cli.stability import stability_check
 
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
     res = stability_check(

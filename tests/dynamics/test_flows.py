@@ -305,7 +305,7 @@ def test_exact_flow_grid_check_has_no_failures_where_euler_blows_up():
     flow reaches x* from every grid start."""
     import numpy as np
 
-    from geods_cli.tables.stability import stability_check
+    from geods_cli.stability import stability_check
 
     model = randomise(EuclideanizingFlow(2, n_layers=10, n_features=40, seed=2).double(), 5, std=0.8)
     pts = np.random.default_rng(0).uniform(-1, 1, (50, 2))

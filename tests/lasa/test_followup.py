@@ -17,7 +17,7 @@ from geods_cli.tables.experiment import compose_train
 from geods_cli.tables.jobs import job_dir, make_spec, run_job
 from geods_cli.tables.schema import (DeployConfig, ExactConfig, ExperimentConfig, FollowupConfig, RefineConfig,
                                      StabilityConfig, check_experiment)
-from geods_cli.tables.stability import stability_check
+from geods_cli.stability import stability_check
 
 # a horizon far too short for most starts: the follow-up has something to do
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 1.0, "dt": 0.05}

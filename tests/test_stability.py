@@ -9,7 +9,7 @@ import torch
 from geods_cli.dynamics.spd import SPDMatrix
 from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
 from geods_cli.geometry.mlp import PsiMLP
-from geods_cli.tables.stability import grid_starts, stability_check
+from geods_cli.stability import grid_starts, stability_check
 
 
 def _flat_psi(dim=2):
