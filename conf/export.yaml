@@ -8,6 +8,9 @@ defaults:
 
 run: ???                   # the train run directory to export
 format: onnx               # onnx (onnxruntime, C/C++/C#/Java/Python) | torchscript (torch.jit.load, libtorch)
+deploy: auto               # auto: the system as it is meant to run (first order: with its speed floor, docs/design.md §2.6);
+                           # none: the trained field unchanged
+speed_floor: 0.02          # rho of the first-order deployed form: never slower than rho |K(x - x*)|
 check:                     # the file against the torch model, in float32, before anything is written
   states: 10000            # 40 % in the data box, 40 % in the box enlarged `far` times, 20 % around the attractor
   far: 10.0

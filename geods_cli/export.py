@@ -7,8 +7,12 @@
   shapes and dtypes, the geods version, the source run and the check below;
 - ``config.yaml``, ``provenance.json``, ``metrics.json`` as every run.
 
-The file computes in float32 exactly the field of :meth:`geods_cli.runs.LoadedRun.field`:
-order 1 maps ``x`` (B, d) to the velocity ẋ (B, d); order 2 maps ``(x, v)`` (B, d) each to the
+The file computes in float32 the system as it is meant to run (``deploy=auto``, the default): a
+first-order manifold system in its deployed form, the speed floor
+(:class:`~geods_cli.dynamics.deployed.SpeedFloor`, ρ = ``speed_floor``: the trained paths, never
+slower than ρ|K(x − x*)|, so no start crawls where ∇ψ is steep); other systems as trained.
+``deploy=none`` exports the trained field of :meth:`geods_cli.runs.LoadedRun.field` unchanged.
+Order 1 maps ``x`` (B, d) to the velocity ẋ (B, d); order 2 maps ``(x, v)`` (B, d) each to the
 acceleration ẍ (B, d). B is free: one state is B = 1.
 
 Before anything is written, the file is loaded back by the runtime a controller would use
@@ -64,6 +68,8 @@ class CheckSettings:
 class ExportConfig:
     run: str = "???"              # the train run directory to export
     format: Literal["onnx", "torchscript"] = "onnx"
+    deploy: Literal["auto", "none"] = "auto"  # auto: first order with its speed floor; none: the trained field
+    speed_floor: Positive = 0.02  # rho of the first-order deployed form
     check: CheckSettings = field(default_factory=CheckSettings)
     latency_calls: NonNegativeInt = 2000  # single-state calls timed for metrics.json (0: no timing)
     run_dir: Optional[str] = None
@@ -231,14 +237,26 @@ def single_state_latency(policy, dim: int, order: int, calls: int = 2000, seed: 
 # --------------------------------------------------------------------------- the task
 
 
-def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings) -> dict:
+def deployed_system(model, deploy: str = "auto", speed_floor: float = 0.02) -> tuple[torch.nn.Module, str]:
+    """The system to run and its description: with ``deploy="auto"`` a first-order manifold system
+    wrapped in its speed floor, anything else (and ``deploy="none"``) as trained."""
+    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.dynamics.systems import FirstOrderDS
+
+    if deploy == "auto" and isinstance(model, FirstOrderDS):
+        return SpeedFloor(model, speed_floor), f"speed floor (rho {speed_floor:g})"
+    return model, "none"
+
+
+def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings, deploy: str = "auto",
+                  speed_floor: float = 0.02) -> dict:
     """Write the policy file of ``loaded`` into ``folder`` and check it; returns the policy.json dict.
 
     Raises :class:`RunError` (one line) if the exporter fails or the check exceeds its tolerance.
     """
-    system = loaded.model
-    if not hasattr(system, "order") or system.order not in (1, 2):
+    if not hasattr(loaded.model, "order") or loaded.model.order not in (1, 2):
         raise RunError(f"run {loaded.path} holds no first- or second-order system; nothing to export")
+    system, deployed = deployed_system(loaded.model, deploy, speed_floor)
     module = PolicyModule(system)
     inputs, outputs = _io(module.order, system.dim, loaded.train.units)
     path = folder / FILES[fmt]
@@ -259,7 +277,7 @@ def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings) -> dict:
         "format": fmt, "file": path.name, "order": module.order, "dim": int(system.dim),
         "units": loaded.train.units, "attractor": [float(a) for a in system.attractor.detach().numpy()],
         "inputs": inputs, "outputs": outputs, "dtype": "float32",
-        "model": loaded.config.model.kind, "dataset": loaded.config.dataset,
+        "model": loaded.config.model.kind, "deployed": deployed, "dataset": loaded.config.dataset,
         "geods_version": __version__, "source_run": str(Path(loaded.path).resolve()),
         "check": {"states": int(sum(len(x) for x, _ in states.values())), "tolerance": check.tolerance,
                   "relative_error": errors, "far": check.far},
@@ -272,12 +290,12 @@ def run_export(cfg: ExportConfig) -> Path:
 
     loaded = runs.load_run(cfg.run)
     with tempfile.TemporaryDirectory(prefix="geods-export-") as scratch:
-        policy = export_policy(loaded, cfg.format, Path(scratch), cfg.check)
+        policy = export_policy(loaded, cfg.format, Path(scratch), cfg.check, cfg.deploy, cfg.speed_floor)
         tag = Path(cfg.run).name + f"_{cfg.format}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("export", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
         shutil.move(str(Path(scratch) / policy["file"]), run_dir / policy["file"])
     (run_dir / POLICY_JSON).write_text(json.dumps(policy, indent=2) + "\n")
-    metrics = {"format": cfg.format, "order": policy["order"], "dim": policy["dim"],
+    metrics = {"format": cfg.format, "order": policy["order"], "dim": policy["dim"], "deployed": policy["deployed"],
                **{f"error_{k}": v for k, v in policy["check"]["relative_error"].items()}}
     if cfg.latency_calls:
         lat = single_state_latency(load_policy(run_dir / policy["file"]), policy["dim"], policy["order"],

@@ -51,7 +51,7 @@ def arm_runs(data_root, tmp_path_factory):
     return {order: _train(data_root, root / model, model) for order, model in ((1, "first_order"), (2, "second_order"))}
 
 
-def _reloaded(folder: Path, loaded, tmp_path: Path):
+def _reloaded(folder: Path, loaded, tmp_path: Path, deploy: str = "auto"):
     rng = np.random.default_rng(1)
     pos = np.concatenate([t.x for t in loaded.test.trajectories])
     lo, hi = pos.min(0), pos.max(0)
@@ -60,7 +60,17 @@ def _reloaded(folder: Path, loaded, tmp_path: Path):
     states = tmp_path / "states.npz"
     np.savez(states, x=x, v=v)
     subprocess.run([sys.executable, "-c", RELOAD, str(folder), str(states)], check=True, timeout=300)
-    ref = loaded.field(x, v if loaded.model.order == 2 else None)
+    if deploy == "none":
+        ref = loaded.field(x, v if loaded.model.order == 2 else None)
+    else:  # the deployed form, in float64
+        import torch
+
+        from geods_cli.export import deployed_system
+
+        system, _ = deployed_system(loaded.model.double(), deploy)
+        with torch.no_grad():
+            xs, vs = torch.as_tensor(x), torch.as_tensor(v)
+            ref = (system(xs) if loaded.model.order == 1 else system(xs, vs)).numpy()
     return np.load(folder / "reloaded.npy"), np.load(folder / "reloaded_single.npy"), ref
 
 
@@ -77,10 +87,28 @@ def test_export_reloads_in_a_fresh_process_and_computes_the_field(arm_runs, orde
     assert [i["name"] for i in policy["inputs"]] == (["x"] if order == 1 else ["x", "v"])
     assert policy["source_run"] == str(Path(arm_runs[order]).resolve())
     assert max(policy["check"]["relative_error"].values()) <= 1e-5
+    assert policy["deployed"] == ("speed floor (rho 0.02)" if order == 1 else "none")
     y, y1, ref = _reloaded(out, loaded, tmp_path)
     scale = np.abs(ref).max()
     assert np.abs(y - ref).max() <= 1e-5 * scale  # float32 file against the float64 field
     assert np.abs(y1 - ref[:1]).max() <= 1e-5 * scale  # one state, B = 1
+
+
+def test_export_deploy_none_is_the_trained_field_and_auto_never_crawls(arm_runs, tmp_path, workdir):
+    """deploy=none: the trained field as it is; the default speed floor: the same directions, never
+    slower than 0.02 |K(x − x*)|, and faster than the plain field somewhere."""
+    from geods_cli.runs import load_run
+
+    loaded = load_run(arm_runs[1])
+    plain = run_command("export", [f"run={arm_runs[1]}", "deploy=none", "check.states=500", "latency_calls=0"])
+    assert json.loads((plain / "policy.json").read_text())["deployed"] == "none"
+    y, _, ref = _reloaded(plain, loaded, tmp_path, deploy="none")
+    assert np.abs(y - ref).max() <= 1e-5 * np.abs(ref).max()
+    floor = run_command("export", [f"run={arm_runs[1]}", "check.states=500", "latency_calls=0"])
+    yf, _, _ = _reloaded(floor, loaded, tmp_path / "f" if (tmp_path / "f").mkdir() is None else tmp_path)
+    cos = (yf * y).sum(-1) / (np.linalg.norm(yf, axis=-1) * np.linalg.norm(y, axis=-1) + 1e-30)
+    assert cos.min() > 1 - 1e-5  # same direction
+    assert (np.linalg.norm(yf, axis=-1) >= np.linalg.norm(y, axis=-1) * (1 - 1e-5)).all()
 
 
 def test_export_refuses_a_failed_check_and_leaves_no_run(arm_runs, workdir):

@@ -104,7 +104,8 @@ class SpeedFloor(DynamicalSystem):
     def scale(self, x: Tensor, f: Tensor) -> Tensor:
         """s(x) of shape (B, 1) given f = base(x)."""
         flat = ((x - self.attractor) @ self.base.stiffness().t()).norm(dim=-1, keepdim=True)
-        return (self.floor * flat / f.norm(dim=-1, keepdim=True).clamp_min(self.eps)).clamp_min(1.0)
+        tiny = max(self.eps, torch.finfo(f.dtype).tiny)  # (1e-300 underflows in float32: 0/0 at x*)
+        return (self.floor * flat / f.norm(dim=-1, keepdim=True).clamp_min(tiny)).clamp_min(1.0)
 
     def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
         f = self.base(x)

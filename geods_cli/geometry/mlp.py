@@ -64,6 +64,28 @@ ACTIVATIONS: dict[str, tuple[Callable[[Tensor], Tensor], _Deriv]] = {
 }
 
 
+def _reverse_sweep(x: Tensor, sigma, deriv, params) -> tuple[Tensor, Tensor, list[Tensor]]:
+    """ψ(x) (B, 1), ∇ψ(x) (B, d) of a one-output MLP with weights ``params`` = (W_1, b_1, …, W_L, b_L)
+    by the reverse sweep of :class:`_ReverseGradient`, and what its backward needs (y, d, σ'', u, p
+    of the hidden layers). Plain tensor code: also the inference path (no graph, traceable)."""
+    W, b = params[0::2], params[1::2]
+    n_hidden = len(W) - 1
+    z = torch.nn.functional.linear(x, W[0], b[0])
+    ys, d1s, d2s = [], [], []
+    for l in range(1, n_hidden + 1):
+        y = sigma(z)
+        d1, d2 = deriv(y, z)
+        ys.append(y), d1s.append(d1), d2s.append(d2)
+        z = torch.nn.functional.linear(y, W[l], b[l])
+    us, ps = [None] * n_hidden, [None] * n_hidden
+    us[-1] = d1s[-1] * W[-1]
+    for l in range(n_hidden - 2, -1, -1):
+        ps[l] = us[l + 1] @ W[l + 1]
+        us[l] = ps[l] * d1s[l]
+    grad = (W[0].t() @ us[0].t()).t()
+    return z, grad, [*ys, *d1s, *d2s, *us, *ps[:-1]]
+
+
 class _ReverseGradient(torch.autograd.Function):
     """(ψ(x), ∇ψ(x)) of a one-output MLP by a reverse sweep, differentiable once in x and the weights.
 
@@ -82,26 +104,10 @@ class _ReverseGradient(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, x, sigma, deriv, *params):
-        W, b = params[0::2], params[1::2]
-        n_hidden = len(W) - 1
-        z = torch.nn.functional.linear(x, W[0], b[0])
-        zs, ys, d1s, d2s = [], [], [], []
-        for l in range(1, n_hidden + 1):
-            y = sigma(z)
-            d1, d2 = deriv(y, z)
-            zs.append(z), ys.append(y), d1s.append(d1), d2s.append(d2)
-            z = torch.nn.functional.linear(y, W[l], b[l])
-        value = z
-        us, ps = [None] * n_hidden, [None] * n_hidden
-        ps[-1] = W[-1]
-        us[-1] = d1s[-1] * W[-1]
-        for l in range(n_hidden - 2, -1, -1):
-            ps[l] = us[l + 1] @ W[l + 1]
-            us[l] = ps[l] * d1s[l]
-        grad = (W[0].t() @ us[0].t()).t()
-        ctx.n_hidden = n_hidden
+        value, grad, saved = _reverse_sweep(x, sigma, deriv, params)
+        ctx.n_hidden = len(params) // 2 - 1
         ctx.set_materialize_grads(False)
-        ctx.save_for_backward(x, *params, *ys, *d1s, *d2s, *us, *ps[:-1])
+        ctx.save_for_backward(x, *params, *saved)
         return value, grad
 
     @staticmethod
@@ -206,7 +212,10 @@ class PsiMLP(Embedding):
     def jet(self, x: Tensor, v: Tensor | None = None) -> Jet:
         if v is None and self.n_out == 1 and len(self.layers) > 1:
             params = [p for layer in self.layers for p in (layer.weight, layer.bias)]
-            value, grad = _ReverseGradient.apply(x, self._sigma, self._deriv, *params)
+            if torch.is_grad_enabled() and (x.requires_grad or any(p.requires_grad for p in params)):
+                value, grad = _ReverseGradient.apply(x, self._sigma, self._deriv, *params)
+            else:  # inference: the same sweep without a graph (and traceable by the exporters)
+                value, grad, _ = _reverse_sweep(x, self._sigma, self._deriv, params)
             return Jet(value, grad.unsqueeze(1))
         d, b = self.dim, x.shape[0]
         first = self.layers[0]
