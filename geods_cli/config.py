@@ -115,6 +115,9 @@ class TrainSettings:
     # torch.compile the loss and its backward (inductor, artefacts cached on disk); eager with one
     # warning line where it cannot compile. Results equal eager's within float32 rounding.
     compile: bool = False
+    # second order without init_from: first fit the first-order flow on the same psi and K (same settings),
+    # then the second order from it (the paper's incremental learning, in one run)
+    warm_start: bool = False
 
 
 @dataclass

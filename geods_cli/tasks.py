@@ -109,14 +109,40 @@ def _init_from(model, source: str, cfg: TrainConfig) -> None:
             f"init_from run {source} has another psi/stiffness architecture ({str(err).splitlines()[0][:80]}); "
             "use the same model.psi and model.stiffness settings"
         ) from None
+    _critical_damping(model, cfg)
+
+
+def _critical_damping(model, cfg: TrainConfig) -> None:
+    """A second-order model started from first-order ψ and K: a learnable D without an explicit
+    ``model.damping.init`` starts critically damped, D = 2√K."""
     if hasattr(model, "damping"):
         from geods_cli.dynamics.spd import SPDMatrix, spd_sqrt
 
+        dtype = next(model.parameters()).dtype
         with torch.no_grad():
             crit = 2.0 * spd_sqrt(model.stiffness().double())
         if model.damping.learnable and cfg.model.damping.init is None:
             fresh = SPDMatrix(model.dim, model.damping.structure, crit.to(dtype), True)
             model.damping.load_state_dict(fresh.state_dict())
+
+
+def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> History:
+    """Incremental learning in one run (the paper's recommendation for second order): fit the
+    first-order gradient flow on the same ψ and K to the demonstrated velocities, under the same
+    settings, then start the second order from it with D critically damped. Returns the
+    first-order history. Interrupted here, nothing is saved yet: the command is simply rerun."""
+    from geods_cli.dynamics.systems import FirstOrderDS
+
+    first = FirstOrderDS(model.embedding, model.stiffness, model.attractor)  # shares ψ and K with `model`
+    settings = replace(cfg.train, warm_start=False, checkpoint_every=0, keep_best=False)
+    runs.log.info("warm start: first order on the same psi and K")
+    try:
+        history = _fit_with_progress(first, TrainData(data.x, data.v), settings, None, None, progress)
+    except KeyboardInterrupt:
+        raise Interrupted("training interrupted during the first-order warm start (nothing saved yet); "
+                          "rerun the same command") from None
+    _critical_damping(model, cfg)
+    return history
 
 
 def _history_csv(path: Path, history: History) -> None:
@@ -164,6 +190,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
 
     use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
     parts = runs.add_numerics(parts, state.epoch if state else 0)
+    t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
     if cfg.init_from and state is None:
@@ -174,13 +201,15 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     if state is None and not cfg.init_from and getattr(cfg.model.stiffness, "init_mode", "") == "descent":
         _descent_start(model, data, cfg.model)
     settings = cfg.train
+    warm = None
+    if state is None and not cfg.init_from and settings.warm_start and cfg.model.kind == "second_order":
+        warm = _warm_start(model, data, cfg, progress)
     if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
         settings = _rana_settings(model, settings, data)
 
     def checkpoint(s: TrainState) -> None:
         runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts})
 
-    t0 = time.perf_counter()
     try:
         history = _fit_with_progress(model, data, settings, state, checkpoint, progress)
     except KeyboardInterrupt:
@@ -216,6 +245,9 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     }
     if history.kept_epoch is not None:
         metrics["kept_epoch"] = history.kept_epoch
+    if warm is not None:
+        metrics.update(warm_start_epochs=len(warm.loss), warm_start_seconds=warm.seconds[-1] if warm.seconds else 0.0,
+                       warm_start_loss=warm.final_loss)
     runs.write_metrics(run_dir, metrics)
     _history_csv(run_dir / runs.HISTORY, history)
     from geods_cli.plots import loss_curve

@@ -19,3 +19,23 @@ def test_arm2_demo1_dtwd_within_published_error_bar(kind, bound, data_root, work
     m = json.loads((ev / "metrics.json").read_text())
     assert m["dtwd"] <= bound, m
     assert m["final_distance"] < 0.05  # the rollouts end at the attractor
+
+
+def test_warm_start_is_init_from_a_first_order_run_in_one_run(data_root, workdir):
+    """train.warm_start: the second order fits the first-order flow on its own ψ and K first, then
+    itself: the same model, bit for bit, as a first-order run followed by init_from=<it>."""
+    import torch
+
+    from geods_cli.runs import load_run
+
+    tiny = [f"data.root={data_root}", "data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=25",
+            "train.checkpoint_every=0"]
+    warm = run_command("train", [*tiny, "model=second_order", "train.warm_start=true"])
+    first = run_command("train", [*tiny, "model=first_order"])
+    chained = run_command("train", [*tiny, "model=second_order", f"init_from={first}"])
+    m = json.loads((warm / "metrics.json").read_text())
+    assert m["warm_start_epochs"] == 25 and m["epochs"] == 25
+    a, b = load_run(warm).model.state_dict(), load_run(chained).model.state_dict()
+    assert a.keys() == b.keys()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)

@@ -18,3 +18,5 @@ stall_window: null         # W: stop when the lowest loss improved by less than 
 stall_improvement: 0.05    # iterations (a fraction); null: off, the paper's budget (max_epochs or tol)
 compile: false             # true: torch.compile the loss and backward (equal within float32 rounding; cached on disk;
                            # eager with a warning where no compiler works)
+warm_start: false          # true: a second order without init_from first fits the first-order flow on the same psi and
+                           # K (these settings), then starts from it (the paper's incremental learning in one run)

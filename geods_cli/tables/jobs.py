@@ -121,6 +121,8 @@ def job_key(spec: dict) -> str:
         train.get("data", {}).pop("settle_tail", None)
     if not train.get("train", {}).get("keep_best", True):  # the last iterate (the default): keys unchanged
         train["train"].pop("keep_best")
+    if not train.get("train", {}).get("warm_start", True):  # no first-order warm start (the default): keys unchanged
+        train["train"].pop("warm_start")
     if train.get("train", {}).get("stall_window", 0) is None:  # no stall rule (the paper's budget): keys unchanged
         train["train"].pop("stall_window")
         train["train"].pop("stall_improvement", None)
