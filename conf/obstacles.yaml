@@ -23,6 +23,8 @@ seed: 0
 field: flat
 motion: first            # set by the motion preset above (motion=<name>)
 method: direct           # direct (ψ̂ = ψ + Σ η k) | classical (ambient obstacle metric)
+deploy: auto             # auto: a trained first-order field with its speed floor (same paths, never slower than
+speed_floor: 0.02        # speed_floor |K(x - x*)|: docs/design.md §2.6) | none: as trained; flat fields: unaffected
 
 flat:                    # the hand-made base field of field=flat
   dim: 2

@@ -2,7 +2,7 @@
 #   geods train dataset=arm2_demo1 model=second_order seed=3
 defaults:
   - model: second_order
-  - train: paper
+  - train: fast             # fast: stop when the loss stalls (seconds); paper: the tables' 5000-iteration budget
   - hydra: geods
   - _self_
   - experiment: null       # e.g. experiment=franka_first_order: conf/experiment/<name>.yaml, "# @package _global_", applied last

@@ -170,6 +170,14 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
     return system
 
 
+def _deployed(system: DynamicalSystem, floor: float) -> DynamicalSystem:
+    """A trained first-order manifold field with its speed floor (the deployed form), else as is."""
+    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.dynamics.systems import FirstOrderDS
+
+    return SpeedFloor(system, floor) if isinstance(system, FirstOrderDS) else system
+
+
 def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
     """Assemble the field, its modifiers, the obstacle, its kernels and the starts."""
     torch.manual_seed(s.seed)
@@ -211,6 +219,8 @@ def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
         system = hybrid(base, gated, s.method, s.hybrid.tau, s.hybrid.level, s.hybrid.cos_ref)
     system = _with_dissipation(system, s, reference)
     free = _with_dissipation(free, s, reference)
+    if s.deploy == "auto" and field.source != "flat" and s.motion == "first":
+        system, free = _deployed(system, s.speed_floor), _deployed(free, s.speed_floor)
     starts = build_starts(s.starts, obstacle, attractor, s.seed, field.test_starts)
     if s.motion == "first" and s.starts.kind == "ring":
         included = starts.axis_angle.numpy() >= s.starts.exclude_angle
@@ -267,7 +277,9 @@ def _write_summary(path: Path, s: ObstacleSettings, metrics: dict, field: Field,
     lines = [f"# Obstacle scenario `{s.name}`", "",
              f"field `{field.source}`, obstacle `{s.obstacle.shape}`, method `{s.method}`, motion `{s.motion}`, "
              f"kernel `{s.kernel.type}` (η = {s.kernel.weight}, ε = {s.kernel.epsilon}), "
-             f"{metrics['n_starts']} starts ({s.starts.kind}), {s.rollout.duration} s at dt = {s.rollout.dt}", "",
+             f"{metrics['n_starts']} starts ({s.starts.kind}), {s.rollout.duration} s at dt = {s.rollout.dt}"
+             + (f", deployed with the speed floor {s.speed_floor:g}" if s.deploy == "auto" and field.source != "flat"
+                and s.motion == "first" else ""), "",
              "| metric | value |", "|---|---|"]
     lines += [f"| {k} | {_fmt(v)} |" for k, v in metrics.items()]
     if warning:

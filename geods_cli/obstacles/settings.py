@@ -259,6 +259,10 @@ class ObstacleSettings:
     field: str = "flat"
     motion: Motion = "first"
     method: Literal["direct", "classical"] = "direct"
+    # a trained first-order field runs in its deployed form (the speed floor: the same paths, never slower
+    # than speed_floor |K(x - x*)|); none: as trained. The flat field and second-order motions are unaffected.
+    deploy: Literal["auto", "none"] = "auto"
+    speed_floor: Positive = 0.02
     flat: FlatFieldSettings = _field(default_factory=FlatFieldSettings)
     obstacle: ObstacleSpec = _field(default_factory=ObstacleSpec)
     kernel: KernelSettings = _field(default_factory=KernelSettings)

@@ -42,6 +42,8 @@ class ObstaclesCommand:
     field: str = "flat"
     motion: str = "first"
     method: str = "direct"
+    deploy: str = "auto"
+    speed_floor: float = 0.02
     flat: Any = None
     obstacle: Any = None
     kernel: Any = None

@@ -124,3 +124,24 @@ def test_suite_results_page_holds_the_scenario_table(tmp_path):
     page = _results_page(tmp_path / "run", tmp_path / "docs").read_text()
     assert page.startswith("<!-- written by: geods obstacles") and "# Obstacles results" in page
     assert "| ball | 32/32 |" in page and "Machine: " in page
+
+
+def test_a_trained_first_order_field_runs_deployed_unless_deploy_none():
+    """deploy=auto wraps a trained first-order field (and its obstacle-free twin) in the speed floor;
+    deploy=none and the flat field keep the system as built."""
+    import torch
+
+    from geods_cli.dynamics import FirstOrderDS, SPDMatrix
+    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.geometry import PsiMLP
+    from geods_cli.obstacles.runner import build_scenario
+
+    torch.manual_seed(0)
+    trained = FirstOrderDS(PsiMLP(2, (8, 8)), SPDMatrix(2))
+    auto = build_scenario(settings_from_dict({"plots": {"enabled": False}}), trained)
+    assert isinstance(auto.system, SpeedFloor) and isinstance(auto.free, SpeedFloor)
+    assert auto.system.floor == 0.02
+    plain = build_scenario(settings_from_dict({"deploy": "none"}), trained)
+    assert not isinstance(plain.system, SpeedFloor)
+    flat = build_scenario(settings_from_dict({}))
+    assert not isinstance(flat.system, SpeedFloor)
