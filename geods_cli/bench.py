@@ -67,7 +67,7 @@ def _train_step(model, x, v, a, compile: bool = False):
     :func:`geods_cli.training.loss_and_backward` (eager, or compiled as ``train.compile`` does)."""
     from geods_cli.training import TrainData, loss_and_backward
 
-    opt = torch.optim.Adam(model.parameters(), lr=1e-3)
+    opt = torch.optim.Adam(model.parameters(), lr=1e-3, fused=True)  # as training.make_optimizer
     loss_backward = loss_and_backward(model, TrainData(x, v, a), "mse", compile)
 
     def step():

@@ -157,7 +157,9 @@ def loss_and_backward(model: torch.nn.Module, data: TrainData, kind: str, compil
 
 
 def make_optimizer(model: torch.nn.Module, s: TrainSettings):
-    opt = torch.optim.Adam(model.parameters(), lr=s.lr, weight_decay=s.weight_decay)
+    """Adam (fused into one kernel over all parameters: the same update within float32 rounding, a
+    fraction of the per-tensor loop's time) and ReduceLROnPlateau."""
+    opt = torch.optim.Adam(model.parameters(), lr=s.lr, weight_decay=s.weight_decay, fused=True)
     sched = torch.optim.lr_scheduler.ReduceLROnPlateau(
         opt, mode="min", factor=s.plateau_factor, patience=s.plateau_patience, threshold=s.plateau_threshold
     )
