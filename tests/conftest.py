@@ -14,7 +14,7 @@ if os.environ.get("PYTEST_XDIST_WORKER"):
 
     torch.set_num_threads(1)
 
-TINY = ["data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=30", "train.checkpoint_every=10"]
+TINY = ["train=paper", "data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=30", "train.checkpoint_every=10"]
 
 
 @pytest.fixture(scope="session")

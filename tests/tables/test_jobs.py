@@ -14,7 +14,7 @@ from geods_cli.tables.jobs import is_complete, job_dir, job_key, make_spec, read
 from geods_cli.tables.sweep import launch, pending
 from geods_cli.tables.schema import ExperimentConfig, GridConfig, SweepConfig
 
-TINY = ["model=first_order", "data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=20",
+TINY = ["train=paper", "model=first_order", "data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=20",
         "train.checkpoint_every=10"]
 RECOVERY = {"retries": 2, "lr_factor": 1e-4, "grad_clip": 1.0, "soft_factor": 1.0}
 
