@@ -138,8 +138,9 @@ def bump(system: DynamicalSystem, data: Tensor, radius: float, neighbours: int =
 
 
 def manifold_of(system: DynamicalSystem) -> ManifoldDS | GeodesicDS:
-    """The innermost system that owns an embedding (unwraps :class:`Modifier` wrappers)."""
-    while isinstance(system, Modifier):
+    """The innermost system that owns an embedding (unwraps :class:`Modifier` wrappers and the
+    deployed forms, which wrap a ``base`` system too)."""
+    while isinstance(system, Modifier) or isinstance(getattr(system, "base", None), DynamicalSystem):
         system = system.base
     if not isinstance(system, (ManifoldDS, GeodesicDS)):
         raise TypeError(f"a {type(system).__name__} has no embedding to modify")

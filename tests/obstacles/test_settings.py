@@ -145,3 +145,22 @@ def test_a_trained_first_order_field_runs_deployed_unless_deploy_none():
     assert not isinstance(plain.system, SpeedFloor)
     flat = build_scenario(settings_from_dict({}))
     assert not isinstance(flat.system, SpeedFloor)
+
+
+def test_a_deployed_scenario_draws_its_figures(tmp_path):
+    """A trained first-order field under its speed floor (the default) runs and draws its figures
+    (they unwrap the deployed form to reach the manifold)."""
+    import torch
+
+    from geods_cli.dynamics import FirstOrderDS, SPDMatrix
+    from geods_cli.geometry import PsiMLP
+    from geods_cli.obstacles.runner import run_obstacles
+
+    torch.manual_seed(0)
+    s = settings_from_dict({"plots": {"resolution": 8, "formats": ["png"]}, "rollout": {"duration": 2.0},
+                            "starts": {"count": 4}})
+    metrics = run_obstacles(s, tmp_path, FirstOrderDS(PsiMLP(2, (8, 8)), SPDMatrix(2)))
+    assert metrics["n_starts"] >= 2
+    assert sorted(p.suffix for p in (tmp_path / "figures").glob("*")) and all(
+        p.suffix == ".png" for p in (tmp_path / "figures").glob("*"))
+    assert "deployed with the speed floor 0.02" in (tmp_path / "summary.md").read_text()
