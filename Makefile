@@ -14,7 +14,7 @@ export MPLBACKEND := Agg
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
-	@echo "make test              fast test suite on TEST_JOBS=2 pytest-xdist workers (~6 min on 2 cores; TEST_JOBS=0: one process)"
+	@echo "make test              fast test suite on TEST_JOBS=2 pytest-xdist workers (~5 min on 2 cores; TEST_JOBS=0: one process)"
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
