@@ -134,7 +134,7 @@ def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> His
     from geods_cli.dynamics.systems import FirstOrderDS
 
     first = FirstOrderDS(model.embedding, model.stiffness, model.attractor)  # shares ψ and K with `model`
-    settings = replace(cfg.train, warm_start=False, checkpoint_every=0, keep_best=False)
+    settings = replace(cfg.train, warm_start=False, checkpoint_every=0)  # as a first-order run with these settings
     runs.log.info("warm start: first order on the same psi and K")
     try:
         history = _fit_with_progress(first, TrainData(data.x, data.v), settings, None, None, progress)
