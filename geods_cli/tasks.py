@@ -308,10 +308,12 @@ def _evaluated_model(loaded, settings):
 def grid_check(loaded, settings) -> dict:
     """The grid-start check of a trained run (:func:`geods_cli.stability.stability_check` over all its
     demonstrations' positions): ``check_reached`` (the share of the grid's starts that reach x* within
-    the horizon), ``check_starts``, ``check_diverged``, and for a first-order manifold system the same
-    of its deployed form, the speed floor (``check_reached_deployed``, ...)."""
+    the horizon), ``check_starts``, ``check_diverged``, and the same of its deployed form
+    (``check_reached_deployed``, ...; :mod:`geods_cli.deployment`): a first order with its speed
+    floor, a second order started from a first-order run (``init_from``) steered toward that run."""
+    from geods_cli.deployment import directional_deployment
     from geods_cli.dynamics.deployed import SpeedFloor
-    from geods_cli.dynamics.systems import FirstOrderDS
+    from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
     from geods_cli.stability import stability_check
 
     points = np.concatenate([t.x for t in (*loaded.train.trajectories, *loaded.test.trajectories)])
@@ -320,6 +322,13 @@ def grid_check(loaded, settings) -> dict:
     systems = {"": loaded.model}
     if isinstance(loaded.model, FirstOrderDS):
         systems["_deployed"] = SpeedFloor(loaded.model.to(torch.float64), settings.check_floor)
+    elif isinstance(loaded.model, SecondOrderDS) and loaded.config.init_from:
+        try:
+            reference = runs.load_run(loaded.config.init_from)
+        except Exception as err:  # noqa: BLE001 — the reference run moved or is gone: the plain check stands
+            runs.log.warning("grid check: no deployed form (init_from run %s: %s)", loaded.config.init_from, err)
+        else:
+            systems["_deployed"] = directional_deployment(loaded.model, reference.model, loaded.train)
     out = {}
     for suffix, system in systems.items():
         r = stability_check(system, points, **kw)

@@ -39,3 +39,20 @@ def test_warm_start_is_init_from_a_first_order_run_in_one_run(data_root, workdir
     assert a.keys() == b.keys()
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_evaluate_checks_the_grid_for_the_plain_and_the_deployed_system(data_root, workdir):
+    """geods evaluate's grid-start check: the plain system and its deployed form, a first order with
+    its speed floor and a second order started from it steered toward it (shares in [0, 1])."""
+    tiny = [f"data.root={data_root}", "train=paper", "data.n_points=80", "model.psi.hidden=[8,8]",
+            "train.max_epochs=20", "train.checkpoint_every=0"]
+    check = ["eval.figures=false", "eval.check_grid=3", "eval.check_horizon=2"]
+    first = run_command("train", [*tiny, "model=first_order"])
+    second = run_command("train", [*tiny, "model=second_order", f"init_from={first}"])
+    for run in (first, second):
+        m = json.loads((run_command("evaluate", [f"run={run}", *check]) / "metrics.json").read_text())
+        assert m["check_starts"] == m["check_starts_deployed"] == 9
+        assert 0.0 <= m["check_reached"] <= 1.0 and 0.0 <= m["check_reached_deployed"] <= 1.0
+    off = json.loads((run_command("evaluate", [f"run={first}", "eval.figures=false", "eval.check_grid=0"])
+                      / "metrics.json").read_text())
+    assert "check_reached" not in off

@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli import runs
+from geods_cli.deployment import data_energy, data_potential, data_speed
 from geods_cli.lasa.posthoc import measure_all
 
 __all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy",
@@ -104,40 +105,6 @@ def _directional(second, first, directional: float, in_metric: bool = False, nor
                                speed_scale=speed_scale, gate_at_rest=gate_at_rest, gate_mode=gate_mode,
                                energy_floor=energy_floor, descent_budget=descent_budget)
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), params)
-
-
-def _data_max(quantity, model, data) -> float:
-    """The largest value of ``quantity(model, x, ẋ)`` over the samples of the demonstrations ``data``."""
-    import torch
-
-    from geods_cli.data import stack
-
-    x, v, _ = stack(data)
-    with torch.no_grad():
-        return float(quantity(model.to(torch.float64), torch.as_tensor(x), torch.as_tensor(v)).max())
-
-
-def data_energy(model, data) -> float:
-    """The largest energy V = ½|ẋ|²_G + ½(x − x*)ᵀK(x − x*) of the second-order ``model`` over the
-    samples (x, ẋ) of the demonstrations ``data`` (a Dataset): the scale of ``deploy.energy_cap``."""
-    return _data_max(lambda m, x, v: m.energy(x, v), model, data)
-
-
-def data_potential(model, data) -> float:
-    """The largest potential φ = ½(x − x*)ᵀK(x − x*) of ``model`` over the positions of the
-    demonstrations ``data`` (a Dataset): with :func:`data_energy`, the scale of ``deploy.descent_budget``."""
-    return _data_max(lambda m, x, v: m.potential(x), model, data)
-
-
-def data_speed(data) -> float:
-    """The median speed |ẋ| over the samples of the demonstrations ``data`` (a Dataset): the scale of
-    ``deploy.speed_scale``."""
-    import numpy as np
-
-    from geods_cli.data import stack
-
-    _, v, _ = stack(data)
-    return float(np.median(np.linalg.norm(np.asarray(v), axis=-1)))
 
 
 def deployed_model(record: dict):
