@@ -54,18 +54,18 @@ def test_train_evaluate_first_and_second_order(workdir, tiny, trained):
 
     a, b = load_run(trained), load_run(second)
     assert b.model.order == 2 and a.model.order == 1
-    ev = _ok(geods("evaluate", f"run={second}", "eval.horizon=2.0", "eval.grid=8"))
+    ev = _ok(geods("evaluate", f"run={second}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.grid=8"))
     em = json.loads((ev / "metrics.json").read_text())
     assert em["convention"] == "paper_code" and all(np.isfinite(em[k]) for k in ("rmse", "cs", "dtwd"))
     for fig in ("streamlines", "metric", "surface", "potential"):
         assert (ev / "figures" / f"{fig}.png").is_file()
-    ev2 = _ok(geods("evaluate", f"run={second}", "eval.convention=paper_text", "eval.horizon=2.0", "eval.figures=false"))
+    ev2 = _ok(geods("evaluate", f"run={second}", "eval.convention=paper_text", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.figures=false"))
     em2 = json.loads((ev2 / "metrics.json").read_text())
     assert em2["convention"] == "paper_text" and em2["rmse"] < em["rmse"]  # a mean, not a sum
     # a first-order run with a speed floor: the same run evaluated faster (rho 2 > 1: active
     # everywhere on the tiny, nearly flat model), a second-order run refused in one line
-    plain = json.loads((_ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.figures=false")) / "metrics.json").read_text())
-    floored = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.speed_floor=2.0", "eval.grid=6"))
+    plain = json.loads((_ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.figures=false")) / "metrics.json").read_text())
+    floored = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.speed_floor=2.0", "eval.grid=6"))
     fm = json.loads((floored / "metrics.json").read_text())
     assert fm["final_distance"] < plain["final_distance"] and fm["rmse"] != plain["rmse"]
     assert (floored / "figures" / "streamlines.png").is_file()
@@ -190,7 +190,7 @@ def test_bad_settle_tail_refused_before_any_run_directory(workdir, tiny):
 
 
 def test_evaluate_substeps_and_bad_rollout_settings(workdir, trained):
-    ev = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.substeps=4", "eval.figures=false"))
+    ev = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.substeps=4", "eval.figures=false"))
     saved = np.load(ev / "rollouts.npz")
     assert int(saved["substeps"]) == 4 and saved["x"].shape[0] == 201  # still one sample per eval.dt
     for bad, key in [("eval.substeps=0", "substeps"), ("eval.dt=0", "eval.dt"), ("eval.horizon=-1", "eval.horizon")]:
