@@ -119,18 +119,17 @@ def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
     with tempfile.TemporaryDirectory() as root:
         generate_dataset("arm2_demo1", Path(root))
         first = None
-        for method in ("first_order", "second_order", "euclidean_flow"):
-            model = "euclideanizing_flow" if method == "euclidean_flow" else method
+        for model in ("first_order", "second_order", "euclideanizing_flow"):
             ov = [f"model={model}", "train=fast", f"train.threads={threads}", f"data.root={root}",
-                  f"run_dir={root}/{method}"]
-            if method == "second_order":
+                  f"run_dir={root}/{model}"]
+            if model == "second_order":
                 ov.append(f"init_from={first}")
             t = time.perf_counter()
-            run = run_train(compose_train(ov, f"bench, {method}"), progress=False)
+            run = run_train(compose_train(ov, f"bench, {model}"), progress=False)
             seconds = time.perf_counter() - t
             metrics = json.loads((Path(run) / "metrics.json").read_text())
             out[model] = {"seconds": seconds, "epochs": metrics.get("epochs"), "stop_reason": metrics.get("stop_reason")}
-            if method == "first_order":
+            if model == "first_order":
                 first = run
     return out
 

@@ -20,7 +20,11 @@ import torch
 
 from geods_cli.data import stack
 
-__all__ = ["DIRECTIONAL", "data_energy", "data_potential", "data_speed", "directional_deployment"]
+__all__ = ["DIRECTIONAL", "SPEED_FLOOR", "data_energy", "data_potential", "data_speed", "directional_deployment",
+           "speed_floored"]
+
+SPEED_FLOOR = 0.02
+"""ρ of the first-order deployed form (the LASA table's, ``conf/protocols/lasa.yaml``)."""
 
 DIRECTIONAL = {"strength": 20.0, "energy_cap": 0.25, "descent_budget": 1.0, "speed_scale": 0.1,
                "gate_at_rest": 1.0, "gate_mode": "pull"}
@@ -52,6 +56,15 @@ def data_speed(data) -> float:
     the smoothing ε."""
     _, v, _ = stack(data)
     return float(np.median(np.linalg.norm(np.asarray(v), axis=-1)))
+
+
+def speed_floored(system, floor: float = SPEED_FLOOR):
+    """A first-order manifold system (a FirstOrderDS, e.g. trained or obstacle-deformed) with its
+    speed floor; any other system as it is."""
+    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.dynamics.systems import FirstOrderDS
+
+    return SpeedFloor(system, floor) if isinstance(system, FirstOrderDS) else system
 
 
 def directional_deployment(second, first, train, settings: dict | None = None):

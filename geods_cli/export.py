@@ -239,13 +239,12 @@ def single_state_latency(policy, dim: int, order: int, calls: int = 2000, seed: 
 
 def deployed_system(model, deploy: str = "auto", speed_floor: float = 0.02) -> tuple[torch.nn.Module, str]:
     """The system to run and its description: with ``deploy="auto"`` a first-order manifold system
-    wrapped in its speed floor, anything else (and ``deploy="none"``) as trained."""
-    from geods_cli.dynamics.deployed import SpeedFloor
-    from geods_cli.dynamics.systems import FirstOrderDS
+    with its speed floor (:func:`geods_cli.deployment.speed_floored`), anything else (and
+    ``deploy="none"``) as trained."""
+    from geods_cli.deployment import speed_floored
 
-    if deploy == "auto" and isinstance(model, FirstOrderDS):
-        return SpeedFloor(model, speed_floor), f"speed floor (rho {speed_floor:g})"
-    return model, "none"
+    system = speed_floored(model, speed_floor) if deploy == "auto" else model
+    return system, ("none" if system is model else f"speed floor (rho {speed_floor:g})")
 
 
 def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings, deploy: str = "auto",

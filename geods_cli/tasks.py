@@ -311,8 +311,7 @@ def grid_check(loaded, settings) -> dict:
     the horizon), ``check_starts``, ``check_diverged``, and the same of its deployed form
     (``check_reached_deployed``, ...; :mod:`geods_cli.deployment`): a first order with its speed
     floor, a second order started from a first-order run (``init_from``) steered toward that run."""
-    from geods_cli.deployment import directional_deployment
-    from geods_cli.dynamics.deployed import SpeedFloor
+    from geods_cli.deployment import directional_deployment, speed_floored
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
     from geods_cli.stability import stability_check
 
@@ -321,7 +320,7 @@ def grid_check(loaded, settings) -> dict:
               horizon=settings.check_horizon, dt=settings.dt)
     systems = {"": loaded.model}
     if isinstance(loaded.model, FirstOrderDS):
-        systems["_deployed"] = SpeedFloor(loaded.model.to(torch.float64), settings.check_floor)
+        systems["_deployed"] = speed_floored(loaded.model, settings.check_floor)
     elif isinstance(loaded.model, SecondOrderDS) and loaded.config.init_from:
         try:
             reference = runs.load_run(loaded.config.init_from)

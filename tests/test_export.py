@@ -105,7 +105,8 @@ def test_export_deploy_none_is_the_trained_field_and_auto_never_crawls(arm_runs,
     y, _, ref = _reloaded(plain, loaded, tmp_path, deploy="none")
     assert np.abs(y - ref).max() <= 1e-5 * np.abs(ref).max()
     floor = run_command("export", [f"run={arm_runs[1]}", "check.states=500", "latency_calls=0"])
-    yf, _, _ = _reloaded(floor, loaded, tmp_path / "f" if (tmp_path / "f").mkdir() is None else tmp_path)
+    (tmp_path / "floor").mkdir()
+    yf, _, _ = _reloaded(floor, loaded, tmp_path / "floor")
     cos = (yf * y).sum(-1) / (np.linalg.norm(yf, axis=-1) * np.linalg.norm(y, axis=-1) + 1e-30)
     assert cos.min() > 1 - 1e-5  # same direction
     assert (np.linalg.norm(yf, axis=-1) >= np.linalg.norm(y, axis=-1) * (1 - 1e-5)).all()

@@ -46,13 +46,16 @@ def test_evaluate_checks_the_grid_for_the_plain_and_the_deployed_system(data_roo
     its speed floor and a second order started from it steered toward it (shares in [0, 1])."""
     tiny = [f"data.root={data_root}", "train=paper", "data.n_points=80", "model.psi.hidden=[8,8]",
             "train.max_epochs=20", "train.checkpoint_every=0"]
-    check = ["eval.figures=false", "eval.check_grid=3", "eval.check_horizon=2"]
+    check = ["eval.figures=false", "eval.check_grid=3", "eval.check_horizon=30"]
     first = run_command("train", [*tiny, "model=first_order"])
     second = run_command("train", [*tiny, "model=second_order", f"init_from={first}"])
-    for run in (first, second):
-        m = json.loads((run_command("evaluate", [f"run={run}", *check]) / "metrics.json").read_text())
+    m1, m2 = (json.loads((run_command("evaluate", [f"run={run}", *check]) / "metrics.json").read_text())
+              for run in (first, second))
+    for m in (m1, m2):
         assert m["check_starts"] == m["check_starts_deployed"] == 9
         assert 0.0 <= m["check_reached"] <= 1.0 and 0.0 <= m["check_reached_deployed"] <= 1.0
+    # the speed floor follows the same paths, never slower: every start the plain flow brings in, it does too
+    assert m1["check_reached"] > 0 and m1["check_reached_deployed"] >= m1["check_reached"]
     off = json.loads((run_command("evaluate", [f"run={first}", "eval.figures=false", "eval.check_grid=0"])
                       / "metrics.json").read_text())
     assert "check_reached" not in off

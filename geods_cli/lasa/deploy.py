@@ -41,8 +41,7 @@ from geods_cli import runs
 from geods_cli.deployment import data_energy, data_potential, data_speed
 from geods_cli.lasa.posthoc import measure_all
 
-__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key", "data_energy",
-           "data_potential", "data_speed"]
+__all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key"]
 
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 

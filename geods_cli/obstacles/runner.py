@@ -170,14 +170,6 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
     return system
 
 
-def _deployed(system: DynamicalSystem, floor: float) -> DynamicalSystem:
-    """A trained first-order manifold field with its speed floor (the deployed form), else as is."""
-    from geods_cli.dynamics.deployed import SpeedFloor
-    from geods_cli.dynamics.systems import FirstOrderDS
-
-    return SpeedFloor(system, floor) if isinstance(system, FirstOrderDS) else system
-
-
 def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
     """Assemble the field, its modifiers, the obstacle, its kernels and the starts."""
     torch.manual_seed(s.seed)
@@ -220,7 +212,9 @@ def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
     system = _with_dissipation(system, s, reference)
     free = _with_dissipation(free, s, reference)
     if s.deploy == "auto" and field.source != "flat" and s.motion == "first":
-        system, free = _deployed(system, s.speed_floor), _deployed(free, s.speed_floor)
+        from geods_cli.deployment import speed_floored
+
+        system, free = speed_floored(system, s.speed_floor), speed_floored(free, s.speed_floor)
     starts = build_starts(s.starts, obstacle, attractor, s.seed, field.test_starts)
     if s.motion == "first" and s.starts.kind == "ring":
         included = starts.axis_angle.numpy() >= s.starts.exclude_angle

@@ -15,8 +15,8 @@ from geods_cli import runs
 from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
-from geods_cli.lasa.deploy import (data_energy, data_potential, deploy_key, deployed_model, deployed_records,
-                                   floored_records)
+from geods_cli.deployment import data_energy, data_potential
+from geods_cli.lasa.deploy import deploy_key, deployed_model, deployed_records, floored_records
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}

@@ -161,6 +161,6 @@ def test_a_deployed_scenario_draws_its_figures(tmp_path):
                             "starts": {"count": 4}})
     metrics = run_obstacles(s, tmp_path, FirstOrderDS(PsiMLP(2, (8, 8)), SPDMatrix(2)))
     assert metrics["n_starts"] >= 2
-    assert sorted(p.suffix for p in (tmp_path / "figures").glob("*")) and all(
-        p.suffix == ".png" for p in (tmp_path / "figures").glob("*"))
+    figures = list((tmp_path / "figures").glob("*"))
+    assert figures and all(p.suffix == ".png" for p in figures)
     assert "deployed with the speed floor 0.02" in (tmp_path / "summary.md").read_text()
