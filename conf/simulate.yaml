@@ -17,18 +17,21 @@ deformation:               # scenario=obstacle: Gaussian bump at the obstacle, p
   margin: 0.05
 directional:               # qp_id: the second-order DS steered toward a first-order run's field (the authors' QP-ID)
   weight: 15.0             # lambda of -lambda (v/max(|v|,eps) - f1/|f1|), m/s^2; 0: the plain second-order DS
-  run: null                # first-order train run; null: the second-order run's init_from (none: plain DS)
+  run: null                # first-order train run; null: the run's init_from, else its warm start's first-order fit
   eps: 0.05                # m/s: below this |v|, v/|v| is scaled down
 pull:                      # operational_space, qp_ik: f(x) - weight exp(-tau |x|^2) x near the attractor (stable)
   weight: 1.0              # 1/s; 0: the plain first-order DS
   tau: 50.0                # 1/m^2 (fades over ~15-30 cm)
 sim:                       # SimulateSettings fields (geods_cli/robot/settings.py); null: the protocol's value
   timeout: null            # s allowed for the learned phase (geods 30, paper 40)
-  approach_timeout: null   # s allowed for the approach (10)
-  start: null              # demo (recorded joints) | home | middle (of the joint ranges; paper)
+  approach_timeout: null   # s allowed for the approach (10); the joint approach gets its planned duration + this
+  start: null              # home (geods) | demo (recorded joints) | middle (of the joint ranges; paper)
+  approach: null           # joint (geods: min-jerk joint path to an IK goal, tool down; an unreachable start is
+                           # refused before anything runs) | linear (paper: the authors' linear task-space DS)
+  approach_joint_speed: null  # rad/s joint speed cap of the joint approach (0.5)
   task_offset: null        # m, task shift in simulation ([0, 0, 0.1])
   approach_gain: null      # 1/s of the linear approach DS (geods 2)
-  approach_speed: null     # m/s cap of the approach (0.25)
+  approach_speed: null     # m/s cap of the linear approach (0.25)
   switch_distance: null    # m, hand-over to the learned DS (geods 0.005, paper 0.05 / 0.01 qp_ik)
   switch_speed: null       # m/s (0.01)
   tolerance: null          # m, convergence distance to the attractor (geods 0.01, paper 0.05)

@@ -22,6 +22,11 @@ data:
   dt: null                 # sampling period for headerless CSV import
   settle_tail: 0.0         # share of each training demonstration's path, at its end, retimed to come to rest there
                            # (geods_cli.data.preprocess.settle_tail; LASA recordings stop while moving); 0: off
+  timing: auto             # auto: retime the demonstrations when they pause (human-timed kinesthetic recordings:
+                           # slow start and corners), else keep them | recorded | retimed. Retimed: the same path at the
+                           # speed min(retime_gain d, retime_speed), d the distance to its end (docs/design.md §4.1)
+  retime_gain: 1.0         # 1/s
+  retime_speed: null       # null: 0.9 x the median of the demonstrations' peak speeds
 init_from: null            # a first-order train run: start second order from its psi and K (incremental learning)
 resume: null               # an interrupted train run to continue (same result as an uninterrupted run)
 run_dir: null              # null: runs/train/<timestamp>_<dataset>_<model>_s<seed>

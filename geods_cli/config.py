@@ -130,6 +130,9 @@ class DataConfig:
     dataset_seed: Optional[NonNegativeInt] = None
     dt: Optional[Positive] = None
     settle_tail: Annotated[float, Interval(ge=0, lt=1)] = 0.0  # share of the path length retimed to rest (0: off)
+    timing: Literal["auto", "recorded", "retimed"] = "auto"  # auto: retime demonstrations that pause (preprocess.apply_timing)
+    retime_gain: Positive = 1.0  # alpha (1/s) of the retimed speed min(alpha d, retime_speed)
+    retime_speed: Optional[Positive] = None  # sigma_max; None: 0.9 x the median of the demonstrations' peak speeds
 
 
 @dataclass
@@ -162,7 +165,8 @@ class EvalSettings:
     figures: bool = True
     grid: PositiveInt = 25
     speed_floor: Optional[Positive] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
-    # the grid-start check (geods_cli.stability): check_grid**d starts over the data box enlarged by check_margin,
+    # the grid-start check (geods_cli.stability): round(check_grid**(2/d))**d starts (check_grid² in 2-D, 125 for 10 in 3-D)
+    # over the data box enlarged by check_margin,
     # reached when within check_tol x the data's extent of x* after check_horizon s; plain and deployed (0: off)
     check_grid: NonNegativeInt = 10
     check_margin: NonNegative = 0.3

@@ -2,7 +2,8 @@
 
 * first order: the speed floor (:class:`~geods_cli.dynamics.deployed.SpeedFloor`), ρ = 0.02 unless
   told: the trained paths, never slower than ρ|K(x − x*)|;
-* second order with a first-order model of the same task (its ``init_from`` run): directional
+* second order with a first-order model of the same task (:func:`first_order_reference`: its
+  ``init_from`` run, or the first-order fit of its ``train.warm_start``): directional
   dissipation toward it (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`) with the
   settings of the LASA table's deployed column, each relative to the training data
   (:data:`DIRECTIONAL`): λ_dir = 20, the energy cap at 0.25 × the data's largest energy V, the
@@ -21,7 +22,7 @@ import torch
 from geods_cli.data import stack
 
 __all__ = ["DIRECTIONAL", "SPEED_FLOOR", "data_energy", "data_potential", "data_speed", "directional_deployment",
-           "speed_floored"]
+           "first_order_reference", "speed_floored"]
 
 SPEED_FLOOR = 0.02
 """ρ of the first-order deployed form (the LASA table's, ``conf/protocols/lasa.yaml``)."""
@@ -80,3 +81,40 @@ def directional_deployment(second, first, train, settings: dict | None = None):
         descent_budget=s["descent_budget"] * energy / data_potential(first, train),
         speed_scale=s["speed_scale"] * data_speed(train), gate_at_rest=s["gate_at_rest"], gate_mode=s["gate_mode"])
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), params)
+
+
+def first_order_reference(loaded, run: str | None = None):
+    """The first-order model a second-order run is steered toward: the train run ``run`` when given,
+    else the run's ``init_from`` run, else the first-order fit of its warm start
+    (:attr:`geods_cli.runs.LoadedRun.warm_start`); None when there is none.
+
+    Returns
+    -------
+    (FirstOrderDS, str) or None
+        The model (float64, eval mode) and where it comes from (a run directory, or
+        ``"<run>:warm_start"``).
+
+    Raises
+    ------
+    ConfigError
+        If the named or ``init_from`` run is missing, or not a first-order run of the same dimension.
+    """
+    from pathlib import Path
+
+    from geods_cli import runs
+    from geods_cli.errors import ConfigError
+
+    source = run or loaded.config.init_from
+    if source:
+        if not Path(source).is_dir():
+            raise ConfigError(f"first-order run {source} (the reference of the second-order run {loaded.path}) does not "
+                              "exist; pass the first-order train run it was started from")
+        ref = runs.load_run(source)
+        if ref.model.order != 1 or ref.model.dim != loaded.model.dim:
+            raise ConfigError(f"run {source} must be a first-order run of dimension {loaded.model.dim} (got order "
+                              f"{ref.model.order}, dimension {ref.model.dim}) to steer run {loaded.path}")
+        return ref.model, str(ref.path)
+    if loaded.warm_start is not None:
+        return loaded.warm_start, f"{loaded.path}:warm_start"
+    return None
+

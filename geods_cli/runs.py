@@ -286,6 +286,9 @@ class LoadedRun:
     train, test : Dataset
         The preprocessed split the model was trained and is evaluated on.
     metrics : dict
+    warm_start : FirstOrderDS or None
+        A second order trained with ``train.warm_start``: the first-order flow fitted on its ψ and K
+        before the second-order fit (float64, eval mode); None otherwise.
     """
 
     path: Path
@@ -294,6 +297,7 @@ class LoadedRun:
     train: Any
     test: Any
     metrics: dict
+    warm_start: Any = None
 
     # Convenience accessors for Python users -------------------------------------------------
     def field(self, x, v=None):
@@ -356,7 +360,20 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         raise RunError(f"checkpoint of {path} does not match its config.yaml ({str(err).splitlines()[0]}); retrain") from None
     model.eval()
     metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).is_file() else {}
-    return LoadedRun(path, cfg, model, train, test, metrics)
+    warm = None
+    if state.get("warm_start") is not None and hasattr(model, "embedding"):
+        import copy
+
+        from geods_cli.dynamics.systems import FirstOrderDS
+
+        warm = FirstOrderDS(copy.deepcopy(model.embedding), copy.deepcopy(model.stiffness), model.attractor.clone())
+        try:
+            warm.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in state["warm_start"].items()})
+        except (RuntimeError, KeyError) as err:
+            raise RunError(f"warm-start model in the checkpoint of {path} does not match its config.yaml "
+                           f"({str(err).splitlines()[0]}); retrain") from None
+        warm.eval()
+    return LoadedRun(path, cfg, model, train, test, metrics, warm)
 
 
 def timer() -> float:

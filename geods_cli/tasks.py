@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import sys
 import time
 from dataclasses import replace
 from pathlib import Path
@@ -48,12 +49,13 @@ def run_generate(cfg: GenerateConfig) -> Path:
 
 
 def _prepare_data(cfg: TrainConfig):
-    from geods_cli.data import preprocess, resolve_dataset, split
+    from geods_cli.data import apply_timing, preprocess, resolve_dataset, split
 
     kw = {"dt": cfg.data.dt} if cfg.data.dt is not None else {}
     name = cfg.dataset
     seed = cfg.dataset_seed if name == "arm2_random" else None
     ds = resolve_dataset(name, Path(cfg.data.root), seed=seed, **kw)
+    ds, _ = apply_timing(ds, cfg.data.timing, cfg.data.retime_gain, cfg.data.retime_speed)
     ds = preprocess(ds, cfg.data.n_points)
     train, test = split(ds, cfg.split_seed, cfg.data.n_train, cfg.data.split_index)
     return train, test
@@ -162,6 +164,7 @@ def _state_dict(state: TrainState) -> dict:
 
 def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     from geods_cli.data import load_dataset, save_dataset
+    from geods_cli.dynamics.systems import FirstOrderDS
     from geods_cli.models import build_model
 
     state = None
@@ -187,6 +190,12 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         parts = []
         save_dataset(train, run_dir / runs.DATA / "train")
         save_dataset(test, run_dir / runs.DATA / "test")
+        if "timing" in train.meta:
+            note = (f"the demonstrations pause, so they are retimed: the same paths at the speed "
+                    f"min({cfg.data.retime_gain:g} d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
+                    "d the distance to the end (data.timing=recorded keeps the recorded timing)")
+            runs.log.info(note)
+            print(f"note: {note}", file=sys.stderr)
 
     use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
     parts = runs.add_numerics(parts, state.epoch if state else 0)
@@ -207,8 +216,16 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
         settings = _rana_settings(model, settings, data)
 
+    if warm is not None:  # the first-order fit, kept for the second order's deployed form
+        first_state = {k: v.detach().clone() for k, v in FirstOrderDS(model.embedding, model.stiffness,
+                                                                       model.attractor).state_dict().items()}
+    elif state is not None:
+        first_state = runs.load_checkpoint(run_dir).get("warm_start")
+    else:
+        first_state = None
+
     def checkpoint(s: TrainState) -> None:
-        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts})
+        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts, "warm_start": first_state})
 
     try:
         history = _fit_with_progress(model, data, settings, state, checkpoint, progress)
@@ -236,6 +253,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "n_train_points": int(data.x.shape[0]),
         "n_parameters": int(sum(p.numel() for p in model.parameters())),
         "dataset": cfg.dataset,
+        "timing": "retimed" if "timing" in train.meta else "recorded",
         "model": cfg.model.kind,
         "order": int(model.order),
         "dim": int(train.dim),
@@ -307,27 +325,29 @@ def _evaluated_model(loaded, settings):
 
 def grid_check(loaded, settings) -> dict:
     """The grid-start check of a trained run (:func:`geods_cli.stability.stability_check` over all its
-    demonstrations' positions): ``check_reached`` (the share of the grid's starts that reach x* within
+    demonstrations' positions, about ``check_grid``² starts in any dimension): ``check_reached`` (the share of the grid's starts that reach x* within
     the horizon), ``check_starts``, ``check_diverged``, and the same of its deployed form
     (``check_reached_deployed``, ...; :mod:`geods_cli.deployment`): a first order with its speed
-    floor, a second order started from a first-order run (``init_from``) steered toward that run."""
-    from geods_cli.deployment import directional_deployment, speed_floored
+    floor, a second order steered toward its first-order model (:func:`geods_cli.deployment.first_order_reference`)."""
+    from geods_cli.deployment import directional_deployment, first_order_reference, speed_floored
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
     from geods_cli.stability import stability_check
 
     points = np.concatenate([t.x for t in (*loaded.train.trajectories, *loaded.test.trajectories)])
-    kw = dict(grid=settings.check_grid, margin=settings.check_margin, tol=settings.check_tol,
+    per_axis = max(2, round(settings.check_grid ** (2.0 / points.shape[1])))
+    kw = dict(grid=per_axis, margin=settings.check_margin, tol=settings.check_tol,
               horizon=settings.check_horizon, dt=settings.dt)
     systems = {"": loaded.model}
     if isinstance(loaded.model, FirstOrderDS):
         systems["_deployed"] = speed_floored(loaded.model, settings.check_floor)
-    elif isinstance(loaded.model, SecondOrderDS) and loaded.config.init_from:
+    elif isinstance(loaded.model, SecondOrderDS):
         try:
-            reference = runs.load_run(loaded.config.init_from)
+            reference = first_order_reference(loaded)
         except Exception as err:  # noqa: BLE001 — the reference run moved or is gone: the plain check stands
-            runs.log.warning("grid check: no deployed form (init_from run %s: %s)", loaded.config.init_from, err)
+            runs.log.warning("grid check: no deployed form (%s)", err)
         else:
-            systems["_deployed"] = directional_deployment(loaded.model, reference.model, loaded.train)
+            if reference is not None:
+                systems["_deployed"] = directional_deployment(loaded.model, reference[0], loaded.train)
     out = {}
     for suffix, system in systems.items():
         r = stability_check(system, points, **kw)

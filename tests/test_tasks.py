@@ -39,6 +39,16 @@ def test_warm_start_is_init_from_a_first_order_run_in_one_run(data_root, workdir
     assert a.keys() == b.keys()
     for k in a:
         torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+    # the warm start's first-order fit is kept: it is the first-order run's model, the second order's reference
+    from geods_cli.deployment import first_order_reference
+
+    kept, ref = load_run(warm).warm_start, load_run(first).model.state_dict()
+    assert kept.state_dict().keys() == ref.keys()
+    for k in ref:
+        torch.testing.assert_close(kept.state_dict()[k], ref[k], rtol=0, atol=0)
+    assert first_order_reference(load_run(warm))[1] == f"{warm}:warm_start"
+    assert first_order_reference(load_run(chained))[1] == str(first)
+    assert load_run(first).warm_start is None and first_order_reference(load_run(first)) is None
 
 
 def test_evaluate_checks_the_grid_for_the_plain_and_the_deployed_system(data_root, workdir):

@@ -37,7 +37,8 @@ from geods_cli.data.franka import (
 from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
 from geods_cli.data.preprocess import (
-    center_on_end, preprocess, settle_dataset, settle_tail, split, stack, subsample_arclength,
+    apply_timing, center_on_end, pause_share, preprocess, retime, retime_dataset, settle_dataset, settle_tail, split, stack,
+    subsample_arclength,
 )
 from geods_cli.errors import DataError
 
@@ -66,6 +67,10 @@ __all__ = [
     "split",
     "settle_tail",
     "settle_dataset",
+    "apply_timing",
+    "pause_share",
+    "retime",
+    "retime_dataset",
     "stack",
     "dataset_names",
     "dataset_folder",

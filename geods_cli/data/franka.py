@@ -160,50 +160,28 @@ def load_franka_raw(path: Path) -> FrankaRecording:
     )
 
 
-RETIME_GAIN = 1.0
-"""Speed profile of ``velocity="retimed"``: gain α (1/s) of σ = min(α d, σ_max)."""
-RETIME_SPEED = 0.4
-"""σ_max (m/s) of ``velocity="retimed"`` (the recordings peak at 0.38–0.50 m/s)."""
-RETIME_FLOOR = 1e-3
-"""σ never falls below α × this distance (m), so the retimed motion reaches its end point."""
-
-
 def franka_trajectory(
     rec: FrankaRecording, *, velocity: str = "savgol", window: int = SAVGOL_WINDOW,
     polyorder: int = SAVGOL_ORDER, decimals: int | None = DECIMALS,
-    retime_gain: float = RETIME_GAIN, retime_speed: float = RETIME_SPEED,
-    retime_accel: float | None = None,
 ) -> Trajectory:
     """End-effector position trajectory of one recording.
 
     Parameters
     ----------
     rec : FrankaRecording
-    velocity : {"savgol", "twist", "retimed"}
-        Savitzky–Golay derivative of the positions, the recorded twist ``vx, vy, vz``, or
-        ``"retimed"``: the recorded *path* with a new timing, see below.
+    velocity : {"savgol", "twist"}
+        Savitzky–Golay derivative of the positions, or the recorded twist ``vx, vy, vz``. (The
+        recordings' human timing, with its pauses, is replaced at training time:
+        :func:`geods_cli.data.preprocess.apply_timing`.)
     window, polyorder : int
         Savitzky–Golay window (samples, odd) and polynomial order.
     decimals : int or None
         Round every value to this many decimals (None keeps full precision).
-    retime_gain, retime_speed, retime_accel : float
-        ``"retimed"`` only. The path (Savitzky–Golay-smoothed positions) is traversed at the
-        speed σ = min(α d, σ_max[, √(2 a_max s)]), d the distance to the recording's own end
-        point, s the arc length from its start (α = ``retime_gain``, σ_max = ``retime_speed``,
-        a_max = ``retime_accel``, None: no start ramp), resampled at the recording's rate and
-        differentiated by the same Savitzky–Golay filter (v and a consistent with x). The
-        pauses and the slow start and corners of the kinesthetic recordings disappear; the
-        path is unchanged. Why: a first-order manifold DS ẋ = −G⁻¹K(x − x*) can only slow
-        down far from x* by aligning ∇ψ with K(x − x*), where the direction of the remaining
-        velocity is ill-conditioned; the recordings' near-zero speed at the start and corners
-        asks for exactly that, so the learned streamlines leave the demonstrations
-        (docs/findings.md §8), and σ ≈ α d is the speed of a well-conditioned (K ≈ α I) field.
 
     Returns
     -------
     Trajectory
-        ``x``, ``v``, ``a`` of shape (T, 3); ``a`` is the Savitzky–Golay second derivative
-        (of the retimed positions for ``"retimed"``).
+        ``x``, ``v``, ``a`` of shape (T, 3); ``a`` is the Savitzky–Golay second derivative.
     """
     from scipy.signal import savgol_filter
 
@@ -218,47 +196,13 @@ def franka_trajectory(
         v = savgol_filter(rec.x, window, polyorder, deriv=1, delta=step, axis=0)
     elif velocity == "twist":
         v = rec.twist[:, :3].copy()
-    elif velocity == "retimed":
-        t, x, v, a = _retime(rec.x, step, window, polyorder, retime_gain, retime_speed, retime_accel)
-        if decimals is not None:
-            t, x, v, a = (np.round(arr, decimals) for arr in (t, x, v, a))
-        return Trajectory(t=t, x=x, v=v, a=a, name=rec.name)
     else:
-        raise DataError(f"unknown Franka velocity source '{velocity}'; use 'savgol', 'twist' or 'retimed'")
+        raise DataError(f"unknown Franka velocity source '{velocity}'; use 'savgol' or 'twist'")
     a = savgol_filter(rec.x, window, polyorder, deriv=2, delta=step, axis=0)
     x, t = rec.x, rec.t
     if decimals is not None:
         t, x, v, a = (np.round(arr, decimals) for arr in (t, x, v, a))
     return Trajectory(t=t, x=x, v=v, a=a, name=rec.name)
-
-
-def _retime(x: np.ndarray, step: float, window: int, polyorder: int, gain: float, speed: float,
-            accel: float | None):
-    """The path of ``x`` (T, 3) traversed at σ(d, s) (see :func:`franka_trajectory`); returns
-    t, x, v, a sampled every ``step`` seconds."""
-    from scipy.signal import savgol_filter
-
-    if gain <= 0 or speed <= 0 or (accel is not None and accel <= 0):
-        raise DataError("retime_gain, retime_speed and retime_accel must be positive")
-    xs = savgol_filter(x, window, polyorder, axis=0)
-    xs[0], xs[-1] = x[0], x[-1]
-    seg = np.linalg.norm(np.diff(xs, axis=0), axis=1)
-    s = np.r_[0.0, np.cumsum(seg)]
-    d = np.linalg.norm(xs - x[-1], axis=1)
-    sigma = np.minimum(gain * d, speed)
-    if accel is not None:
-        sigma = np.minimum(sigma, np.sqrt(2.0 * accel * s))
-    sigma = np.maximum(sigma, gain * RETIME_FLOOR)
-    mid = 0.5 * (sigma[1:] + sigma[:-1])
-    tau = np.r_[0.0, np.cumsum(seg / mid)]
-    t = np.arange(0.0, tau[-1], step)
-    if tau[-1] - t[-1] > 1e-9:
-        t = np.r_[t, t[-1] + step]
-    xr = np.stack([np.interp(t, tau, xs[:, k]) for k in range(xs.shape[1])], axis=1)
-    w = min(window, len(t) - (1 - len(t) % 2))
-    v = savgol_filter(xr, w, polyorder, deriv=1, delta=step, axis=0)
-    a = savgol_filter(xr, w, polyorder, deriv=2, delta=step, axis=0)
-    return t, xr, v, a
 
 
 def default_raw_folder() -> Path:
@@ -300,17 +244,12 @@ def build_franka_dataset(raw_folder: Path | None = None, **kw) -> Dataset:
     attractor = np.mean([tr.x[-1] for tr in trajs], axis=0)
     settings = {"velocity": "savgol", "window": SAVGOL_WINDOW, "polyorder": SAVGOL_ORDER,
                 "decimals": DECIMALS}
-    if kw.get("velocity") == "retimed":
-        settings.update(retime_gain=RETIME_GAIN, retime_speed=RETIME_SPEED, retime_accel=None)
     settings.update(kw)
-    retimed = settings["velocity"] == "retimed"
     return Dataset(
-        name=FRANKA_NAME + ("_retimed" if retimed else ""), dim=3, trajectories=trajs, attractor=attractor,
+        name=FRANKA_NAME, dim=3, trajectories=trajs, attractor=attractor,
         units="m", source=_SOURCE,
         meta={"sampling_hz": 100,
-              "positions": ("the recorded end-effector path (Savitzky-Golay smoothed), resampled at the speed "
-                            "min(retime_gain * distance to its end point, retime_speed)") if retimed
-              else "recorded end-effector x, y, z",
+              "positions": "recorded end-effector x, y, z",
               "derivatives": "scipy.signal.savgol_filter of the positions", **settings,
               "attractor_rule": "mean end point of the demonstrations",
               "raw_files": [p.name for p in files]},

@@ -9,6 +9,9 @@
 - :func:`split_indices`: the indices alone (no dataset needed);
 - :func:`settle_tail`: retime the end of a demonstration so that it comes to rest at its last point
   (training data only, ``data.settle_tail``);
+- :func:`pause_share`, :func:`retime`, :func:`apply_timing`: the timing of human-timed
+  recordings (pauses, a slow start and slow corners) replaced by a well-conditioned one, the path
+  kept (``data.timing``; by default only for demonstrations that pause);
 - :func:`stack`: concatenated training arrays.
 
 Shapes: ``T`` samples of a demonstration, ``d`` the dimension, ``N`` the total number of samples
@@ -29,7 +32,7 @@ from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
 __all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
-           "N_POINTS"]
+           "pause_share", "retime", "retime_dataset", "apply_timing", "N_POINTS"]
 
 N_POINTS = 1000
 """Target number of samples per demonstration after arc-length subsampling (paper)."""
@@ -305,6 +308,138 @@ def settle_dataset(ds: Dataset, fraction: float) -> Dataset:
         name=ds.name, dim=ds.dim, trajectories=[settle_tail(tr, fraction) for tr in ds.trajectories],
         attractor=ds.attractor.copy(), units=ds.units, source=ds.source, meta=meta,
     )
+
+
+PAUSE_SPEED = 0.05
+"""A sample *pauses* when its speed is below this share of its demonstration's peak speed."""
+PAUSE_FAR = 0.2
+"""Only samples farther from the demonstration's end than this share of its largest distance to it
+count (every recording slows down as it arrives)."""
+PAUSE_SHARE = 0.10
+"""``data.timing=auto`` retimes a dataset whose demonstrations pause, on average, on more than
+this share of their far samples. Kinesthetic recordings, with their slow start and corners, pause
+on 13–23 % (the Franka demonstrations); hand-drawn LASA shapes on at most 4 % (their start from
+rest), DS-generated sets on none."""
+RETIME_GAIN = 1.0
+"""Default α (1/s) of the retimed speed σ = min(α d, σ_max): the speed of a field with K = α I."""
+RETIME_PEAK = 0.9
+"""Default σ_max: this share of the median of the demonstrations' peak speeds."""
+RETIME_FLOOR = 1e-3
+"""σ never falls below α × this share of the path length, so the retimed motion arrives."""
+SAVGOL_WINDOW = 21
+"""Savitzky–Golay window (samples) smoothing the path and differentiating the retimed samples."""
+SAVGOL_ORDER = 3
+
+
+def pause_share(traj: Trajectory) -> float:
+    """Share of the samples farther than ``PAUSE_FAR`` × the largest distance to the end whose speed
+    is below ``PAUSE_SPEED`` × the peak speed (0 for a demonstration that never pauses)."""
+    speed = np.linalg.norm(traj.v, axis=1)
+    d = np.linalg.norm(traj.x - traj.x[-1], axis=1)
+    far = d > PAUSE_FAR * d.max()
+    if not far.any() or not speed.max() > 0:
+        return 0.0
+    return float(np.count_nonzero(far & (speed < PAUSE_SPEED * speed.max())) / np.count_nonzero(far))
+
+
+def retime(traj: Trajectory, gain: float, speed: float, window: int = SAVGOL_WINDOW,
+           polyorder: int = SAVGOL_ORDER) -> Trajectory:
+    """The demonstration's path traversed at a well-conditioned speed.
+
+    The positions are smoothed by a Savitzky–Golay filter (``window``, ``polyorder``; the first
+    and last sample kept), traversed at the speed σ(d) = max(min(α d, σ_max), α f L) with d the
+    distance to the demonstration's own end point, L its path length, α = ``gain``, σ_max =
+    ``speed`` and f = ``RETIME_FLOOR``, resampled at the recording's median sampling period and
+    differentiated by the same filter, so ``t, x, v, a`` are consistent. Pauses, a slow start and
+    slow corners disappear; the path is unchanged, so path scores (DTWD) are too.
+
+    Why: a first-order manifold DS ẋ = −G⁻¹K(x − x*) can slow down far from x* only by aligning
+    ∇ψ with K(x − x*), where the direction of the remaining velocity is ill-conditioned. A
+    recording's near-zero speed far from its end asks for exactly that, and the learned
+    streamlines leave the demonstrations (docs/findings.md §8); σ ≈ α d is the speed of a
+    well-conditioned (K ≈ α I) field.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        Shape (T, d), T ≥ 2.
+    gain, speed : float
+        α (1/s) and σ_max (units of the positions per second), both positive.
+    window, polyorder : int
+        Savitzky–Golay window (odd, shortened to the retimed length when needed) and order.
+
+    Returns
+    -------
+    Trajectory
+        Uniformly sampled ``t`` (from 0), ``x``, ``v``, ``a`` of shape (M, d); ``x[0]`` and
+        ``x[-1]`` are the demonstration's first and last points.
+
+    Raises
+    ------
+    DataError
+        If ``gain`` or ``speed`` is not positive, or the demonstration does not move.
+    """
+    from scipy.signal import savgol_filter
+
+    if not (gain > 0 and speed > 0):
+        raise DataError(f"data.retime_gain and data.retime_speed must be positive, got {gain} and {speed}")
+    x = np.asarray(traj.x, float)
+    step = float(np.median(np.diff(traj.t)))
+    w = min(window, x.shape[0] - (1 - x.shape[0] % 2))
+    xs = savgol_filter(x, w, min(polyorder, w - 1), axis=0) if w > polyorder else x.copy()
+    xs[0], xs[-1] = x[0], x[-1]
+    seg = np.linalg.norm(np.diff(xs, axis=0), axis=1)
+    length = float(seg.sum())
+    if not length > 0:
+        raise DataError(f"demonstration '{traj.name}' has zero path length; remove it from the dataset")
+    d = np.linalg.norm(xs - x[-1], axis=1)
+    sigma = np.maximum(np.minimum(gain * d, speed), gain * RETIME_FLOOR * length)
+    tau = np.r_[0.0, np.cumsum(seg / (0.5 * (sigma[1:] + sigma[:-1])))]
+    t = np.arange(0.0, tau[-1], step)
+    if tau[-1] - t[-1] > 1e-9:
+        t = np.r_[t, t[-1] + step]
+    xr = np.stack([np.interp(t, tau, xs[:, k]) for k in range(xs.shape[1])], axis=1)
+    w = min(window, len(t) - (1 - len(t) % 2))
+    if w > polyorder:
+        v = savgol_filter(xr, w, polyorder, deriv=1, delta=step, axis=0)
+        a = savgol_filter(xr, w, polyorder, deriv=2, delta=step, axis=0)
+    else:
+        v = np.gradient(xr, step, axis=0)
+        a = np.gradient(v, step, axis=0)
+    return Trajectory(t=t, x=xr, v=v, a=a, name=traj.name)
+
+
+def retime_dataset(ds: Dataset, gain: float = RETIME_GAIN, speed: Optional[float] = None) -> Dataset:
+    """:func:`retime` on every demonstration; ``speed`` None: ``RETIME_PEAK`` × the median of the
+    demonstrations' peak speeds. ``meta["timing"]`` records the settings."""
+    if speed is None:
+        speed = RETIME_PEAK * float(np.median([np.linalg.norm(tr.v, axis=1).max() for tr in ds.trajectories]))
+    meta = dict(ds.meta)
+    meta["timing"] = {"timing": "retimed", "retime_gain": float(gain), "retime_speed": float(speed),
+                      "rule": "speed min(retime_gain * distance to the end point, retime_speed) along the "
+                              "Savitzky-Golay-smoothed path"}
+    return Dataset(name=ds.name, dim=ds.dim, trajectories=[retime(tr, gain, speed) for tr in ds.trajectories],
+                   attractor=ds.attractor.copy(), units=ds.units, source=ds.source, meta=meta)
+
+
+def apply_timing(ds: Dataset, timing: str = "auto", gain: float = RETIME_GAIN,
+                 speed: Optional[float] = None) -> tuple[Dataset, str]:
+    """The demonstrations under ``data.timing``.
+
+    ``"recorded"`` keeps them; ``"retimed"`` applies :func:`retime_dataset`; ``"auto"`` retimes
+    when the demonstrations pause (mean :func:`pause_share` above ``PAUSE_SHARE``), as human-timed
+    kinesthetic recordings do, and keeps them otherwise.
+
+    Returns
+    -------
+    dataset, str
+        The demonstrations and the timing applied, ``"recorded"`` or ``"retimed"``.
+    """
+    if timing not in ("auto", "recorded", "retimed"):
+        raise DataError(f"data.timing={timing} is not one of auto, recorded, retimed; use auto")
+    if timing == "auto":
+        timing = "retimed" if np.mean([pause_share(tr) for tr in ds.trajectories]) > PAUSE_SHARE else "recorded"
+    return (retime_dataset(ds, gain, speed) if timing == "retimed" else ds), timing
 
 
 def stack(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

@@ -304,15 +304,41 @@ class PandaModel:
         return k
 
     def inverse_kinematics(self, p: np.ndarray, q0: np.ndarray, R: np.ndarray | None = None,
-                           iters: int = 200, tol: float = 1e-6) -> np.ndarray:
-        """Damped least-squares IK for the flange position (and rotation if given), starting
-        at ``q0`` and clipped to the position limits. Used to pick start configurations."""
+                           iters: int = 200, tol: float = 1e-6, margin: float = 0.0,
+                           max_step: float = 0.5) -> np.ndarray:
+        """Damped least-squares IK for the flange position (and rotation if given).
+
+        Starts at ``q0`` and iterates q ← q + Jᵀ(JJᵀ + 10⁻⁴ I)⁻¹ e with e the position error
+        (and the rotation error log(R R_cᵀ)), its largest joint step capped at ``max_step`` rad,
+        until |e| < ``tol`` or ``iters`` iterations. Every iterate stays within the position
+        limits tightened by ``margin`` rad: a joint on its bound whose step points outward is
+        held there and dropped from that step's Jacobian, so the other joints carry the motion.
+
+        Parameters
+        ----------
+        p : (3,) flange position (m); R : (3, 3) flange rotation, optional
+        q0 : (7,) initial guess
+        iters, tol : iteration cap and stopping tolerance on |e|
+        margin : float
+            Distance (rad) kept from every position limit.
+        max_step : float
+            Cap (rad) on the largest joint change of one iteration.
+
+        Returns
+        -------
+        (7,) configuration; it reaches ``p`` only if the iteration converged, so callers check
+        the residual with :meth:`fk`.
+        """
         pin = self._pin
-        q = np.array(q0, float)
         lim = self.limits
+        lo, hi = lim.lower + margin, lim.upper - margin
+        p = np.asarray(p, float)
+        q = np.clip(np.array(q0, float), lo, hi)
+        rows = 6 if R is not None else 3
+        damping = 1e-4 * np.eye(rows)
         for _ in range(iters):
             pc, Rc = self.fk(q)
-            err = np.asarray(p, float) - pc
+            err = p - pc
             J = self.jacobian(q)
             if R is not None:
                 err = np.concatenate([err, -pin.log3(Rc @ np.asarray(R).T)])
@@ -320,7 +346,16 @@ class PandaModel:
                 J = J[:3]
             if np.linalg.norm(err) < tol:
                 break
-            dq = J.T @ np.linalg.solve(J @ J.T + 1e-4 * np.eye(J.shape[0]), err)
-            q = np.clip(q + dq, lim.lower, lim.upper)
+            free = np.ones(7, bool)
+            for _ in range(7):
+                Jf = J * free
+                dq = Jf.T @ np.linalg.solve(Jf @ Jf.T + damping, err)
+                blocked = free & (((q <= lo) & (dq < 0)) | ((q >= hi) & (dq > 0)))
+                if not blocked.any():
+                    break
+                free &= ~blocked
+            big = np.abs(dq).max()
+            if big > max_step:
+                dq *= max_step / big
+            q = np.clip(q + dq, lo, hi)
         return q
-

@@ -78,15 +78,30 @@ class SimulateSettings:
     align_demo_end : bool
         Shift each demonstration so its own last point is the attractor (the training
         preprocessing, docs/design.md §4); False keeps the recorded positions (+ offset).
-    start : {"demo", "home", "middle"}
-        Initial configuration (see :mod:`geods_cli.robot.episode`; "middle" = middle of the
-        joint ranges, the authors' choice).
+    start : {"home", "demo", "middle"}
+        Initial configuration (see :mod:`geods_cli.robot.episode`): the robot's home pose
+        :data:`~geods_cli.robot.model.HOME_CONFIGURATION` (default), the demonstration's first
+        recorded joints (without recorded joints: the approach's goal configuration, so the
+        episode starts at the demonstration's start), or the middle of the joint ranges (the
+        authors' choice).
+    approach : {"joint", "linear"}
+        How the flange is brought to the demonstration's start. ``"joint"`` (default): a
+        minimum-jerk joint trajectory to an inverse-kinematics configuration of the start,
+        tracked by a computed-torque joint PD (:class:`~geods_cli.robot.episode.ApproachPlan`).
+        ``"linear"`` (the authors'): the task-space controller follows a linear DS toward the
+        start.
+    approach_joint_speed : float
+        Joint speed cap (rad/s) of the joint approach: its duration is
+        max(1 s, 1.875 max|Δq| / approach_joint_speed), so no joint's reference speed exceeds
+        it; must be below every joint's velocity limit (2.175 rad/s).
     approach_gain, approach_speed : float
-        Gain g (1/s) and speed cap (m/s) of the approach DS.
+        Gain g (1/s) and speed cap (m/s) of the linear approach DS (``approach="linear"``).
     switch_distance, switch_speed : float
         Hand-over thresholds (m, m/s).
     approach_timeout : float
-        Seconds allowed for the approach.
+        Seconds allowed for the approach: the linear approach must hand over within them; the
+        joint approach within its planned duration plus them (the hand-over test starts when
+        the planned trajectory ends).
     timeout : float
         Seconds allowed for the learned phase.
     tolerance, settle_speed : float
@@ -111,7 +126,9 @@ class SimulateSettings:
     attractor: tuple[float, float, float] = ATTRACTOR
     task_offset: tuple[float, float, float] = TASK_OFFSET
     align_demo_end: bool = True
-    start: Literal["demo", "home", "middle"] = "demo"
+    start: Literal["home", "demo", "middle"] = "home"
+    approach: Literal["joint", "linear"] = "joint"
+    approach_joint_speed: Positive = 0.5
     approach_gain: Positive = 2.0
     approach_speed: Positive = 0.25
     switch_distance: Positive = 0.005
@@ -131,12 +148,13 @@ class SimulateSettings:
     @classmethod
     def paper(cls, controller: str = "operational_space", **kw) -> "SimulateSettings":
         """The authors' simulation protocol (``src/sim_*.cpp``): start at the middle of the
-        joint ranges, approach gain 5 (operational space), 1 (QP-IK), √3 (QP-ID), hand over
-        within 5 cm (1 cm for QP-IK) at any speed, stop within 5 cm of the attractor, and the
-        controller settings of :meth:`ControllerSettings.paper`. Keyword arguments override."""
+        joint ranges, a linear approach DS with gain 5 (operational space), 1 (QP-IK), √3
+        (QP-ID), hand over within 5 cm (1 cm for QP-IK) at any speed, stop within 5 cm of the
+        attractor, and the controller settings of :meth:`ControllerSettings.paper`. Keyword
+        arguments override."""
         gain = {"operational_space": 5.0, "qp_ik": 1.0, "qp_id": float(np.sqrt(3.0))}
         base = dict(
-            controller=ControllerSettings.paper(controller), start="middle",
+            controller=ControllerSettings.paper(controller), start="middle", approach="linear",
             approach_gain=gain.get(controller, 2.0), approach_speed=1e9,
             switch_distance=0.01 if controller == "qp_ik" else 0.05, switch_speed=1e9,
             tolerance=0.05, settle_speed=1e9, timeout=40.0)

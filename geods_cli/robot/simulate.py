@@ -4,6 +4,9 @@
 with a push, an unpushed one first as the reference), scores each
 (:func:`~geods_cli.robot.scoring.episode_metrics`) and returns everything as a
 :class:`Simulation`; :func:`geods_cli.robot.report.write_simulation` writes it into a folder.
+Before the first episode every approach is planned
+(:func:`~geods_cli.robot.episode.plan_approaches`), so a demonstration whose start the arm cannot
+reach is refused with one line and nothing is simulated.
 
 Reactivity scenarios
 --------------------
@@ -27,7 +30,7 @@ import numpy as np
 from geods_cli.errors import DataError
 from geods_cli.robot.controllers import AccelerationField, VelocityField, make_controller
 from geods_cli.robot.demos import Demo
-from geods_cli.robot.episode import Episode, run_episode
+from geods_cli.robot.episode import Episode, plan_approaches, run_episode
 from geods_cli.robot.model import PandaModel
 from geods_cli.robot.scoring import aggregate_metrics, episode_metrics
 from geods_cli.robot.settings import SimulateSettings
@@ -86,14 +89,18 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
     Simulation
         Its ``metrics`` are the flat numbers of
         :func:`~geods_cli.robot.scoring.aggregate_metrics` (``dtwd``, ``converged``,
-        ``limit_violations``, ``tick_median_us``, ...).
+        ``limit_violations``, ``tick_median_us``, ...); the tick times are the task-space
+        controller's (the ticks of a joint approach are left out).
 
     Raises
     ------
     DataError
         Without demonstrations, or one that is not an (N ≥ 2, 3) position array.
     ConfigError
-        If the controller's order has no DS (e.g. ``qp_id`` without ``ds_second``).
+        If the controller's order has no DS (e.g. ``qp_id`` without ``ds_second``), or if the
+        start of any demonstration is out of the arm's reach
+        (:func:`~geods_cli.robot.episode.plan_approaches`, one line naming it): every
+        approach is planned before the first episode, so nothing is simulated then.
     """
     settings = settings if settings is not None else SimulateSettings()
     demos = [d if isinstance(d, Demo) else Demo(np.asarray(d, float), None, f"demo_{i + 1}")
@@ -105,6 +112,7 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
             raise DataError(f"demonstration '{d.name}' must be an (N ≥ 2, 3) position array, "
                             f"got shape {d.positions.shape}")
     model = PandaModel(finger_position=settings.world.finger_position)
+    plans = plan_approaches(model, demos, settings)
     frames_dir = Path(frames_dir) if frames_dir is not None else None
     episodes: list[Episode] = []
     nominals: list[Episode | None] = []
@@ -115,19 +123,21 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
             world.add_sphere(origin + np.asarray(settings.obstacle.center), settings.obstacle.radius)
         controller = make_controller(settings.controller, model, settings.world.time_step)
         runs = 2 if settings.push.enabled else 1
-        with _progress(settings.progress, len(demos) * runs, settings) as advance:
-            for d in demos:
+        with _progress(settings.progress, runs, settings, plans) as advance:
+            for d, plan in zip(demos, plans):
                 nominal = None
                 if settings.push.enabled:
                     quiet = _replace_push(settings, enabled=False)
                     nominal = run_episode(world, controller, ds_first, ds_second, d, quiet,
-                                          advance)
+                                          advance, plan=plan)
                 ep = run_episode(world, controller, ds_first, ds_second, d, settings, advance,
-                                 frames_dir)
+                                 frames_dir, plan=plan)
                 episodes.append(ep)
                 nominals.append(nominal)
                 per.append(episode_metrics(ep, model, settings, nominal))
-    ticks = np.concatenate([ep.tick_s for ep in episodes]) * 1e6
+    ticks = np.concatenate([ep.tick_s[ep.controlled] for ep in episodes]) * 1e6
+    if not len(ticks):  # every episode ended in its joint approach: no controller tick
+        ticks = np.full((1, 3), np.nan)
     metrics = aggregate_metrics(per, ticks.sum(1), ticks, controller.name)
     return Simulation(episodes, nominals, per, metrics, settings, model)
 
@@ -139,10 +149,12 @@ def _replace_push(settings: SimulateSettings, **kw) -> SimulateSettings:
 class _progress:
     """rich progress over simulated time (stderr, transient), or a no-op."""
 
-    def __init__(self, enabled: bool, episodes: int, settings: SimulateSettings):
+    def __init__(self, enabled: bool, runs: int, settings: SimulateSettings, plans):
         self.enabled = enabled
-        self.total = episodes * int((settings.approach_timeout + settings.timeout)
-                                    / settings.world.time_step)
+        joint = settings.approach == "joint"
+        seconds = sum((plan.duration if joint else 0.0) + settings.approach_timeout
+                      + settings.timeout for plan in plans)
+        self.total = runs * int(seconds / settings.world.time_step)
 
     def __enter__(self):
         if not self.enabled:

@@ -12,8 +12,9 @@ obstacle (the paper's direct method, ψ̂ = ψ + η k), with no retraining.
 
 Two query-time terms, both on by default and recorded in ``metrics.json``:
 
-* ``directional`` (qp_id): the second-order DS is steered toward the first-order field of the
-  run's ``init_from`` (or ``directional.run``), −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
+* ``directional`` (qp_id): the second-order DS is steered toward the first-order field of
+  ``directional.run``, else of the run's ``init_from``, else of its warm start's first-order fit,
+  −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
   QP-ID runs did (docs/design.md §2.6).
 * ``pull`` (operational_space, qp_ik): f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor, which
   keeps global stability and removes the slow directions a steep ψ leaves near x*.
@@ -56,11 +57,11 @@ class DirectionalConfig:
     dissipation ẍ = f₂(x, ẋ) − λ (ẋ/max(|ẋ|, ε) − f₁(x)/|f₁(x)|)
     (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`, docs/design.md §2.6). The
     authors' QP-ID runs used λ = 15 with their first-order model. On by default when a first-order
-    run is known (``run``, else the second-order run's ``init_from``); without one the plain
+    run is known (``run``, else the run's ``init_from``, else its warm start's first-order fit); without one the plain
     second-order DS is used (logged, ``directional_weight`` = 0)."""
 
     weight: NonNegative = 15.0     # λ (m/s²); 0 disables
-    run: Optional[str] = None      # first-order train run; null: the second-order run's init_from
+    run: Optional[str] = None      # first-order train run; null: the run's init_from, else its warm start's fit
     eps: Positive = 0.05           # speed (m/s) below which ẋ/|ẋ| is scaled down (no kick at rest)
 
     def params(self) -> DirectionalParams:
@@ -119,19 +120,26 @@ def _settings(cfg: SimulateConfig):
 
 
 def _demos(loaded, which: str):
-    from geods_cli.robot.demos import find_demo_folder, load_demos
+    """The run's own demonstrations in the robot frame and the attractor they end on: its test split
+    (``which="test"``) or every demonstration (``"all"``), as it saved them (preprocessed, so
+    retimed where training retimed them). Each is centred on its own end point in DS coordinates,
+    so in the robot frame it ends on the dataset's attractor."""
+    from geods_cli.robot.demos import Demo
 
     if loaded.model.dim != 3:
         raise ConfigError(f"simulate needs a 3-D end-effector model, run {loaded.path} has dimension {loaded.model.dim}; "
                           "train one with dataset=franka_demos")
-    split = loaded.test.meta.get("split", {})
-    if which == "all":
-        indices = None
-    elif which == "test" and "test" in split:
-        indices = [int(i) + 1 for i in split["test"]]  # demo_k.csv is 1-based
-    else:
+    if which not in ("test", "all"):
         raise ConfigError(f"demos must be 'test' or 'all', got {which!r}")
-    return load_demos(find_demo_folder(), indices)
+    attractor = np.asarray(loaded.test.meta.get("preprocess", {}).get("original_attractor", loaded.attractor), float)
+    trajs = list(loaded.test.trajectories)
+    if which == "all":
+        split = loaded.test.meta.get("split", {})
+        order = list(split.get("train", [])) + list(split.get("test", []))
+        trajs = [tr for _, tr in sorted(zip(order, [*loaded.train.trajectories, *trajs]), key=lambda p: p[0])] \
+            if len(order) == len(loaded.train) + len(trajs) else [*loaded.train.trajectories, *trajs]
+    demos = [Demo(positions=np.asarray(tr.x, float) + attractor, joints=None, name=tr.name) for tr in trajs]
+    return demos, tuple(float(c) for c in attractor)
 
 
 def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
@@ -149,24 +157,25 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
 
 
 def _directional_reference(loaded, d: DirectionalConfig):
-    """The first-order run of the directional dissipation, or None (none known: plain DS)."""
-    source = d.run or loaded.config.init_from
-    if not source:
-        runs.log.info("simulate: run %s has no init_from and no directional.run is given: qp_id tracks the plain "
-                      "second-order DS (pass directional.run=<first-order run> to steer it)", loaded.path)
-        return None
-    if not Path(source).is_dir():
-        raise ConfigError(f"directional.run {source} (the first-order run for qp_id) does not exist; "
-                          "pass directional.run=<first-order train run> or directional.weight=0")
-    ref = runs.load_run(source)
-    if ref.model.order != 1 or ref.model.dim != loaded.model.dim:
-        raise ConfigError(f"directional.run {source} must be a first-order run of the same dimension "
-                          f"(got order {ref.model.order}, dimension {ref.model.dim})")
-    return ref
+    """The first-order model of the directional dissipation and where it comes from
+    (:func:`geods_cli.deployment.first_order_reference`: ``directional.run``, the run's
+    ``init_from``, or its warm start's first-order fit), or None (none known: the plain DS)."""
+    from geods_cli.deployment import first_order_reference
+
+    try:
+        found = first_order_reference(loaded, d.run)
+    except ConfigError as err:
+        raise ConfigError(f"directional.run: {err}" if d.run else str(err)) from None
+    if found is None:
+        runs.log.info("simulate: run %s has no first-order model (no init_from, no warm start) and no directional.run "
+                      "is given: qp_id tracks the plain second-order DS", loaded.path)
+    return found
 
 
 def run_simulate_task(cfg: SimulateConfig) -> Path:
     from geods_cli.dynamics.fast import NumpyDS
+    from geods_cli.robot.episode import plan_approaches
+    from geods_cli.robot.model import PandaModel
     from geods_cli.robot.report import write_simulation
     from geods_cli.robot.simulate import simulate
 
@@ -191,14 +200,16 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     if need == 2 and cfg.directional.weight > 0:
         reference = _directional_reference(loaded, cfg.directional)
     if reference is not None:
-        first = NumpyDS.from_model(reference.model)
+        first = NumpyDS.from_model(reference[0])
         if kernels:  # the reference field must see the obstacle too
             first = first.with_kernels(kernels)
         ds = NumpyDirectional(ds, first, cfg.directional.params())
     if need == 1 and cfg.pull.weight > 0:
         ds = NumpyPull(ds, cfg.pull)
-    demos = _demos(loaded, cfg.demos)
+    demos, attractor = _demos(loaded, cfg.demos)
+    settings = replace(settings, attractor=attractor)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
+    plan_approaches(PandaModel(finger_position=settings.world.finger_position), demos, settings)  # refuse first
     run_dir = runs.start_run("simulate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
     sim = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, frames_dir=run_dir / "frames")
     write_simulation(run_dir, sim)
@@ -209,7 +220,7 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
         metrics["pull_weight"] = float(cfg.pull.weight)
     if need == 2:
         metrics["directional_weight"] = float(cfg.directional.weight) if reference is not None else 0.0
-        metrics["directional_run"] = str(reference.path) if reference is not None else ""
+        metrics["directional_run"] = reference[1] if reference is not None else ""
     if kernels:
         metrics["obstacle_center"] = [float(c) for c in kernels[0][0]]
         metrics["obstacle_sigma"] = kernels[0][1]

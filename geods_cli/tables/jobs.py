@@ -119,6 +119,10 @@ def job_key(spec: dict) -> str:
         train.get("train", {}).pop(k, None)
     if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
         train.get("data", {}).pop("settle_tail", None)
+    data = train.get("data", {})
+    if data.get("timing") == "auto" and data.get("retime_gain") == 1.0 and data.get("retime_speed") is None:
+        for k in ("timing", "retime_gain", "retime_speed"):  # the default (the tables' sets never pause): keys unchanged
+            data.pop(k)
     if not train.get("train", {}).get("keep_best", True):  # the last iterate (the default): keys unchanged
         train["train"].pop("keep_best")
     if not train.get("train", {}).get("warm_start", True):  # no first-order warm start (the default): keys unchanged

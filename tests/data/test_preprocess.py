@@ -1,4 +1,4 @@
-"""Preprocessing (docs/design.md §4): arc-length subsampling, centring, split, stacking."""
+"""Preprocessing (docs/design.md §4): timing, arc-length subsampling, centring, split, stacking."""
 
 from __future__ import annotations
 
@@ -8,12 +8,15 @@ import pytest
 from geods_cli.data import (
     Dataset,
     Trajectory,
+    apply_timing,
     center_on_end,
+    pause_share,
     preprocess,
     settle_dataset,
     settle_tail,
     split,
     stack,
+    retime,
     subsample_arclength,
 )
 from geods_cli.errors import DataError
@@ -190,3 +193,54 @@ def test_settle_dataset_records_the_fraction_and_leaves_the_input():
     for a, b in zip(ds.trajectories, out.trajectories):
         assert np.linalg.norm(b.v[-2]) < np.linalg.norm(a.v[-2]) / 10
         np.testing.assert_array_equal(a.x, b.x)
+
+
+# --------------------------------------------------------------------------- timing
+
+
+@pytest.fixture(scope="module")
+def franka():
+    from geods_cli.data.franka import franka_dataset
+
+    return franka_dataset()
+
+
+def test_retime_keeps_the_path_at_the_speed_min_of_gain_distance_and_cap(franka):
+    """The Franka recording's path at σ = min(α d, σ_max): the same path, its end points kept, the
+    prescribed speed, v the derivative of x, and the recorded pause at the start gone."""
+    rec = franka.trajectories[4]
+    tr = retime(rec, gain=1.0, speed=0.4)
+    np.testing.assert_allclose(tr.x[0], rec.x[0], atol=1e-12)
+    np.testing.assert_allclose(tr.x[-1], rec.x[-1], atol=1e-12)
+    near = np.sqrt(((tr.x[:, None, :] - rec.x[None, ::2, :]) ** 2).sum(-1)).min(1)
+    assert near.max() < 5e-3  # every retimed point lies on the recorded path
+    assert np.allclose(np.diff(tr.t), np.median(np.diff(rec.t)))
+    speed = np.linalg.norm(tr.v, axis=1)
+    d = np.linalg.norm(tr.x - rec.x[-1], axis=1)
+    inner = slice(15, len(speed) - 15)  # away from the filter's end effects
+    np.testing.assert_allclose(speed[inner], np.minimum(d[inner], 0.4), rtol=0.1, atol=0.01)
+    drift = tr.x[0] + np.r_[np.zeros((1, 3)), np.cumsum(0.5 * (tr.v[1:] + tr.v[:-1]) * np.diff(tr.t)[:, None], 0)] - tr.x
+    assert np.abs(drift).max() < 0.02
+    a_fd = np.gradient(tr.v, tr.t, axis=0)[inner]
+    assert np.median(np.abs(a_fd - tr.a[inner])) < 0.05 * np.abs(tr.a[inner]).max()  # a the derivative of v
+    assert np.linalg.norm(rec.v[:50], axis=1).max() < 0.05 < speed[:50].min()
+
+
+def test_auto_timing_retimes_recordings_that_pause_and_keeps_the_others(franka):
+    from geods_cli.data import resolve_dataset
+
+    retimed, how = apply_timing(franka)
+    assert how == "retimed" and retimed.meta["timing"]["retime_speed"] == pytest.approx(
+        0.9 * np.median([np.linalg.norm(t.v, axis=1).max() for t in franka.trajectories]))
+    assert max(pause_share(t) for t in retimed.trajectories) == 0.0 < min(pause_share(t) for t in franka.trajectories)
+    for name in ("arm2_demo1", "lasa/Angle", "lasa/JShape"):  # DS-generated; hand-drawn, the most pausing
+        ds = resolve_dataset(name, __import__("pathlib").Path("datasets"))
+        kept, how = apply_timing(ds)
+        assert how == "recorded" and kept is ds
+    assert apply_timing(franka, "recorded") == (franka, "recorded")
+    ds = resolve_dataset("arm2_demo1", __import__("pathlib").Path("datasets"))
+    assert apply_timing(ds, "retimed")[1] == "retimed"
+    with pytest.raises(DataError, match="data.timing=slow is not one of"):
+        apply_timing(franka, "slow")
+    with pytest.raises(DataError, match="must be positive"):
+        retime(franka.trajectories[0], gain=0.0, speed=0.4)

@@ -112,6 +112,29 @@ def test_gravity_compensation_holds_still(model, world):
     assert np.abs(world.read()[0] - q0).max() > 1e-2
 
 
+def test_inverse_kinematics_reaches_lateral_targets_inside_the_limits(model):
+    """From home, with the home orientation, to starts 0.63 m to the side (demonstrations 1, 5
+    and 7, raised 10 cm, where damped least squares with uncapped steps and plain clipping ends
+    0.25–0.8 m away): the capped, limit-aware steps reach them without leaving the limits less
+    the margin, also from a guess outside the limits."""
+    import pinocchio as pin
+
+    from geods_cli.robot.model import HOME_CONFIGURATION
+
+    _, R = model.fk(HOME_CONFIGURATION)
+    lim, margin = model.limits, 0.1
+    outside = HOME_CONFIGURATION.copy()
+    outside[[0, 6]] = lim.upper[[0, 6]] + 0.1
+    for p in ([0.3758, 0.6311, 0.1914], [0.3812, 0.6421, 0.1944], [0.3812, 0.6262, 0.1961]):
+        for q0 in (HOME_CONFIGURATION, outside):
+            q = model.inverse_kinematics(np.array(p), q0, R=R, margin=margin)
+            pc, Rc = model.fk(q)
+            assert np.linalg.norm(pc - p) < 1e-5
+            assert np.linalg.norm(pin.log3(Rc @ R.T)) < 1e-5
+            assert np.all(q >= lim.lower + margin - 1e-12)
+            assert np.all(q <= lim.upper - margin + 1e-12)
+
+
 def test_recorded_flange_positions_are_panda_link8(model, franka_demos):
     """The recordings' x, y, z are the FK of their joint angles at panda_link8."""
     for demo in franka_demos:

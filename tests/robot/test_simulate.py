@@ -17,6 +17,12 @@ def test_simulation_writes_a_self_describing_folder(tmp_path, short_demo, short_
     settings = short_settings("operational_space", figures=True, frames=1)
     sim = simulate(first, second, [short_demo], settings, frames_dir=tmp_path / "frames")
     assert [ep.name for ep in sim.episodes] == ["short"] and sim.nominals == [None]
+    ep = sim.episodes[0]
+    # the joint approach runs without the task-space controller, whose ticks alone are timed
+    assert ep.switch is not None and not ep.controlled[:ep.switch].any()
+    assert ep.controlled[ep.switch:].all()
+    assert sim.metrics["tick_median_us"] == pytest.approx(
+        np.median(ep.tick_s[ep.controlled].sum(1)) * 1e6)
     write_simulation(tmp_path, sim)
     m = sim.metrics
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
@@ -124,8 +130,8 @@ def test_franka_demos_load(franka_demos):
 @pytest.mark.slow
 @pytest.mark.parametrize("name", ("operational_space", "qp_ik", "qp_id"))
 def test_linear_ds_on_the_franka_test_demos(name, franka_demos, tmp_path):
-    """The full protocol (start at the recorded joints, raise 10 cm, linear DS to the
-    attractor) on demonstrations 5–7: every run converges within the limits."""
+    """The full protocol (raise 10 cm, joint approach from home to the start, linear DS to the
+    attractor) on demonstrations 5–7: every run hands over, converges within the limits."""
     from geods_cli.robot.controllers import ControllerSettings
     from geods_cli.robot.episode import linear_ds
     from geods_cli.robot.report import write_simulation
@@ -138,6 +144,7 @@ def test_linear_ds_on_the_franka_test_demos(name, franka_demos, tmp_path):
     sim = simulate(first, second, franka_demos[4:7], settings, frames_dir=tmp_path / "frames")
     write_simulation(tmp_path, sim)
     m = sim.metrics
+    assert m["approach_failed"] == 0
     assert m["converged"] == 1.0
     assert m["limit_violations"] == 0
     assert m["qp_failures"] == 0
