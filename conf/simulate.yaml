@@ -11,6 +11,8 @@ controller: operational_space
 scenario: nominal          # nominal | push (external force impulse mid-motion) | obstacle (sphere on the path)
 protocol: geods            # geods: settings tuned for the simulated arm | paper: the authors' settings
 demos: test                # test: the run's 3 test demonstrations | all: all 7
+deploy: auto               # auto: the deployed form (first order: speed floor + pull; second order: directional) | none: plain
+speed_floor: 0.02          # first order: never slower than speed_floor |K(x - x*)| (the same paths)
 deformation:               # scenario=obstacle: Gaussian bump at the obstacle, psi_hat = psi + weight * k
   weight: 0.3              # eta, the bump's height (larger: more clearance, more torque)
   epsilon: 0.5

@@ -1,5 +1,6 @@
-"""The README's commands are tests: each `geods obstacles` line of its examples runs as written and
-gives the outcome its comment states (slow: minutes of rollouts)."""
+"""The README's commands are tests: each `geods obstacles` line of its examples, and its Franka tour
+(`geods train` lines, each followed by the `geods simulate run=<it>` lines that use that run), run
+as written and give the outcome their comments state (slow: minutes of training and simulation)."""
 
 from __future__ import annotations
 
@@ -44,3 +45,51 @@ def test_readme_obstacle_command_gives_its_stated_outcome(args, claim, workdir):
         assert m["reached"] == 1.0, m
     if "none enters" in claim:
         assert m["penetrated"] == 0.0, m
+
+
+def readme_tour() -> list[tuple[list[str], list[tuple[list[str], str]]]]:
+    """The README's Franka tour: each ``geods train …`` line of the code block holding
+    ``geods simulate run=<it>`` lines, with the (arguments, comment) of those simulate lines that
+    follow it (``run=<it>`` dropped: the test passes the train run)."""
+    out, in_block, block = [], False, []
+    for line in README.read_text().splitlines():
+        if line.startswith("```"):
+            if in_block and any("geods simulate run=<it>" in b for b in block):
+                for b in block:
+                    m = re.match(r"\s*geods (train|simulate)\s+([^#]*?)\s*(?:#\s*(.*))?$", b)
+                    if m and m.group(1) == "train":
+                        out.append((shlex.split(m.group(2)), []))
+                    elif m and out:
+                        args = [a for a in shlex.split(m.group(2)) if a != "run=<it>"]
+                        out[-1][1].append((args, m.group(3) or ""))
+            in_block, block = not in_block, []
+            continue
+        if in_block:
+            block.append(line)
+    return out
+
+
+def test_the_readme_tour_drives_every_controller_with_claims():
+    tour = readme_tour()
+    controllers = {a for _, sims in tour for args, _ in sims for a in args if a.startswith("controller=")}
+    assert controllers == {"controller=operational_space", "controller=qp_ik", "controller=qp_id"}
+    assert all("converges on all 3" in claim and "DTWD ≤" in claim for _, sims in tour for _, claim in sims)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("train,sims", readme_tour(), ids=lambda a: " ".join(a) if isinstance(a, list) and a
+                         and isinstance(a[0], str) else "")
+def test_readme_franka_tour_gives_its_stated_outcome(train, sims, workdir):
+    """Train as written, then every simulate line on that run: all test demonstrations converge, no
+    joint-limit violation, no failed approach, DTWD at or below the stated bound."""
+    run = run_command("train", train)
+    for args, claim in sims:
+        m = json.loads((run_command("simulate", [f"run={run}", *args, "sim.progress=false"]) / "metrics.json")
+                       .read_text())
+        if "converges on all 3" in claim:
+            assert m["n_demos"] == 3 and m["converged"] == 1.0 and m["approach_failed"] == 0, (args, m)
+        if "no limit violation" in claim:
+            assert m["limit_violations"] == 0, (args, m)
+        bound = re.search(r"DTWD ≤ ([0-9.]+)", claim)
+        if bound:
+            assert m["dtwd"] <= float(bound.group(1)), (args, m)

@@ -12,8 +12,8 @@ without retraining (docs/design.md §2.6–2.7).
 Each form has one implementation. The torch systems take (B, d) tensors. Built around the numpy
 closed forms of their trained fields (:func:`numpy_twin`) they are the grid check's fast path:
 the same term, the same parameters, numpy fields. The robot's control loop queries one state at
-a time in numpy: :class:`NumpyDirectional` (the printed form) and :class:`NumpyPull` take the same
-parameter objects as the torch forms.
+a time in numpy: :class:`NumpySpeedFloor`, :class:`NumpyDirectional` (the printed form) and
+:class:`NumpyPull` take the same parameters as the torch forms.
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ __all__ = [
     "DirectionalParams",
     "NumpyDirectional",
     "NumpyPull",
+    "NumpySpeedFloor",
     "SpeedFloor",
     "check_energy_levels",
     "check_gate",
@@ -575,6 +576,36 @@ class AttractorPull:
 
     weight: NonNegative = 1.0      # w (1/s); 0 disables
     tau: Positive = 50.0           # τ (1/m²): e = 0.6 at 10 cm, 0.14 at 20 cm, 0.01 at 30 cm
+
+
+class NumpySpeedFloor:
+    """:class:`SpeedFloor` on a first-order manifold field at one state, in numpy (a control loop):
+    ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|).
+
+    Parameters
+    ----------
+    base : callable
+        ``base(x)`` on 1-D arrays of length d, with ``K`` (d, d) and ``attractor`` (d,) arrays
+        (e.g. a first-order :class:`~geods_cli.dynamics.fast.NumpyDS`).
+    floor : float
+        ρ > 0.
+    """
+
+    order = 1
+
+    def __init__(self, base, floor: float = 0.02):
+        if not floor > 0:
+            raise ValueError(f"the speed floor must be positive, got {floor}")
+        if getattr(base, "order", 1) != 1 or not hasattr(base, "K"):
+            raise ValueError("NumpySpeedFloor needs a first-order manifold field with a stiffness K")
+        self.base, self.floor = base, float(floor)
+        self.attractor, self.K = base.attractor, base.K
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, float)
+        f = self.base(x)
+        flat = float(np.linalg.norm(self.K @ (x - self.attractor)))
+        return max(1.0, self.floor * flat / max(float(np.linalg.norm(f)), 1e-300)) * f
 
 
 class NumpyPull:

@@ -10,8 +10,11 @@ second-order run (as in the paper). The test demonstrations of the run (its 4/3 
 replayed; the obstacle scenario deforms the learned manifold with a Gaussian kernel at the
 obstacle (the paper's direct method, ψ̂ = ψ + η k), with no retraining.
 
-Two query-time terms, both on by default and recorded in ``metrics.json``:
+The system runs in its deployed form (``deploy=auto``, recorded in ``metrics.json``;
+``deploy=none``: the trained system alone):
 
+* ``speed_floor`` (operational_space, qp_ik): the first-order flow never slower than
+  ρ|K(x − x*)|, ρ = 0.02 (:class:`~geods_cli.dynamics.deployed.SpeedFloor`: the same paths);
 * ``directional`` (qp_id): the second-order DS is steered toward the first-order field of
   ``directional.run``, else of the run's ``init_from``, else of its warm start's first-order fit,
   −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
@@ -19,7 +22,7 @@ Two query-time terms, both on by default and recorded in ``metrics.json``:
 * ``pull`` (operational_space, qp_ik): f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor, which
   keeps global stability and removes the slow directions a steep ψ leaves near x*.
 
-``directional.weight=0 pull.weight=0`` gives the plain learned systems.
+``deploy=none`` gives the plain learned systems.
 """
 
 from __future__ import annotations
@@ -32,7 +35,8 @@ import numpy as np
 
 from geods_cli import runs
 from geods_cli.config import MISSING, NonNegative, OpenUnit, Positive, to_dict, typed
-from geods_cli.dynamics.deployed import AttractorPull, DirectionalParams, NumpyDirectional, NumpyPull
+from geods_cli.dynamics.deployed import (AttractorPull, DirectionalParams, NumpyDirectional, NumpyPull,
+                                         NumpySpeedFloor)
 from geods_cli.errors import ConfigError, RunError
 
 CONTROLLER_ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
@@ -77,6 +81,8 @@ class SimulateConfig:
     scenario: Literal["nominal", "push", "obstacle"] = "nominal"
     protocol: Literal["geods", "paper"] = "geods"  # geods (tuned for this simulated arm) | paper (the authors' settings)
     demos: Literal["test", "all"] = "test"         # test: the run's test split | all: all seven demonstrations
+    deploy: Literal["auto", "none"] = "auto"       # auto: the deployed form (below) | none: the trained system alone
+    speed_floor: Positive = 0.02                   # rho of the first order's speed floor (deploy=auto)
     deformation: ObstacleDeformation = field(default_factory=ObstacleDeformation)
     directional: DirectionalConfig = field(default_factory=DirectionalConfig)
     pull: AttractorPull = field(default_factory=AttractorPull)
@@ -197,15 +203,18 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
         settings, kernels = _obstacle_on_path(loaded, settings, cfg.deformation)
         ds = ds.with_kernels(kernels)
     reference = None
-    if need == 2 and cfg.directional.weight > 0:
+    deployed = cfg.deploy == "auto"
+    if deployed and need == 2 and cfg.directional.weight > 0:
         reference = _directional_reference(loaded, cfg.directional)
     if reference is not None:
         first = NumpyDS.from_model(reference[0])
         if kernels:  # the reference field must see the obstacle too
             first = first.with_kernels(kernels)
         ds = NumpyDirectional(ds, first, cfg.directional.params())
-    if need == 1 and cfg.pull.weight > 0:
-        ds = NumpyPull(ds, cfg.pull)
+    if deployed and need == 1:
+        ds = NumpySpeedFloor(ds, cfg.speed_floor)
+        if cfg.pull.weight > 0:
+            ds = NumpyPull(ds, cfg.pull)
     demos, attractor = _demos(loaded, cfg.demos)
     settings = replace(settings, attractor=attractor)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
@@ -216,8 +225,10 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     metrics = sim.metrics
     metrics.update({"controller": cfg.controller, "scenario": cfg.scenario, "protocol": cfg.protocol,
                     "train_run": str(loaded.path), "n_demos": len(demos)})
+    metrics["deploy"] = cfg.deploy
     if need == 1:
-        metrics["pull_weight"] = float(cfg.pull.weight)
+        metrics["pull_weight"] = float(cfg.pull.weight) if deployed else 0.0
+        metrics["speed_floor"] = float(cfg.speed_floor) if deployed else 0.0
     if need == 2:
         metrics["directional_weight"] = float(cfg.directional.weight) if reference is not None else 0.0
         metrics["directional_run"] = reference[1] if reference is not None else ""

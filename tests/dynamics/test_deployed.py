@@ -15,7 +15,8 @@ import torch
 
 from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix
 from geods_cli.dynamics.deployed import (PULL_ALLOWANCE, AttractorPull, DirectionalDissipation, DirectionalParams,
-                                         NumpyDirectional, NumpyPull, SpeedFloor, numpy_twin)
+                                         NumpyDirectional, NumpyPull, NumpySpeedFloor, SpeedFloor,
+                                         numpy_twin)
 from geods_cli.dynamics.fast import NumpyDS, batched
 from geods_cli.dynamics.integrate import rollout
 from geods_cli.dynamics.modifiers import ExponentialDissipation
@@ -706,3 +707,23 @@ def test_numpy_pull_adds_the_fading_linear_pull():
     e = x - fast.attractor
     np.testing.assert_array_equal(pulled(x), fast(x) - 2.0 * np.exp(-3.0 * float(e @ e)) * e)
     np.testing.assert_array_equal(pulled(fast.attractor), fast(fast.attractor))
+
+
+def test_numpy_speed_floor_is_the_torch_speed_floor_at_one_state():
+    """NumpySpeedFloor on a NumpyDS field equals SpeedFloor on the torch model, where the floor acts
+    and where it does not (a large and a small ρ), and refuses a second order or a bad floor."""
+    first = _random_first(6)
+    x = torch.randn(30, 2, dtype=torch.float64) * torch.logspace(-3, 1, 30, dtype=torch.float64)[:, None]
+    for rho in (0.02, 5.0):
+        with torch.no_grad():
+            ref = SpeedFloor(first, rho)(x).numpy()
+        twin = NumpySpeedFloor(NumpyDS.from_model(first), rho)
+        got = np.stack([twin(xi) for xi in x.numpy()])
+        np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-14)
+    fast = NumpyDS.from_model(first)
+    assert not np.allclose(NumpySpeedFloor(fast, 5.0)(x[0].numpy()), fast(x[0].numpy()))  # the floor acts
+    second, _ = _pair(seed=4)
+    with pytest.raises(ValueError, match="first-order"):
+        NumpySpeedFloor(NumpyDS.from_model(second))
+    with pytest.raises(ValueError, match="positive"):
+        NumpySpeedFloor(fast, 0.0)

@@ -36,6 +36,7 @@ def test_simulate_task_end_to_end(tiny_runs, tmp_path):
     assert m["controller"] == "qp_ik" and m["n_demos"] == 3 and m["train_run"] == str(first)
     assert m["qp_failures"] == 0
     assert m["approach_failed"] == 0  # the joint-space approach from the home pose
+    assert m["deploy"] == "auto" and m["speed_floor"] == 0.02 and m["pull_weight"] == 1.0  # the deployed form
     assert (out / "config.yaml").is_file() and (out / "paths.npz").is_file()
     # second order through QP-ID with directional dissipation toward the init_from run's field
     out2 = run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=15", *QUICK_SIM,
@@ -43,6 +44,10 @@ def test_simulate_task_end_to_end(tiny_runs, tmp_path):
     m2 = json.loads((out2 / "metrics.json").read_text())
     assert m2["controller"] == "qp_id" and m2["directional_run"] == str(first)
     assert m2["qp_failures"] == 0
+    plain = run_command("simulate", [f"run={second}", "controller=qp_id", "deploy=none", *QUICK_SIM,
+                                     f"run_dir={tmp_path / 'plain'}"])
+    m3 = json.loads((plain / "metrics.json").read_text())
+    assert m3["deploy"] == "none" and m3["directional_weight"] == 0.0 and m3["directional_run"] == ""
 
 
 def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
