@@ -27,6 +27,8 @@ data:
                            # speed min(retime_gain d, retime_speed), d the distance to its end (docs/design.md §4.1)
   retime_gain: 1.0         # 1/s
   retime_speed: null       # null: 0.9 x the median of the demonstrations' peak speeds
+  length_scale: null       # manifold models train on positions x length_scale (null: auto, a power of ten bringing
+                           # the data's extent into [0.1, 10], e.g. LASA mm -> cm); the saved model is in data units
 init_from: null            # a first-order train run: start second order from its psi and K (incremental learning)
 resume: null               # an interrupted train run to continue (same result as an uninterrupted run)
 run_dir: null              # null: runs/train/<timestamp>_<dataset>_<model>_s<seed>

@@ -133,6 +133,7 @@ class DataConfig:
     timing: Literal["auto", "recorded", "retimed"] = "auto"  # auto: retime demonstrations that pause (preprocess.apply_timing)
     retime_gain: Positive = 1.0  # alpha (1/s) of the retimed speed min(alpha d, retime_speed)
     retime_speed: Optional[Positive] = None  # sigma_max; None: 0.9 x the median of the demonstrations' peak speeds
+    length_scale: Optional[Positive] = None  # training units = length_scale x data units; None: auto (preprocess.auto_length_scale)
 
 
 @dataclass

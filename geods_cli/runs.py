@@ -336,6 +336,14 @@ class LoadedRun:
             return self.model.metric(torch.as_tensor(np.asarray(x), dtype=torch.float64)).numpy()
 
 
+def _unscale(model, scale: float) -> None:
+    """A manifold DS trained on positions × ``scale``, in place, as the same DS in the data's units
+    (:meth:`geods_cli.geometry.mlp.PsiMLP.rescale`; K and D are unchanged, x* divided)."""
+    model.embedding.rescale(scale)
+    with torch.no_grad():
+        model.attractor.div_(scale)
+
+
 def load_run(run_dir: str | Path) -> LoadedRun:
     """Rebuild a trained run (model, split, metrics) from its directory."""
     from geods_cli.config import TrainConfig, typed
@@ -358,6 +366,9 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         model.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in state["model"].items()})
     except (RuntimeError, KeyError) as err:
         raise RunError(f"checkpoint of {path} does not match its config.yaml ({str(err).splitlines()[0]}); retrain") from None
+    scale = float(state.get("length_scale", 1.0))  # trained on positions x scale: back to the data's units
+    if scale != 1.0:
+        _unscale(model, scale)
     model.eval()
     metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).is_file() else {}
     warm = None
@@ -372,6 +383,8 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         except (RuntimeError, KeyError) as err:
             raise RunError(f"warm-start model in the checkpoint of {path} does not match its config.yaml "
                            f"({str(err).splitlines()[0]}); retrain") from None
+        if scale != 1.0:
+            _unscale(warm, scale)
         warm.eval()
     return LoadedRun(path, cfg, model, train, test, metrics, warm)
 

@@ -61,7 +61,8 @@ def _prepare_data(cfg: TrainConfig):
     return train, test
 
 
-def _train_data(model, train, settle: float = 0.0) -> TrainData:
+def _train_data(model, train, settle: float = 0.0, scale: float = 1.0) -> TrainData:
+    """The stacked training samples, positions and their derivatives multiplied by ``scale``."""
     from geods_cli.data import settle_dataset, stack
 
     x, v, a = stack(settle_dataset(train, settle))
@@ -70,8 +71,18 @@ def _train_data(model, train, settle: float = 0.0) -> TrainData:
             f"dataset '{train.name}' has no accelerations, which second-order training needs; "
             "add a1..ad columns or train model=first_order"
         )
-    t = lambda arr: None if arr is None else torch.as_tensor(arr, dtype=torch.float64)  # noqa: E731
+    t = lambda arr: None if arr is None else torch.as_tensor(arr * scale, dtype=torch.float64)  # noqa: E731
     return TrainData(t(x), t(v), t(a) if model.order == 2 else None)
+
+
+def _length_scale(cfg: TrainConfig, model, train) -> float:
+    """The factor training multiplies positions by (``data.length_scale``, None: auto): manifold models
+    (whose ψ can be rescaled back exactly, :meth:`geods_cli.geometry.mlp.PsiMLP.rescale`) only."""
+    from geods_cli.data import auto_length_scale
+
+    if not hasattr(getattr(model, "embedding", None), "rescale"):
+        return 1.0
+    return float(cfg.data.length_scale) if cfg.data.length_scale is not None else auto_length_scale(train)
 
 
 def _descent_start(model, data: TrainData, mcfg) -> None:
@@ -167,7 +178,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     from geods_cli.dynamics.systems import FirstOrderDS
     from geods_cli.models import build_model
 
-    state = None
+    state, resumed_scale = None, 1.0
     if cfg.resume:
         run_dir = Path(cfg.resume)
         saved = runs.read_yaml(run_dir / runs.CONFIG)
@@ -179,6 +190,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         if hist.get("stop_reason") in ("converged", "stalled", "max_epochs") and ck["epoch"] >= 1:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
+        resumed_scale = float(ck.get("length_scale", 1.0))
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
         parts = ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]]
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
@@ -202,11 +214,22 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
+    scale = resumed_scale if state is not None else _length_scale(cfg, model, train)
+    if scale != 1.0:  # train in scaled units; runs.load_run maps the model back exactly
+        with torch.no_grad():
+            model.attractor.mul_(scale)
+        if state is None:
+            note = (f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
+                    "units); the saved model is in the data's units")
+            runs.log.info(note)
+            print(f"note: {note}", file=sys.stderr)
     if cfg.init_from and state is None:
         _init_from(model, cfg.init_from, cfg)
+        if scale != 1.0:
+            model.embedding.rescale(1.0 / scale)
     if state is None:
         torch.manual_seed(cfg.seed)
-    data = _train_data(model, train, cfg.data.settle_tail)
+    data = _train_data(model, train, cfg.data.settle_tail, scale)
     if state is None and not cfg.init_from and getattr(cfg.model.stiffness, "init_mode", "") == "descent":
         _descent_start(model, data, cfg.model)
     settings = cfg.train
@@ -225,7 +248,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         first_state = None
 
     def checkpoint(s: TrainState) -> None:
-        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts, "warm_start": first_state})
+        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts, "warm_start": first_state,
+                                       "length_scale": scale})
 
     try:
         history = _fit_with_progress(model, data, settings, state, checkpoint, progress)
@@ -254,6 +278,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "n_parameters": int(sum(p.numel() for p in model.parameters())),
         "dataset": cfg.dataset,
         "timing": "retimed" if "timing" in train.meta else "recorded",
+        "length_scale": scale,
         "model": cfg.model.kind,
         "order": int(model.order),
         "dim": int(train.dim),

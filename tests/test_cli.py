@@ -82,9 +82,11 @@ def test_load_api(trained):
     assert run.K.shape == (2, 2) and np.allclose(run.attractor, 0)
 
 
-def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch):
+@pytest.mark.parametrize("extra", [[], ["data.length_scale=0.5"]], ids=["data_units", "scaled"])
+def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch, extra):
     import geods_cli.training as training
 
+    tiny = [*tiny, *extra]
     straight = _ok(geods("train", "model=first_order", *tiny))
     real_fit = training.fit
 
@@ -111,6 +113,7 @@ def test_interrupted_training_resumes_to_same_result(workdir, tiny, monkeypatch)
     a = json.loads((straight / "metrics.json").read_text())
     b = json.loads((resumed / "metrics.json").read_text())
     assert a["final_loss"] == b["final_loss"] and a["epochs"] == b["epochs"]
+    assert a["length_scale"] == b["length_scale"] == (0.5 if extra else 1.0)
     _one_line_error(geods("train", f"resume={run_dir}"), contains="already finished")
     assert a["numerics"] == b["numerics"] == runs.numerics()  # resumed under the same numerics: one part
 

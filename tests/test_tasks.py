@@ -69,3 +69,25 @@ def test_evaluate_checks_the_grid_for_the_plain_and_the_deployed_system(data_roo
     off = json.loads((run_command("evaluate", [f"run={first}", "eval.figures=false", "eval.check_grid=0"])
                       / "metrics.json").read_text())
     assert "check_reached" not in off
+
+
+def test_training_in_scaled_units_saves_the_model_in_the_data_units(data_root, workdir):
+    """data.length_scale=c: the model trains on c·x (its checkpoint in those units), and the loaded run
+    is the same DS in the data's units, ẋ = f_c(c x)/c (a resume keeps the scale: test_cli)."""
+    import torch
+
+    from geods_cli.models import build_model
+    from geods_cli.runs import load_checkpoint, load_run
+
+    tiny = [f"data.root={data_root}", "data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=20",
+            "train.checkpoint_every=0", "model=first_order"]
+    run = run_command("train", [*tiny, "data.length_scale=0.5"])
+    assert json.loads((run / "metrics.json").read_text())["length_scale"] == 0.5
+    loaded, ck = load_run(run), load_checkpoint(run)
+    raw = build_model(loaded.config.model, 2, loaded.train.attractor).double()
+    raw.load_state_dict({k: v.double() for k, v in ck["model"].items()})
+    x = torch.as_tensor(loaded.test.trajectories[0].x)
+    with torch.no_grad():
+        torch.testing.assert_close(loaded.model(x), raw(0.5 * x) / 0.5, rtol=1e-10, atol=1e-12)
+    plain = run_command("train", tiny)  # auto on the arm's radians: unscaled
+    assert json.loads((plain / "metrics.json").read_text())["length_scale"] == 1.0

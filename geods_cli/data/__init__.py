@@ -37,7 +37,7 @@ from geods_cli.data.franka import (
 from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
 from geods_cli.data.preprocess import (
-    apply_timing, center_on_end, pause_share, preprocess, retime, retime_dataset, settle_dataset, settle_tail, split, stack,
+    apply_timing, auto_length_scale, center_on_end, pause_share, preprocess, retime, retime_dataset, settle_dataset, settle_tail, split, stack,
     subsample_arclength,
 )
 from geods_cli.errors import DataError
@@ -68,6 +68,7 @@ __all__ = [
     "settle_tail",
     "settle_dataset",
     "apply_timing",
+    "auto_length_scale",
     "pause_share",
     "retime",
     "retime_dataset",

@@ -32,7 +32,7 @@ from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
 __all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
-           "pause_share", "retime", "retime_dataset", "apply_timing", "N_POINTS"]
+           "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale", "N_POINTS"]
 
 N_POINTS = 1000
 """Target number of samples per demonstration after arc-length subsampling (paper)."""
@@ -440,6 +440,22 @@ def apply_timing(ds: Dataset, timing: str = "auto", gain: float = RETIME_GAIN,
     if timing == "auto":
         timing = "retimed" if np.mean([pause_share(tr) for tr in ds.trajectories]) > PAUSE_SHARE else "recorded"
     return (retime_dataset(ds, gain, speed) if timing == "retimed" else ds), timing
+
+
+def auto_length_scale(ds: Dataset) -> float:
+    """The factor c that training multiplies positions (and their derivatives) by, a power of ten:
+    1 when the largest side of the demonstrations' bounding box lies in [0.1, 10], else the one
+    that brings it into (1, 10] from above or [0.1, 1) from below (LASA's ≈ 50 mm: c = 0.1, cm).
+    ψ's initialisation and the optimiser's step suit an extent of order 1 (docs/design.md §4.2)."""
+    x = np.concatenate([tr.x for tr in ds.trajectories])
+    extent = float((x.max(0) - x.min(0)).max())
+    if not np.isfinite(extent) or extent <= 0:
+        return 1.0
+    if extent > 10.0:
+        return 10.0 ** -int(np.ceil(np.log10(extent / 10.0)))
+    if extent < 0.1:
+        return 10.0 ** int(np.ceil(np.log10(0.1 / extent)))
+    return 1.0
 
 
 def stack(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:

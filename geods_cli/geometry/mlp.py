@@ -203,6 +203,19 @@ class PsiMLP(Embedding):
                 self.layers[-1].bias.zero_()
         self._sigma, self._deriv = ACTIVATIONS[activation]
 
+    def rescale(self, factor: float) -> None:
+        """In place, ψ(x) ← ψ(c x)/c with c = ``factor`` > 0: the graph scaled by c in every
+        coordinate. ∇ψ(x) becomes ∇ψ(c x), so G(x) ← G(c x), and a manifold DS trained on
+        positions c·x, velocities c·ẋ (and accelerations) is, with this ψ and the same K and D,
+        the same DS in x: ẋ = f(c x)/c, ẍ = f(c x, c ẋ)/c (docs/design.md §4.2)."""
+        c = float(factor)
+        if not c > 0:
+            raise ValueError(f"the rescaling factor must be positive, got {factor}")
+        with torch.no_grad():
+            self.layers[0].weight.mul_(c)
+            self.layers[-1].weight.div_(c)
+            self.layers[-1].bias.div_(c)
+
     def forward(self, x: Tensor) -> Tensor:
         h = x
         for layer in self.layers[:-1]:

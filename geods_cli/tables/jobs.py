@@ -120,6 +120,8 @@ def job_key(spec: dict) -> str:
     if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
         train.get("data", {}).pop("settle_tail", None)
     data = train.get("data", {})
+    if "length_scale" in data and data["length_scale"] is None:  # auto (the default; 1 on the tables' sets): keys unchanged
+        data.pop("length_scale")
     if data.get("timing") == "auto" and data.get("retime_gain") == 1.0 and data.get("retime_speed") is None:
         for k in ("timing", "retime_gain", "retime_speed"):  # the default (the tables' sets never pause): keys unchanged
             data.pop(k)

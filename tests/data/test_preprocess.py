@@ -244,3 +244,18 @@ def test_auto_timing_retimes_recordings_that_pause_and_keeps_the_others(franka):
         apply_timing(franka, "slow")
     with pytest.raises(DataError, match="must be positive"):
         retime(franka.trajectories[0], gain=0.0, speed=0.4)
+
+
+def test_auto_length_scale_brings_the_extent_into_order_one():
+    from geods_cli.data import auto_length_scale
+
+    def box(extent):
+        t = np.linspace(0.0, 1.0, 50)
+        x = np.stack([extent * t, 0.2 * extent * t], axis=1)
+        return Dataset(name="b", dim=2, trajectories=[Trajectory(t=t, x=x, v=np.gradient(x, t, axis=0))],
+                       attractor=x[-1])
+
+    assert auto_length_scale(box(50.0)) == pytest.approx(0.1)      # LASA's millimetres: centimetres
+    assert auto_length_scale(box(250.0)) == pytest.approx(0.01)
+    assert auto_length_scale(box(0.74)) == auto_length_scale(box(10.0)) == auto_length_scale(box(0.1)) == 1.0
+    assert auto_length_scale(box(0.004)) == pytest.approx(100.0)

@@ -132,3 +132,29 @@ def test_convergence_order(order, method, expected):
     errs = [_linear_error(order, method, h) for h in hs]
     slope = (math.log(errs[0]) - math.log(errs[-1])) / (math.log(hs[0]) - math.log(hs[-1]))
     assert abs(slope - expected) < 0.25, (slope, errs)
+
+
+@pytest.mark.parametrize("mode", ["riemannian", "euclidean"])
+def test_rescaled_psi_is_the_same_ds_in_unscaled_coordinates(mode):
+    """ψ ← ψ(c·)/c (PsiMLP.rescale) turns a manifold DS trained on positions c·x into the same DS in x:
+    ẋ = f_c(c x)/c and ẍ = f_c(c x, c ẋ)/c with the same K and D, for both orders and damping modes."""
+    import copy
+
+    torch.manual_seed(3)
+    c = 0.1
+    psi = PsiMLP(2, (16, 16)).double()
+    K = SPDMatrix(2, "full", torch.tensor([[2.0, 0.3], [0.3, 0.5]], dtype=torch.float64))
+    D = SPDMatrix(2, "full", torch.tensor([[1.0, -0.2], [-0.2, 0.8]], dtype=torch.float64))
+    scaled1, scaled2 = FirstOrderDS(psi, K), SecondOrderDS(psi, K, D, damping_mode=mode)
+    back = copy.deepcopy(psi)
+    back.rescale(c)
+    first, second = FirstOrderDS(back, K), SecondOrderDS(back, K, D, damping_mode=mode)
+    x = torch.randn(50, 2, dtype=torch.float64) * 20.0
+    v = torch.randn(50, 2, dtype=torch.float64) * 5.0
+    with torch.no_grad():
+        torch.testing.assert_close(first(x), scaled1(c * x) / c, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(second(x, v), scaled2(c * x, c * v) / c, rtol=1e-12, atol=1e-12)
+        torch.testing.assert_close(back(x), psi(c * x) / c, rtol=1e-12, atol=1e-12)
+        assert not torch.allclose(first(x), scaled1(x))  # the rescaling changes the field
+    with pytest.raises(ValueError, match="positive"):
+        back.rescale(0.0)
