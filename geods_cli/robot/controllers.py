@@ -15,7 +15,7 @@ Defaults follow the authors' simulation (``src/sim_*.cpp`` of epfl-lasa/demo-lea
 except where it does not suit this model's placeholder inertias or the tracking the protocol scores,
 each reason in the settings' docstrings: operational-space
 damping 100 N s/m (authors 20), QP-IK slack weight
-1000 (authors 10), joint-7 PD gains 200/4 (50/1), velocity bound 0.8×, a q̇ rate limit;
+1000 (authors 10), a posture gain 0.5 (0), joint-7 PD gains 200/4 (50/1), velocity bound 0.8×, a q̇ rate limit;
 QP-ID slack weight 1e4 (70) with the posture projected into the task null space; a joint-limit
 shield for operational space. :meth:`ControllerSettings.paper` gives the authors' values.
 
@@ -134,7 +134,10 @@ class QPIKSettings:
         its limit.
     posture_gain : float
         k (1/s) of a velocity reference q̇_posture = −k(q − q_posture) in the cost
-        ½(q̇ − q̇_posture)ᵀQ(q̇ − q̇_posture); 0 (authors) disables it.
+        ½(q̇ − q̇_posture)ᵀQ(q̇ − q̇_posture); 0 (authors) disables it. The default 0.5 keeps the
+        redundant joints near the hand-over posture: without it the elbow can drift onto its
+        limit while the task is still under way, and a path bent around an obstacle then stops
+        short of x*.
     limit_horizon : float
         T (s) of the position-limit look-ahead q⁻ ≤ q_ref + T q̇ ≤ q⁺ (paper: T = dt, which
         lets a joint arrive at full speed; a longer T makes the approach exponential).
@@ -163,7 +166,7 @@ class QPIKSettings:
     slack_weight: Positive = 1000.0
     kp: tuple[NonNegative, ...] = (700.0, 700.0, 700.0, 700.0, 500.0, 500.0, 200.0)
     kd: tuple[NonNegative, ...] = (10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 4.0)
-    posture_gain: NonNegative = 0.0
+    posture_gain: NonNegative = 0.5
     limit_horizon: Positive = 0.1
     position_margin: NonNegative = 0.05
     velocity_scale: Positive = 0.8
@@ -267,7 +270,7 @@ class ControllerSettings:
             qp_ik=QPIKSettings(slack_weight=10.0, reference="lookahead", acceleration_scale=0.0,
                                kp=(700.0, 700.0, 700.0, 700.0, 500.0, 500.0, 50.0),
                                kd=(10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 1.0),
-                               limit_horizon=1e-3, position_margin=0.0, velocity_scale=1.0),
+                               limit_horizon=1e-3, position_margin=0.0, velocity_scale=1.0, posture_gain=0.0),
             qp_id=QPIDSettings(slack_weight=70.0, project_posture=False, limit_horizon=1e-3,
                                position_margin=0.0, velocity_scale=1.0),
         )

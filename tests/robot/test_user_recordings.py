@@ -4,7 +4,8 @@ the default options and the authors' 4/3 split (slow: four trainings and three s
 
 What must hold: every approach from the home pose succeeds, every test demonstration converges,
 and the executed paths' DTWD is at most 1.5× the DTWD of the model's own rollouts (`geods
-evaluate`), so the robot executes what was learned.
+evaluate`), so the robot executes what was learned; with a sphere on the path (QP-IK, QP-ID) every
+demonstration still converges without touching it.
 """
 
 from __future__ import annotations
@@ -47,3 +48,7 @@ def test_user_recordings_are_executed_as_learned(model, controllers, user_folder
         assert m["n_demos"] == 3 and m["approach_failed"] == 0 and m["converged"] == 1.0, (controller, m)
         assert m["limit_violations"] == 0, (controller, m)
         assert m["dtwd"] <= 1.5 * own, (controller, m["dtwd"], own)
+    # the obstacle scenario (a sphere on the path, the manifold deformed around it): still converges
+    m = _metrics(run_command("simulate", [f"run={train}", f"controller={controllers[-1]}", "scenario=obstacle",
+                                          "sim.progress=false", "sim.figures=false"]))
+    assert m["converged"] == 1.0 and m["limit_violations"] == 0 and m["obstacle_collisions"] == 0, m
