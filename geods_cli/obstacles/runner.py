@@ -65,6 +65,8 @@ class Field:
     test_paths: list[np.ndarray] | None = None
     train_points: np.ndarray | None = None
     source: str = "flat"
+    reference: DynamicalSystem | None = None  # a second-order run's first-order model (its deployed form's)
+    train_data: object = None                 # the run's training demonstrations (a Dataset: the data scales)
 
 
 @dataclass
@@ -79,6 +81,7 @@ class Scenario:
     kernels: ChartKernels
     starts: Starts
     included: np.ndarray
+    deployed: str = "none"  # the deployed form the trained field runs in, or "none"
 
 
 # --------------------------------------------------------------------------------------------
@@ -108,7 +111,18 @@ def _field_from_run(run, source: str) -> Field:
     test = _trajectories(run.test) if run.test is not None else None
     train = np.concatenate(_trajectories(run.train)) if run.train is not None else None
     starts = np.stack([p[0] for p in test]) if test else None
-    return Field(model, starts, test, train, source)
+    reference = None
+    if model.order == 2 and hasattr(run, "warm_start"):
+        from geods_cli.deployment import first_order_reference
+
+        try:
+            found = first_order_reference(run)
+        except (ConfigError, RunError) as err:  # its init_from run is gone: the plain system, said once
+            print(f"geods obstacles: warning: no deployed form for {source} ({err})", file=sys.stderr)
+            found = None
+        if found is not None:
+            reference = copy.deepcopy(found[0]).to(DTYPE).eval()
+    return Field(model, starts, test, train, source, reference, run.train)
 
 
 def load_field(s: ObstacleSettings, field_system=None) -> Field:
@@ -211,16 +225,26 @@ def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
         system = hybrid(base, gated, s.method, s.hybrid.tau, s.hybrid.level, s.hybrid.cos_ref)
     system = _with_dissipation(system, s, reference)
     free = _with_dissipation(free, s, reference)
+    deployed = "none"
     if s.deploy == "auto" and field.source != "flat" and s.motion == "first":
         from geods_cli.deployment import speed_floored
 
         system, free = speed_floored(system, s.speed_floor), speed_floored(free, s.speed_floor)
+        deployed = f"the speed floor {s.speed_floor:g}"
+    elif (s.deploy == "auto" and s.motion in ("second_static", "second_velocity") and field.reference is not None
+          and s.dissipation.directional == 0 and not s.bump.enabled):
+        from geods_cli.deployment import directional_deployment
+
+        # steered toward the first-order model deformed by the same (static) kernels, so it avoids the obstacle too
+        system = directional_deployment(system, deform(field.reference, kernels, s.method), field.train_data)
+        free = directional_deployment(free, field.reference, field.train_data)
+        deployed = "directional dissipation toward its first-order model"
     starts = build_starts(s.starts, obstacle, attractor, s.seed, field.test_starts)
     if s.motion == "first" and s.starts.kind == "ring":
         included = starts.axis_angle.numpy() >= s.starts.exclude_angle
     else:
         included = np.ones(len(starts.x0), dtype=bool)
-    return Scenario(s, field, system, free, obstacle, kernels, starts, included)
+    return Scenario(s, field, system, free, obstacle, kernels, starts, included, deployed)
 
 
 # --------------------------------------------------------------------------------------------
@@ -267,13 +291,13 @@ def entered_warning(name: str, metrics: dict) -> str:
             "(min_clearance < 0; see summary.md)")
 
 
-def _write_summary(path: Path, s: ObstacleSettings, metrics: dict, field: Field, warning: str = "") -> None:
+def _write_summary(path: Path, s: ObstacleSettings, metrics: dict, field: Field, warning: str = "",
+                   deployed: str = "none") -> None:
     lines = [f"# Obstacle scenario `{s.name}`", "",
              f"field `{field.source}`, obstacle `{s.obstacle.shape}`, method `{s.method}`, motion `{s.motion}`, "
              f"kernel `{s.kernel.type}` (η = {s.kernel.weight}, ε = {s.kernel.epsilon}), "
              f"{metrics['n_starts']} starts ({s.starts.kind}), {s.rollout.duration} s at dt = {s.rollout.dt}"
-             + (f", deployed with the speed floor {s.speed_floor:g}" if s.deploy == "auto" and field.source != "flat"
-                and s.motion == "first" else ""), "",
+             + (f", deployed with {deployed}" if deployed != "none" else ""), "",
              "| metric | value |", "|---|---|"]
     lines += [f"| {k} | {_fmt(v)} |" for k, v in metrics.items()]
     if warning:
@@ -314,7 +338,7 @@ def run_obstacles(settings: ObstacleSettings, run_dir: Path, field_system=None) 
     warning = entered_warning(settings.name, metrics)
     if warning:
         print(f"geods obstacles: warning: {warning}", file=sys.stderr, flush=True)
-    _write_summary(run_dir / "summary.md", settings, metrics, sc.field, warning)
+    _write_summary(run_dir / "summary.md", settings, metrics, sc.field, warning, sc.deployed)
     np.savez_compressed(run_dir / "rollouts.npz", t=ro.t[::RECORD_STRIDE].numpy(), x=ro.x[::RECORD_STRIDE].numpy(),
                         x_free=ro_free.x[::RECORD_STRIDE].numpy(), included=sc.included)
     if settings.plots.enabled and sc.system.dim == 2:

@@ -259,8 +259,10 @@ class ObstacleSettings:
     field: str = "flat"
     motion: Motion = "first"
     method: Literal["direct", "classical"] = "direct"
-    # a trained first-order field runs in its deployed form (the speed floor: the same paths, never slower
-    # than speed_floor |K(x - x*)|); none: as trained. The flat field and second-order motions are unaffected.
+    # a trained field runs in its deployed form: first order with the speed floor (the same paths, never slower
+    # than speed_floor |K(x - x*)|), a second order with a first-order model (init_from or warm start) steered
+    # toward that model deformed by the same kernels (second_static, second_velocity; geods_cli.deployment);
+    # none: as trained. The flat field is unaffected.
     deploy: Literal["auto", "none"] = "auto"
     speed_floor: Positive = 0.02
     flat: FlatFieldSettings = _field(default_factory=FlatFieldSettings)

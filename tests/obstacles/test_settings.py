@@ -164,3 +164,26 @@ def test_a_deployed_scenario_draws_its_figures(tmp_path):
     figures = list((tmp_path / "figures").glob("*"))
     assert figures and all(p.suffix == ".png" for p in figures)
     assert "deployed with the speed floor 0.02" in (tmp_path / "summary.md").read_text()
+
+
+def test_a_trained_second_order_field_is_steered_toward_its_first_order_model(data_root, workdir):
+    """deploy=auto: a second-order run with a first-order model (its warm start) runs, for the
+    second-order motions, with directional dissipation toward that model deformed by the same kernels,
+    and the obstacle-free twin toward the undeformed one; deploy=none and a run without a first-order
+    model keep the system as built."""
+    from geods_cli.commands import run_command
+    from geods_cli.dynamics.deployed import DirectionalDissipation
+    from geods_cli.obstacles.runner import build_scenario
+
+    tiny = [f"data.root={data_root}", "data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=15",
+            "train.checkpoint_every=0", "model=second_order"]
+    warm = run_command("train", [*tiny, "train.warm_start=true"])
+    alone = run_command("train", [*tiny, "train.warm_start=false"])
+    base = {"field": str(warm), "motion": "second_velocity", "plots": {"enabled": False}}
+    auto = build_scenario(settings_from_dict(base))
+    assert isinstance(auto.system, DirectionalDissipation) and isinstance(auto.free, DirectionalDissipation)
+    assert "directional" in auto.deployed
+    assert auto.system.reference.embedding is not auto.free.reference.embedding  # the deformed reference
+    for other in ({**base, "deploy": "none"}, {**base, "field": str(alone)}, {**base, "motion": "hybrid"}):
+        sc = build_scenario(settings_from_dict(other))
+        assert not isinstance(sc.system, DirectionalDissipation) and sc.deployed == "none"
