@@ -1,6 +1,7 @@
 """Config boundary: settings_from_dict validates keys, types, choices and ranges; conf/obstacles.yaml is valid."""
 
 import dataclasses
+import json
 from pathlib import Path
 
 import pytest
@@ -187,3 +188,19 @@ def test_a_trained_second_order_field_is_steered_toward_its_first_order_model(da
     for other in ({**base, "deploy": "none"}, {**base, "field": str(alone)}, {**base, "motion": "hybrid"}):
         sc = build_scenario(settings_from_dict(other))
         assert not isinstance(sc.system, DirectionalDissipation) and sc.deployed == "none"
+
+
+@pytest.mark.slow
+def test_the_deployed_second_order_goes_round_the_ball_where_the_plain_one_enters(data_root, workdir):
+    """A warm-started second order on arm2_demo1 with the ball preset's velocity-dependent deformation:
+    deployed (steered toward its deformed first-order fit), no start enters and all reach x*; the plain
+    second order does worse on both."""
+    from geods_cli.commands import run_command
+
+    run = run_command("train", [f"data.root={data_root}", "model=second_order", "data.n_points=200",
+                                "model.psi.hidden=[16,16]"])
+    m = {d: json.loads((run_command("obstacles", [f"field={run}", "motion=second_velocity", "obstacle=ball",
+                                                  f"deploy={d}"]) / "metrics.json").read_text())
+         for d in ("auto", "none")}
+    assert m["auto"]["penetrated"] == 0.0 and m["auto"]["reached"] == 1.0, m["auto"]
+    assert m["none"]["penetrated"] > 0.0 or m["none"]["reached"] < 1.0, m["none"]
