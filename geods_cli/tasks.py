@@ -204,7 +204,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         save_dataset(test, run_dir / runs.DATA / "test")
         if "timing" in train.meta:
             note = (f"the demonstrations pause, so they are retimed: the same paths at the speed "
-                    f"min({cfg.data.retime_gain:g} d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
+                    f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
                     "d the distance to the end (data.timing=recorded keeps the recorded timing)")
             runs.log.info(note)
             print(f"note: {note}", file=sys.stderr)
