@@ -16,12 +16,14 @@ the LASA table (:mod:`geods_cli.lasa.deploy`).
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 import torch
 
 from geods_cli.data import stack
 
-__all__ = ["DIRECTIONAL", "SPEED_FLOOR", "data_energy", "data_potential", "data_speed", "directional_deployment",
+__all__ = ["DIRECTIONAL", "SPEED_FLOOR", "Reference", "data_energy", "data_potential", "data_speed", "directional_deployment",
            "first_order_reference", "speed_floored"]
 
 SPEED_FLOOR = 0.02
@@ -83,16 +85,21 @@ def directional_deployment(second, first, train, settings: dict | None = None):
     return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), params)
 
 
-def first_order_reference(loaded, run: str | None = None):
+class Reference(NamedTuple):
+    """A second-order run's first-order model and where it comes from."""
+
+    model: Any   # FirstOrderDS, float64, eval mode
+    source: str  # a train run directory, or "<run>:warm_start"
+
+
+def first_order_reference(loaded, run: str | None = None) -> Reference | None:
     """The first-order model a second-order run is steered toward: the train run ``run`` when given,
     else the run's ``init_from`` run, else the first-order fit of its warm start
     (:attr:`geods_cli.runs.LoadedRun.warm_start`); None when there is none.
 
     Returns
     -------
-    (FirstOrderDS, str) or None
-        The model (float64, eval mode) and where it comes from (a run directory, or
-        ``"<run>:warm_start"``).
+    Reference or None
 
     Raises
     ------
@@ -113,8 +120,8 @@ def first_order_reference(loaded, run: str | None = None):
         if ref.model.order != 1 or ref.model.dim != loaded.model.dim:
             raise ConfigError(f"run {source} must be a first-order run of dimension {loaded.model.dim} (got order "
                               f"{ref.model.order}, dimension {ref.model.dim}) to steer run {loaded.path}")
-        return ref.model, str(ref.path)
+        return Reference(ref.model, str(ref.path))
     if loaded.warm_start is not None:
-        return loaded.warm_start, f"{loaded.path}:warm_start"
+        return Reference(loaded.warm_start, f"{loaded.path}:warm_start")
     return None
 

@@ -158,6 +158,12 @@ def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> His
     return history
 
 
+def _note(text: str) -> None:
+    """A default the run applied that the user should know of: the run's log and one line on stderr."""
+    runs.log.info(text)
+    print(f"note: {text}", file=sys.stderr)
+
+
 def _history_csv(path: Path, history: History) -> None:
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -178,7 +184,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     from geods_cli.dynamics.systems import FirstOrderDS
     from geods_cli.models import build_model
 
-    state, resumed_scale = None, 1.0
+    state, resumed = None, {}
     if cfg.resume:
         run_dir = Path(cfg.resume)
         saved = runs.read_yaml(run_dir / runs.CONFIG)
@@ -190,7 +196,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         if hist.get("stop_reason") in ("converged", "stalled", "max_epochs") and ck["epoch"] >= 1:
             raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
         state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
-        resumed_scale = float(ck.get("length_scale", 1.0))
+        resumed = {"length_scale": float(ck.get("length_scale", 1.0)), "warm_start": ck.get("warm_start")}
         # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
         parts = ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]]
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
@@ -203,26 +209,22 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         save_dataset(train, run_dir / runs.DATA / "train")
         save_dataset(test, run_dir / runs.DATA / "test")
         if "timing" in train.meta:
-            note = (f"the demonstrations pause, so they are retimed: the same paths at the speed "
-                    f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
-                    "d the distance to the end (data.timing=recorded keeps the recorded timing)")
-            runs.log.info(note)
-            print(f"note: {note}", file=sys.stderr)
+            _note(f"the demonstrations pause, so they are retimed: the same paths at the speed "
+                  f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
+                  "d the distance to the end (data.timing=recorded keeps the recorded timing)")
 
     use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
     parts = runs.add_numerics(parts, state.epoch if state else 0)
     t0 = time.perf_counter()
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
-    scale = resumed_scale if state is not None else _length_scale(cfg, model, train)
+    scale = resumed["length_scale"] if state is not None else _length_scale(cfg, model, train)
     if scale != 1.0:  # train in scaled units; runs.load_run maps the model back exactly
         with torch.no_grad():
             model.attractor.mul_(scale)
         if state is None:
-            note = (f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
-                    "units); the saved model is in the data's units")
-            runs.log.info(note)
-            print(f"note: {note}", file=sys.stderr)
+            _note(f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
+                  "units); the saved model is in the data's units")
     if cfg.init_from and state is None:
         _init_from(model, cfg.init_from, cfg)
         if scale != 1.0:
@@ -242,10 +244,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     if warm is not None:  # the first-order fit, kept for the second order's deployed form
         first_state = {k: v.detach().clone() for k, v in FirstOrderDS(model.embedding, model.stiffness,
                                                                        model.attractor).state_dict().items()}
-    elif state is not None:
-        first_state = runs.load_checkpoint(run_dir).get("warm_start")
     else:
-        first_state = None
+        first_state = resumed.get("warm_start")
 
     def checkpoint(s: TrainState) -> None:
         runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts, "warm_start": first_state,
@@ -368,11 +368,11 @@ def grid_check(loaded, settings) -> dict:
     elif isinstance(loaded.model, SecondOrderDS):
         try:
             reference = first_order_reference(loaded)
-        except Exception as err:  # noqa: BLE001 — the reference run moved or is gone: the plain check stands
+        except (ConfigError, RunError) as err:  # the reference run moved or is gone: the plain check stands
             runs.log.warning("grid check: no deployed form (%s)", err)
         else:
             if reference is not None:
-                systems["_deployed"] = directional_deployment(loaded.model, reference[0], loaded.train)
+                systems["_deployed"] = directional_deployment(loaded.model, reference.model, loaded.train)
     out = {}
     for suffix, system in systems.items():
         r = stability_check(system, points, **kw)

@@ -46,8 +46,8 @@ def test_warm_start_is_init_from_a_first_order_run_in_one_run(data_root, workdir
     assert kept.state_dict().keys() == ref.keys()
     for k in ref:
         torch.testing.assert_close(kept.state_dict()[k], ref[k], rtol=0, atol=0)
-    assert first_order_reference(load_run(warm))[1] == f"{warm}:warm_start"
-    assert first_order_reference(load_run(chained))[1] == str(first)
+    assert first_order_reference(load_run(warm)).source == f"{warm}:warm_start"
+    assert first_order_reference(load_run(chained)).source == str(first)
     assert load_run(first).warm_start is None and first_order_reference(load_run(first)) is None
 
 

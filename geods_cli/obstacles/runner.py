@@ -112,7 +112,7 @@ def _field_from_run(run, source: str) -> Field:
     train = np.concatenate(_trajectories(run.train)) if run.train is not None else None
     starts = np.stack([p[0] for p in test]) if test else None
     reference = None
-    if model.order == 2 and hasattr(run, "warm_start"):
+    if model.order == 2:
         from geods_cli.deployment import first_order_reference
 
         try:
@@ -121,7 +121,7 @@ def _field_from_run(run, source: str) -> Field:
             print(f"geods obstacles: warning: no deployed form for {source} ({err})", file=sys.stderr)
             found = None
         if found is not None:
-            reference = copy.deepcopy(found[0]).to(DTYPE).eval()
+            reference = copy.deepcopy(found.model).to(DTYPE).eval()
     return Field(model, starts, test, train, source, reference, run.train)
 
 

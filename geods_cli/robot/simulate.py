@@ -30,7 +30,7 @@ import numpy as np
 from geods_cli.errors import DataError
 from geods_cli.robot.controllers import AccelerationField, VelocityField, make_controller
 from geods_cli.robot.demos import Demo
-from geods_cli.robot.episode import Episode, plan_approaches, run_episode
+from geods_cli.robot.episode import ApproachPlan, Episode, plan_approaches, run_episode
 from geods_cli.robot.model import PandaModel
 from geods_cli.robot.scoring import aggregate_metrics, episode_metrics
 from geods_cli.robot.settings import SimulateSettings
@@ -68,7 +68,7 @@ class Simulation:
 
 def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None,
              demos: Sequence[Demo | np.ndarray], settings: SimulateSettings | None = None,
-             frames_dir: Path | None = None) -> Simulation:
+             frames_dir: Path | None = None, plans: Sequence[ApproachPlan] | None = None) -> Simulation:
     """Run the chosen controller with the DS on every demonstration and score it.
 
     Parameters
@@ -83,6 +83,9 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
     frames_dir : Path, optional
         Where the ``settings.frames`` rendered frames of each episode go
         (``<demo name>_<tick>.png``); without it no frame is rendered.
+    plans : sequence of ApproachPlan, optional
+        The demonstrations' approaches when already planned (:func:`plan_approaches` with these
+        ``demos`` and ``settings``); planned here otherwise.
 
     Returns
     -------
@@ -112,7 +115,10 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
             raise DataError(f"demonstration '{d.name}' must be an (N ≥ 2, 3) position array, "
                             f"got shape {d.positions.shape}")
     model = PandaModel(finger_position=settings.world.finger_position)
-    plans = plan_approaches(model, demos, settings)
+    if plans is None:
+        plans = plan_approaches(model, demos, settings)
+    elif len(plans) != len(demos):
+        raise ValueError(f"{len(plans)} approach plans for {len(demos)} demonstrations")
     frames_dir = Path(frames_dir) if frames_dir is not None else None
     episodes: list[Episode] = []
     nominals: list[Episode | None] = []

@@ -139,11 +139,10 @@ def _demos(loaded, which: str):
         raise ConfigError(f"demos must be 'test' or 'all', got {which!r}")
     attractor = np.asarray(loaded.test.meta.get("preprocess", {}).get("original_attractor", loaded.attractor), float)
     trajs = list(loaded.test.trajectories)
-    if which == "all":
-        split = loaded.test.meta.get("split", {})
-        order = list(split.get("train", [])) + list(split.get("test", []))
-        trajs = [tr for _, tr in sorted(zip(order, [*loaded.train.trajectories, *trajs]), key=lambda p: p[0])] \
-            if len(order) == len(loaded.train) + len(trajs) else [*loaded.train.trajectories, *trajs]
+    if which == "all":  # in the dataset's order (the split's indices)
+        split = loaded.test.meta["split"]
+        by_index = dict(zip([*split["train"], *split["test"]], [*loaded.train.trajectories, *trajs]))
+        trajs = [by_index[i] for i in sorted(by_index)]
     demos = [Demo(positions=np.asarray(tr.x, float) + attractor, joints=None, name=tr.name) for tr in trajs]
     return demos, tuple(float(c) for c in attractor)
 
@@ -207,7 +206,7 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     if deployed and need == 2 and cfg.directional.weight > 0:
         reference = _directional_reference(loaded, cfg.directional)
     if reference is not None:
-        first = NumpyDS.from_model(reference[0])
+        first = NumpyDS.from_model(reference.model)
         if kernels:  # the reference field must see the obstacle too
             first = first.with_kernels(kernels)
         ds = NumpyDirectional(ds, first, cfg.directional.params())
@@ -218,9 +217,11 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     demos, attractor = _demos(loaded, cfg.demos)
     settings = replace(settings, attractor=attractor)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
-    plan_approaches(PandaModel(finger_position=settings.world.finger_position), demos, settings)  # refuse first
+    # planned before the run directory exists, so an unreachable start leaves nothing behind
+    plans = plan_approaches(PandaModel(finger_position=settings.world.finger_position), demos, settings)
     run_dir = runs.start_run("simulate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
-    sim = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, frames_dir=run_dir / "frames")
+    sim = simulate(ds if need == 1 else None, ds if need == 2 else None, demos, settings, frames_dir=run_dir / "frames",
+                   plans=plans)
     write_simulation(run_dir, sim)
     metrics = sim.metrics
     metrics.update({"controller": cfg.controller, "scenario": cfg.scenario, "protocol": cfg.protocol,
@@ -231,7 +232,7 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
         metrics["speed_floor"] = float(cfg.speed_floor) if deployed else 0.0
     if need == 2:
         metrics["directional_weight"] = float(cfg.directional.weight) if reference is not None else 0.0
-        metrics["directional_run"] = reference[1] if reference is not None else ""
+        metrics["directional_run"] = reference.source if reference is not None else ""
     if kernels:
         metrics["obstacle_center"] = [float(c) for c in kernels[0][0]]
         metrics["obstacle_sigma"] = kernels[0][1]

@@ -68,3 +68,22 @@ def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
         run_command("simulate", [f"run={first}", "controller=qp_ik", "sim.task_offset=[1.5,0,0.1]",
                                  f"run_dir={tmp_path / 'e'}"])
     assert not any((tmp_path / n).exists() for n in "abcde")  # no run folder for rejected input
+
+
+def test_the_run_replays_its_own_demonstrations_in_the_robot_frame(tiny_runs):
+    """demos=test: the run's test split; demos=all: every demonstration in the dataset's order; each
+    ends on the dataset's attractor (the mean recorded end point), the settings' attractor too."""
+    import numpy as np
+
+    from geods_cli.robot.task import _demos
+    from geods_cli.runs import load_run
+
+    loaded = load_run(tiny_runs[0])
+    test, attractor = _demos(loaded, "test")
+    every, same = _demos(loaded, "all")
+    split = loaded.test.meta["split"]
+    assert [d.name for d in test] == [f"demo_{i + 1}" for i in split["test"]]
+    assert [d.name for d in every] == [f"demo_{i}" for i in range(1, 8)] and same == attractor
+    np.testing.assert_allclose(attractor, loaded.test.meta["preprocess"]["original_attractor"])
+    for d in every:
+        np.testing.assert_allclose(d.positions[-1], attractor, atol=1e-12)
