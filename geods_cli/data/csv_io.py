@@ -1,6 +1,9 @@
-"""One demonstration as a CSV file: header ``t,x1..xd,v1..vd[,a1..ad]``, one row per sample.
+"""One demonstration as a CSV file: header ``t,x1..xd[,v1..vd[,a1..ad]]``, one row per sample.
 
-Comma separated, floats written as Python's shortest round-trip representation (a write/read
+A file without velocity or acceleration columns (positions only, as motion capture or a
+teleoperation log records them; or positions and velocities) is read with the missing ones
+derived from its positions (:func:`geods_cli.data.preprocess.derivatives`, Savitzky–Golay), marked
+in ``Trajectory.derived``; files are written with ``v`` (and ``a``) always. Comma separated, floats written as Python's shortest round-trip representation (a write/read
 round trip is exact); a file name ending in ``.gz`` is read and written gzip-compressed. Every
 problem in a file is raised as :class:`~geods_cli.errors.DataError` with one line that names the
 file, the row or column, and the fix. The parsing helpers (:func:`read_numeric_rows`,
@@ -20,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from geods_cli.data.dataset import MIN_SAMPLES, Trajectory
+from geods_cli.data.preprocess import derivatives
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -46,7 +50,7 @@ def csv_header(dim: int, with_acceleration: bool) -> list[str]:
     return cols
 
 
-def parse_header(columns: list[str], where: str) -> tuple[int, list[int], bool]:
+def parse_header(columns: list[str], where: str) -> tuple[int, list[int], int]:
     """Map a header to the canonical column order.
 
     Parameters
@@ -61,9 +65,9 @@ def parse_header(columns: list[str], where: str) -> tuple[int, list[int], bool]:
     dim : int
         Number of position columns ``d``.
     order : list of int
-        Indices into ``columns`` giving ``t, x1..xd, v1..vd[, a1..ad]``.
-    with_acceleration : bool
-        Whether ``a1..ad`` are present.
+        Indices into ``columns`` giving ``t, x1..xd[, v1..vd[, a1..ad]]``.
+    recorded : int
+        How many time derivatives the columns hold: 0 (``x``), 1 (``x, v``) or 2 (``x, v, a``).
 
     Raises
     ------
@@ -71,7 +75,7 @@ def parse_header(columns: list[str], where: str) -> tuple[int, list[int], bool]:
         On a missing, duplicated or unknown column.
     """
     names = [c.strip() for c in columns]
-    expected = "expected the header t,x1..xd,v1..vd[,a1..ad]"
+    expected = "expected the header t,x1..xd[,v1..vd[,a1..ad]]"
     seen: dict[str, int] = {}
     for i, n in enumerate(names):
         if n in seen:
@@ -82,16 +86,17 @@ def parse_header(columns: list[str], where: str) -> tuple[int, list[int], bool]:
     dim = sum(1 for n in names if n.startswith("x"))
     if dim == 0:
         raise DataError(f"{where}: no position column (x1) in the header; {expected}")
-    with_acc = any(n.startswith("a") for n in names)
-    for n in csv_header(dim, with_acc):
+    recorded = 2 if any(n.startswith("a") for n in names) else 1 if any(n.startswith("v") for n in names) else 0
+    wanted = ["t"] + [f"{k}{i}" for k in "xva"[: 1 + recorded] for i in range(1, dim + 1)]
+    for n in wanted:
         if n not in seen:
             raise DataError(f"{where}: missing column '{n}' in the header; {expected}")
-    if len(names) != len(csv_header(dim, with_acc)):
-        extra = sorted(set(names) - set(csv_header(dim, with_acc)))
+    if len(names) != len(wanted):
+        extra = sorted(set(names) - set(wanted))
         raise DataError(
             f"{where}: column(s) {', '.join(extra)} do not fit dimension {dim}; {expected}"
         )
-    return dim, [seen[n] for n in csv_header(dim, with_acc)], with_acc
+    return dim, [seen[n] for n in wanted], recorded
 
 
 def open_text(path: Path, mode: str):
@@ -207,7 +212,7 @@ def is_float(s: str) -> bool:
 
 
 def read_trajectory_csv(path: Path, name: str | None = None) -> Trajectory:
-    """Read one demonstration in the header format ``t,x1..xd,v1..vd[,a1..ad]``.
+    """Read one demonstration in the header format ``t,x1..xd[,v1..vd[,a1..ad]]``.
 
     Parameters
     ----------
@@ -230,21 +235,21 @@ def read_trajectory_csv(path: Path, name: str | None = None) -> Trajectory:
     lines = read_text_lines(path)
     header_idx = first_data_line(lines)
     if header_idx is None:
-        raise DataError(f"{path}: file is empty; expected the header t,x1..xd,v1..vd[,a1..ad]")
+        raise DataError(f"{path}: file is empty; expected the header t,x1..xd[,v1..vd[,a1..ad]]")
     header = lines[header_idx].split(",")
     if all(is_float(h) for h in header):
         raise DataError(
-            f"{path}: no header line; add the header t,x1..xd,v1..vd[,a1..ad] or import it as a "
+            f"{path}: no header line; add the header t,x1..xd[,v1..vd[,a1..ad]] or import it as a "
             "headerless file with a sampling period dt"
         )
-    dim, order, with_acc = parse_header(header, str(path))
+    dim, order, recorded = parse_header(header, str(path))
     data = read_numeric_rows(
         "\n".join(lines[header_idx + 1:]), path, header_idx + 2, ",", len(header),
         [h.strip() for h in header],
     )
     data = data[:, order]
     stem = name if name is not None else file_stem(path)
-    return trajectory_from_columns(data, dim, with_acc, stem, path, first_line=header_idx + 2)
+    return trajectory_from_columns(data, dim, recorded, stem, path, first_line=header_idx + 2)
 
 
 def first_data_line(lines: list[str]) -> int | None:
@@ -262,10 +267,12 @@ def file_stem(path: Path) -> str:
 
 
 def trajectory_from_columns(
-    data: np.ndarray, dim: int, with_acc: bool, name: str, path: Path, first_line: int,
+    data: np.ndarray, dim: int, recorded: int, name: str, path: Path, first_line: int,
     t: np.ndarray | None = None,
 ) -> Trajectory:
-    """Build a Trajectory from canonical columns, with file-and-line error messages."""
+    """Build a Trajectory from canonical columns (``x``, then ``recorded`` = 0, 1 or 2 derivative
+    blocks ``v``, ``a``), with file-and-line error messages; the derivatives the columns lack are
+    derived from the positions (:func:`geods_cli.data.preprocess.derivatives`)."""
     if t is None:
         t, data = data[:, 0], data[:, 1:]
     n = data.shape[0]
@@ -281,9 +288,12 @@ def trajectory_from_columns(
             "sort the rows by time and drop duplicate samples"
         )
     x = data[:, :dim]
-    v = data[:, dim : 2 * dim]
-    a = data[:, 2 * dim : 3 * dim] if with_acc else None
-    return Trajectory(t=t, x=x, v=v, a=a, name=name)
+    if recorded == 2:
+        return Trajectory(t=t, x=x, v=data[:, dim:2 * dim], a=data[:, 2 * dim:3 * dim], name=name)
+    v, a = derivatives(t, x, str(path))
+    if recorded == 1:
+        v = data[:, dim:2 * dim]
+    return Trajectory(t=t, x=x, v=v, a=a, name=name, derived=("v", "a")[recorded:])
 
 
 def _format_rows(arr: np.ndarray, float_format: str | None) -> str:

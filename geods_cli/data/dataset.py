@@ -39,6 +39,9 @@ class Trajectory:
         Accelerations, or None for first-order data.
     name : str
         Label of the demonstration (the CSV file stem when loaded from a folder).
+    derived : tuple of str
+        Which of ``"v"``, ``"a"`` were derived from the positions, not recorded (a reader fills the
+        columns a file lacks: :func:`geods_cli.data.preprocess.derivatives`); empty otherwise.
 
     Raises
     ------
@@ -52,9 +55,11 @@ class Trajectory:
     v: np.ndarray
     a: np.ndarray | None = None
     name: str = ""
+    derived: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         label = f"trajectory '{self.name}'" if self.name else "trajectory"
+        object.__setattr__(self, "derived", tuple(self.derived))
         t = np.asarray(self.t, dtype=np.float64)
         x = np.asarray(self.x, dtype=np.float64)
         v = np.asarray(self.v, dtype=np.float64)
@@ -118,7 +123,7 @@ class Trajectory:
 
     def replace(self, **changes: Any) -> Trajectory:
         """Return a copy with some fields replaced (validated again)."""
-        fields = {"t": self.t, "x": self.x, "v": self.v, "a": self.a, "name": self.name}
+        fields = {"t": self.t, "x": self.x, "v": self.v, "a": self.a, "name": self.name, "derived": self.derived}
         fields.update(changes)
         return Trajectory(**fields)
 

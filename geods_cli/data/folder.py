@@ -22,6 +22,7 @@ import yaml
 
 from geods_cli.data.csv_io import csv_header, read_trajectory_csv, write_trajectory_csv
 from geods_cli.data.dataset import Dataset
+from geods_cli.data.preprocess import record_derived
 from geods_cli.errors import DataError
 
 __all__ = ["FORMAT", "KEPT_FILES", "save_dataset", "load_dataset"]
@@ -179,6 +180,8 @@ def load_dataset(folder: Path) -> Dataset:
     Returns
     -------
     Dataset
+        Velocities or accelerations its CSV files lack derived from their positions
+        (:func:`geods_cli.data.preprocess.record_derived` says so).
 
     Raises
     ------
@@ -227,7 +230,7 @@ def load_dataset(folder: Path) -> Dataset:
                 "fix the header or the dimension"
             )
         trajs.append(tr)
-    return Dataset(
+    return record_derived(Dataset(
         name=str(doc["name"]), dim=dim, trajectories=trajs, attractor=np.asarray(attractor, float),
         units=str(doc.get("units") or ""), source=str(doc.get("source") or ""), meta=meta,
-    )
+    ))

@@ -10,7 +10,8 @@ twist, measured joint torques and gravity torques).
 
 The shipped dataset ``datasets/franka_demos/`` keeps, per demonstration, ``t``, the recorded
 positions ``x, y, z`` (rounded to 1e-6 m, the resolution of the recording), and velocities and
-accelerations estimated from those positions by a Savitzky–Golay filter (window 21 samples =
+accelerations estimated from those positions by Savitzky–Golay differentiation
+(:func:`geods_cli.data.preprocess.derivatives`, window 21 samples =
 0.21 s, polynomial order 3, first and second derivative, ``mode="interp"`` at the ends), both
 rounded to 1e-6. The filter derivative is used for the velocity rather than the recorded twist
 ``vx, vy, vz`` because it is consistent with the positions the DS is trained on (the twist is
@@ -32,6 +33,7 @@ import numpy as np
 from geods_cli.data.csv_io import read_numeric_rows
 from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.data.folder import load_dataset, save_dataset
+from geods_cli.data.preprocess import SAVGOL_ORDER, SAVGOL_WINDOW, derivatives
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -58,11 +60,6 @@ FRANKA_RAW_COLUMNS: tuple[str, ...] = (
 )
 """Header of the raw recordings (41 columns)."""
 
-SAVGOL_WINDOW = 21
-"""Savitzky–Golay window in samples (0.21 s at 100 Hz): long enough to average the 1e-6 m
-quantisation and sensor noise in the second derivative, short against the ~10 s motion."""
-SAVGOL_ORDER = 3
-"""Savitzky–Golay polynomial order (cubic keeps the acceleration's shape within the window)."""
 DECIMALS = 6
 """Rounding of the shipped values (1e-6 m, the recording's resolution)."""
 
@@ -174,7 +171,8 @@ def franka_trajectory(
         recordings' human timing, with its pauses, is replaced at training time:
         :func:`geods_cli.data.preprocess.apply_timing`.)
     window, polyorder : int
-        Savitzky–Golay window (samples, odd) and polynomial order.
+        Savitzky–Golay window (samples, odd) and polynomial order
+        (:func:`geods_cli.data.preprocess.derivatives`).
     decimals : int or None
         Round every value to this many decimals (None keeps full precision).
 
@@ -183,22 +181,11 @@ def franka_trajectory(
     Trajectory
         ``x``, ``v``, ``a`` of shape (T, 3); ``a`` is the Savitzky–Golay second derivative.
     """
-    from scipy.signal import savgol_filter
-
-    dt = np.diff(rec.t)
-    step = float(np.median(dt))
-    if np.max(np.abs(dt - step)) > 1e-3 * step:
-        raise DataError(
-            f"recording '{rec.name}' is not uniformly sampled; Savitzky–Golay derivatives need a "
-            "constant sampling period, resample it first"
-        )
-    if velocity == "savgol":
-        v = savgol_filter(rec.x, window, polyorder, deriv=1, delta=step, axis=0)
-    elif velocity == "twist":
-        v = rec.twist[:, :3].copy()
-    else:
+    if velocity not in ("savgol", "twist"):
         raise DataError(f"unknown Franka velocity source '{velocity}'; use 'savgol' or 'twist'")
-    a = savgol_filter(rec.x, window, polyorder, deriv=2, delta=step, axis=0)
+    v, a = derivatives(rec.t, rec.x, f"recording '{rec.name}'", window, polyorder)
+    if velocity == "twist":
+        v = rec.twist[:, :3].copy()
     x, t = rec.x, rec.t
     if decimals is not None:
         t, x, v, a = (np.round(arr, decimals) for arr in (t, x, v, a))

@@ -3,14 +3,18 @@
 Two layouts are read, one demonstration per file, plain or gzip-compressed (``.gz``):
 
 (a) **header format** (the dataset-folder format, docs/design.md §3): comma separated, header
-    ``t,x1..xd,v1..vd[,a1..ad]`` (columns in any order). Without a ``t`` column the sampling
+    ``t,x1..xd[,v1..vd[,a1..ad]]`` (columns in any order). Without a ``t`` column the sampling
     period ``dt`` must be given.
 (b) **headerless numeric format**, like the authors' arm files: whitespace- (or comma-)
-    separated columns ``x1..xd v1..vd [a1..ad]`` with no time column, so the sampling period
+    separated columns ``x1..xd [v1..vd [a1..ad]]`` with no time column, so the sampling period
     ``dt`` is required. The dimension ``d`` is given by ``dim`` or inferred from the column count
     ``n``: ``n = 3d`` (with accelerations) when only 3 divides ``n``, ``n = 2d`` when only 2
     does; a count divisible by 6 (e.g. the arm's 6 columns: d = 2 with accelerations, or d = 3
-    without) is ambiguous and needs ``dim``.
+    without) is ambiguous and needs ``dim``, as do positions only (``n = d``).
+
+Velocities and accelerations a file lacks are derived from its positions
+(:func:`geods_cli.data.preprocess.derivatives`, Savitzky–Golay); the dataset says so in one line
+and in ``meta["derived"]`` (:func:`geods_cli.data.preprocess.record_derived`).
 
 Lines starting with ``#`` are comments. Every problem is a
 :class:`~geods_cli.errors.DataError` naming the file, line or column and the fix.
@@ -36,6 +40,7 @@ from geods_cli.data.csv_io import (
 )
 from geods_cli.data.dataset import MIN_SAMPLES, Dataset, Trajectory
 from geods_cli.data.folder import load_dataset
+from geods_cli.data.preprocess import record_derived
 from geods_cli.errors import DataError
 
 __all__ = ["import_csv", "read_demonstration", "expand_sources", "DATA_SUFFIXES"]
@@ -94,14 +99,13 @@ def expand_sources(source: PathLike | Sequence[PathLike]) -> list[Path]:
     return files
 
 
-def _headerless_layout(n: int, dim: int | None, path: Path) -> tuple[int, bool]:
+def _headerless_layout(n: int, dim: int | None, path: Path) -> tuple[int, int]:
+    """The dimension and how many time derivatives (0: x, 1: x,v, 2: x,v,a) ``n`` columns hold."""
     if dim is not None:
-        if n == 2 * dim:
-            return dim, False
-        if n == 3 * dim:
-            return dim, True
+        if n in (dim, 2 * dim, 3 * dim):
+            return dim, n // dim - 1
         raise DataError(
-            f"{path}: {n} columns do not fit dimension {dim} (expected {2 * dim} for x,v or "
+            f"{path}: {n} columns do not fit dimension {dim} (expected {dim} for x, {2 * dim} for x,v or "
             f"{3 * dim} for x,v,a); check dim or the file"
         )
     if n % 6 == 0:
@@ -110,11 +114,12 @@ def _headerless_layout(n: int, dim: int | None, path: Path) -> tuple[int, bool]:
             f"d={n // 2} without); pass dim={n // 3} or dim={n // 2}"
         )
     if n % 3 == 0:
-        return n // 3, True
+        return n // 3, 2
     if n % 2 == 0:
-        return n // 2, False
+        return n // 2, 1
     raise DataError(
-        f"{path}: {n} columns cannot be x1..xd v1..vd [a1..ad]; give 2d or 3d columns or a header"
+        f"{path}: {n} columns cannot be x1..xd v1..vd [a1..ad]; give 2d or 3d columns, pass dim={n} "
+        "for positions only, or add a header"
     )
 
 
@@ -177,17 +182,17 @@ def read_demonstration(
             dt = _check_dt(dt, path, "the header has no t column")
             data = np.concatenate([np.arange(data.shape[0])[:, None] * dt, data], axis=1)
             names = ["t"] + names
-        d, order, with_acc = parse_header(names, str(path))
+        d, order, recorded = parse_header(names, str(path))
         if dim is not None and d != dim:
             raise DataError(
                 f"{path}: header has {d} position columns but dim={dim}; fix dim or the header"
             )
-        return trajectory_from_columns(data[:, order], d, with_acc, name, path, first + 2)
+        return trajectory_from_columns(data[:, order], d, recorded, name, path, first + 2)
     dt = _check_dt(dt, path, "the file has no header and no time column")
     data = read_numeric_rows("\n".join(lines[first:]), path, first + 1, delimiter, len(tokens))
-    d, with_acc = _headerless_layout(data.shape[1], dim, path)
+    d, recorded = _headerless_layout(data.shape[1], dim, path)
     t = np.arange(data.shape[0], dtype=np.float64) * dt
-    return trajectory_from_columns(data, d, with_acc, name, path, first + 1, t=t)
+    return trajectory_from_columns(data, d, recorded, name, path, first + 1, t=t)
 
 
 def import_csv(
@@ -237,11 +242,6 @@ def import_csv(
                 f"{f}: dimension {tr.dim} differs from {ref.dim} in {files[0]}; import files of "
                 "one dimension together"
             )
-        if tr.has_acceleration != ref.has_acceleration:
-            raise DataError(
-                f"{f}: {'has' if tr.has_acceleration else 'lacks'} accelerations unlike "
-                f"{files[0]}; give a1..ad in every file or in none"
-            )
     if attractor is None:
         target = np.mean([tr.x[-1] for tr in trajs], axis=0)
         rule = "mean end point of the demonstrations"
@@ -263,8 +263,8 @@ def import_csv(
     shown = ", ".join(str(f) for f in files[:3])
     if len(files) > 3:
         shown += f" and {len(files) - 3} more"
-    return Dataset(
+    return record_derived(Dataset(
         name=name, dim=ref.dim, trajectories=trajs, attractor=target, units=units,
         source=f"imported from {shown}",
         meta={"imported_from": [str(f) for f in files], "dt": dt, "attractor_rule": rule},
-    )
+    ))

@@ -12,6 +12,9 @@
 - :func:`pause_share`, :func:`retime`, :func:`apply_timing`: the timing of human-timed
   recordings (pauses, a slow start and slow corners) replaced by a well-conditioned one, the path
   kept (``data.timing``; by default only for demonstrations that pause);
+- :func:`savgol_derivatives`, :func:`derivatives`: velocities and accelerations of recorded
+  positions by Savitzky–Golay differentiation (retiming, the Franka importer and every recording
+  without v or a columns: :func:`record_derived`);
 - :func:`stack`: concatenated training arrays.
 
 Shapes: ``T`` samples of a demonstration, ``d`` the dimension, ``N`` the total number of samples
@@ -22,6 +25,8 @@ metric uses it.
 
 from __future__ import annotations
 
+import logging
+import sys
 from itertools import combinations, islice
 from math import comb
 from typing import Optional
@@ -32,10 +37,19 @@ from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
 __all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
-           "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale", "N_POINTS"]
+           "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale",
+           "savgol_derivatives", "derivatives", "record_derived", "N_POINTS"]
 
 N_POINTS = 1000
 """Target number of samples per demonstration after arc-length subsampling (paper)."""
+
+log = logging.getLogger("geods")
+
+
+def _tell(kind: str, text: str) -> None:
+    """One line for the user: ``<kind>: <text>`` on stderr, and the ``geods`` log."""
+    log.info(text)
+    print(f"{kind}: {text}", file=sys.stderr)
 
 
 def _arclength_indices(x: np.ndarray, n_points: int) -> np.ndarray:
@@ -327,8 +341,127 @@ RETIME_PEAK = 0.9
 RETIME_FLOOR = 1e-3
 """σ never falls below α × this share of the path length, so the retimed motion arrives."""
 SAVGOL_WINDOW = 21
-"""Savitzky–Golay window (samples) smoothing the path and differentiating the retimed samples."""
+"""Savitzky–Golay window (samples) smoothing and differentiating positions: 0.21 s at 100 Hz, long
+enough to average quantisation and sensor noise in the second derivative, short against a motion
+of seconds."""
 SAVGOL_ORDER = 3
+"""Savitzky–Golay polynomial order (cubic keeps the acceleration's shape within the window)."""
+UNIFORM_TOL = 1e-3
+"""Times count as uniformly sampled when every period is within this share of the median one."""
+RESAMPLE_LIMIT = 100
+"""A recording resampled for :func:`derivatives` may have at most this many times its samples
+(an arc-length-subsampled demonstration, slow parts sparsely sampled, stays well within it)."""
+
+
+def savgol_derivatives(x: np.ndarray, step: float, window: int = SAVGOL_WINDOW,
+                       polyorder: int = SAVGOL_ORDER) -> tuple[np.ndarray, np.ndarray]:
+    """First and second time derivative of uniformly sampled positions, by Savitzky–Golay.
+
+    Each sample's derivative is that of the least-squares polynomial of order ``polyorder``
+    fitted to the ``window`` samples centred on it (``scipy.signal.savgol_filter``, ``mode="interp"``:
+    the first and last window's polynomial at the ends). The window is shortened to the longest
+    odd one that fits; with no more samples than ``polyorder`` + 1, central differences
+    (``numpy.gradient``) instead.
+
+    Parameters
+    ----------
+    x : ndarray, shape (T, d)
+        Positions at times ``t_0 + k step``.
+    step : float
+        Sampling period (s).
+    window, polyorder : int
+        Window (samples, odd) and polynomial order.
+
+    Returns
+    -------
+    v, a : ndarray, shape (T, d)
+    """
+    from scipy.signal import savgol_filter
+
+    x = np.asarray(x, float)
+    w = min(window, x.shape[0] - (1 - x.shape[0] % 2))
+    if w > polyorder:
+        return (savgol_filter(x, w, polyorder, deriv=1, delta=step, axis=0),
+                savgol_filter(x, w, polyorder, deriv=2, delta=step, axis=0))
+    v = np.gradient(x, step, axis=0)
+    return v, np.gradient(v, step, axis=0)
+
+
+def derivatives(t: np.ndarray, x: np.ndarray, name: str = "recording", window: int = SAVGOL_WINDOW,
+                polyorder: int = SAVGOL_ORDER) -> tuple[np.ndarray, np.ndarray]:
+    """Velocities and accelerations of positions recorded at times ``t``: :func:`savgol_derivatives`.
+
+    Times whose periods differ from their median by more than ``UNIFORM_TOL`` of it (time stamps
+    with jitter or rounding) are first interpolated linearly onto the uniform grid from ``t[0]``
+    to ``t[-1]`` nearest that period, derived there, and the derivatives interpolated back to
+    ``t``.
+
+    Parameters
+    ----------
+    t : ndarray, shape (T,)
+        Strictly increasing times (s).
+    x : ndarray, shape (T, d)
+    name : str
+        The recording, for the message.
+
+    Returns
+    -------
+    v, a : ndarray, shape (T, d)
+
+    Raises
+    ------
+    DataError
+        If the uniform grid would need more than ``RESAMPLE_LIMIT`` × T samples (a recording with
+        long gaps).
+    """
+    t, x = np.asarray(t, float), np.asarray(x, float)
+    dt = np.diff(t)
+    step = float(np.median(dt))
+    if np.max(np.abs(dt - step)) <= UNIFORM_TOL * step:
+        return savgol_derivatives(x, step, window, polyorder)
+    with np.errstate(all="ignore"):
+        span = (t[-1] - t[0]) / step
+    if not 1 <= span <= RESAMPLE_LIMIT * len(t):  # False for NaN and inf too
+        raise DataError(
+            f"{name}: the sampling period varies from {dt.min():.3g} to {dt.max():.3g} s, too unevenly to derive "
+            "velocities and accelerations from the positions; resample it to a constant period, or give "
+            "v1..vd and a1..ad columns"
+        )
+    grid = np.linspace(t[0], t[-1], int(round(span)) + 1)
+    xg = np.stack([np.interp(grid, t, x[:, k]) for k in range(x.shape[1])], axis=1)
+    vg, ag = savgol_derivatives(xg, float(grid[1] - grid[0]), window, polyorder)
+    back = lambda arr: np.stack([np.interp(t, grid, arr[:, k]) for k in range(arr.shape[1])], axis=1)  # noqa: E731
+    return back(vg), back(ag)
+
+
+_DERIVED = {"v": "velocities", "a": "accelerations"}
+
+
+def record_derived(ds: Dataset) -> Dataset:
+    """Say which demonstrations' velocities or accelerations were derived from their positions.
+
+    Readers fill what a recording lacks with :func:`derivatives` and mark it in
+    ``Trajectory.derived``; this states it in one line (stderr and the ``geods`` log) and records it
+    in ``meta["derived"]`` (the quantities, the demonstrations, the method and its settings), which
+    the dataset folders a run saves carry along. ``ds`` itself when nothing was derived.
+    """
+    names = {key: [tr.name for tr in ds.trajectories if key in tr.derived] for key in _DERIVED}
+    names = {key: n for key, n in names.items() if n}
+    if not names:
+        return ds
+    if all(len(n) == len(ds) for n in names.values()):
+        what = " and ".join(_DERIVED[key] for key in names) + " of every demonstration"
+    else:
+        what = " and ".join(f"{_DERIVED[key]} of {len(n)} of the {len(ds)} demonstrations" for key, n in names.items())
+    _tell("note", f"dataset '{ds.name}': {what} derived from the recorded positions by Savitzky–Golay "
+                  f"differentiation (window {SAVGOL_WINDOW} samples, order {SAVGOL_ORDER})")
+    meta = dict(ds.meta)
+    meta["derived"] = {**{_DERIVED[key]: n for key, n in names.items()},
+                       "method": "Savitzky-Golay differentiation of the recorded positions "
+                                 "(scipy.signal.savgol_filter, geods_cli.data.preprocess.derivatives)",
+                       "window": SAVGOL_WINDOW, "polyorder": SAVGOL_ORDER}
+    return Dataset(name=ds.name, dim=ds.dim, trajectories=ds.trajectories, attractor=ds.attractor.copy(),
+                   units=ds.units, source=ds.source, meta=meta)
 
 
 def pause_share(traj: Trajectory) -> float:
@@ -399,13 +532,7 @@ def retime(traj: Trajectory, gain: float, speed: float, window: int = SAVGOL_WIN
     if tau[-1] - t[-1] > 1e-9:
         t = np.r_[t, t[-1] + step]
     xr = np.stack([np.interp(t, tau, xs[:, k]) for k in range(xs.shape[1])], axis=1)
-    w = min(window, len(t) - (1 - len(t) % 2))
-    if w > polyorder:
-        v = savgol_filter(xr, w, polyorder, deriv=1, delta=step, axis=0)
-        a = savgol_filter(xr, w, polyorder, deriv=2, delta=step, axis=0)
-    else:
-        v = np.gradient(xr, step, axis=0)
-        a = np.gradient(v, step, axis=0)
+    v, a = savgol_derivatives(xr, step, window, polyorder)
     return Trajectory(t=t, x=xr, v=v, a=a, name=traj.name)
 
 

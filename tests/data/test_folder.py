@@ -50,13 +50,15 @@ def test_round_trip_is_exact(tmp_path, acc, compress):
     folder = save_dataset(ds, tmp_path / "toy", compress=compress)
     back = load_dataset(folder)
     assert (back.name, back.dim, back.units, back.source) == ("toy", 2, "m", "test")
+    derived = back.meta.pop("derived", None)  # a folder without a1..ad: accelerations derived on loading
     assert back.meta == {"seed": 3, "arr": [1.0, 1.0]}
+    assert (derived is None) == acc
     np.testing.assert_array_equal(back.attractor, ds.attractor)
     assert len(back) == len(ds)
     for a, b in zip(ds.trajectories, back.trajectories, strict=True):
         for key in "txv":
             np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
-        assert (b.a is None) == (not acc)
+        assert b.derived == (() if acc else ("a",))
         if acc:
             np.testing.assert_array_equal(a.a, b.a)
     assert len({tr.name for tr in back.trajectories}) == len(ds)  # unique safe file names
@@ -185,7 +187,8 @@ def test_gzip_csv_and_comments(tmp_path):
     with gzip.open(path, "wt") as fh:
         fh.write("# a comment\n" + "t,x1,x2,v1,v2\n" + rows_text(good_rows()))
     tr = read_trajectory_csv(path)
-    assert tr.name == "d" and len(tr) == 12 and tr.dim == 2 and tr.a is None
+    assert tr.name == "d" and len(tr) == 12 and tr.dim == 2 and tr.derived == ("a",)
+    np.testing.assert_allclose(tr.a, 0.0, atol=1e-9)  # the positions move at constant speed
 
 
 def test_trajectory_and_dataset_validation():

@@ -64,7 +64,8 @@ def test_list_of_files_and_inferred_dimension(tmp_path, short_arm):
         paths.append(tmp_path / f"f{k}.txt")
         write_headerless(paths[-1], q, qd, None)  # 4 columns: d = 2, no accelerations
     ds = import_csv(paths, dt=DT, attractor=[0.0, 0.0], name="mine")
-    assert ds.name == "mine" and ds.dim == 2 and not ds.has_acceleration
+    assert ds.name == "mine" and ds.dim == 2 and ds.has_acceleration  # derived from the positions
+    assert ds.meta["derived"]["accelerations"] == ["f0", "f1", "f2"] and "velocities" not in ds.meta["derived"]
     np.testing.assert_array_equal(ds.attractor, [0.0, 0.0])
 
 
@@ -106,8 +107,10 @@ def test_mixed_dimensions_rejected(tmp_path, short_arm):
     with pytest.raises(DataError, match=r"b\.csv: dimension 1 differs from 2"):
         import_csv([tmp_path / "a.csv", tmp_path / "b.csv"], dt=DT, header=False)
     write_headerless(tmp_path / "c.csv", q, qd, qdd)
-    with pytest.raises(DataError, match=r"c\.csv: has accelerations unlike"):
-        import_csv([tmp_path / "a.csv", tmp_path / "c.csv"], dt=DT, dim=2)
+    ds = import_csv([tmp_path / "a.csv", tmp_path / "c.csv"], dt=DT, dim=2)  # a.csv's accelerations derived
+    assert [tr.derived for tr in ds.trajectories] == [("a",), ()]
+    assert ds.meta["derived"]["accelerations"] == ["a"]
+    np.testing.assert_array_equal(ds.trajectories[1].a, qdd)
 
 
 def test_headerless_ragged_and_nan(tmp_path):
