@@ -22,6 +22,8 @@ data:
   dt: null                 # sampling period for headerless CSV import
   settle_tail: 0.0         # share of each training demonstration's path, at its end, retimed to come to rest there
                            # (geods_cli.data.preprocess.settle_tail; LASA recordings stop while moving); 0: off
+  end_spread_warning: 0.1  # warn when the demonstrations' end points lie farther apart than this share of the data's
+                           # extent: each is shifted to end at one attractor (geods_cli.data.preprocess.preprocess)
   timing: auto             # auto: retime the demonstrations when they pause (human-timed kinesthetic recordings:
                            # slow start and corners), else keep them | recorded | retimed. Retimed: the same path at the
                            # speed min(retime_gain d, retime_speed), d the distance to its end (docs/design.md §4.1)

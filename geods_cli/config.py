@@ -130,6 +130,7 @@ class DataConfig:
     dataset_seed: Optional[NonNegativeInt] = None
     dt: Optional[Positive] = None
     settle_tail: Annotated[float, Interval(ge=0, lt=1)] = 0.0  # share of the path length retimed to rest (0: off)
+    end_spread_warning: NonNegative = 0.1  # warn when the end points lie farther apart than this share of the data's extent
     timing: Literal["auto", "recorded", "retimed"] = "auto"  # auto: retime demonstrations that pause (preprocess.apply_timing)
     retime_gain: Positive = 1.0  # alpha (1/s) of the retimed speed min(alpha d, retime_speed)
     retime_speed: Optional[Positive] = None  # sigma_max; None: 0.9 x the median of the demonstrations' peak speeds

@@ -56,7 +56,7 @@ def _prepare_data(cfg: TrainConfig):
     seed = cfg.dataset_seed if name == "arm2_random" else None
     ds = resolve_dataset(name, Path(cfg.data.root), seed=seed, **kw)
     ds, _ = apply_timing(ds, cfg.data.timing, cfg.data.retime_gain, cfg.data.retime_speed)
-    ds = preprocess(ds, cfg.data.n_points)
+    ds = preprocess(ds, cfg.data.n_points, cfg.data.end_spread_warning)
     train, test = split(ds, cfg.split_seed, cfg.data.n_train, cfg.data.split_index)
     return train, test
 

@@ -37,7 +37,7 @@ from geods_cli.data.franka import (
 from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
 from geods_cli.data.preprocess import (
-    apply_timing, auto_length_scale, center_on_end, derivatives, pause_share, preprocess, record_derived,
+    apply_timing, auto_length_scale, center_on_end, derivatives, end_spread, extent, pause_share, preprocess, record_derived,
     retime, retime_dataset, savgol_derivatives, settle_dataset, settle_tail, split, stack, subsample_arclength,
 )
 from geods_cli.errors import DataError
@@ -76,6 +76,8 @@ __all__ = [
     "savgol_derivatives",
     "derivatives",
     "record_derived",
+    "extent",
+    "end_spread",
     "dataset_names",
     "dataset_folder",
     "resolve_dataset",

@@ -15,6 +15,8 @@
 - :func:`savgol_derivatives`, :func:`derivatives`: velocities and accelerations of recorded
   positions by Savitzky–Golay differentiation (retiming, the Franka importer and every recording
   without v or a columns: :func:`record_derived`);
+- :func:`end_spread`: how far apart the demonstrations end, against the data's extent
+  (:func:`preprocess` warns above ``data.end_spread_warning``);
 - :func:`stack`: concatenated training arrays.
 
 Shapes: ``T`` samples of a demonstration, ``d`` the dimension, ``N`` the total number of samples
@@ -37,11 +39,14 @@ from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
 __all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
-           "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale",
-           "savgol_derivatives", "derivatives", "record_derived", "N_POINTS"]
+           "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale", "extent", "end_spread",
+           "savgol_derivatives", "derivatives", "record_derived", "N_POINTS", "END_SPREAD_WARNING"]
 
 N_POINTS = 1000
 """Target number of samples per demonstration after arc-length subsampling (paper)."""
+END_SPREAD_WARNING = 0.1
+""":func:`preprocess` warns when the demonstrations' end points lie farther apart than this share
+of the data's extent (``data.end_spread_warning``)."""
 
 log = logging.getLogger("geods")
 
@@ -128,23 +133,59 @@ def center_on_end(traj: Trajectory) -> Trajectory:
     return Trajectory(t=traj.t, x=traj.x - traj.x[-1], v=v, a=a, name=traj.name)
 
 
-def preprocess(ds: Dataset, n_points: int = N_POINTS) -> Dataset:
+def extent(ds: Dataset) -> float:
+    """The data's extent: the largest side of the bounding box of all demonstrations' positions."""
+    x = np.concatenate([tr.x for tr in ds.trajectories])
+    return float((x.max(0) - x.min(0)).max())
+
+
+def end_spread(ds: Dataset) -> float:
+    """The spread of the demonstrations' end points: the largest distance between two of them."""
+    ends = np.stack([tr.x[-1] for tr in ds.trajectories])
+    return float(np.linalg.norm(ends[:, None, :] - ends[None, :, :], axis=-1).max())
+
+
+def check_end_spread(share: float) -> float:
+    """``share`` as a non-negative float, else a DataError naming ``data.end_spread_warning``."""
+    share = float(share)
+    if not share >= 0.0:
+        raise DataError(f"data.end_spread_warning must be a share of the data's extent (≥ 0), got {share}; "
+                        f"use e.g. {END_SPREAD_WARNING}")
+    return share
+
+
+def preprocess(ds: Dataset, n_points: int = N_POINTS, end_spread_warning: float = END_SPREAD_WARNING) -> Dataset:
     """Arc-length subsampling and centring of every demonstration (the paper's protocol).
+
+    Centring shifts every demonstration onto one attractor. Demonstrations that end at clearly
+    different points (:func:`end_spread` above ``end_spread_warning`` × :func:`extent`) are
+    shifted all the same, with one warning line: they may not record one task.
 
     Parameters
     ----------
     ds : Dataset
     n_points : int
         Target samples per demonstration.
+    end_spread_warning : float
+        Share of the data's extent above which the end points' spread is warned of (≥ 0).
 
     Returns
     -------
     Dataset
         Same name and units; every demonstration ends at the origin with zero velocity (and
-        acceleration); attractor = origin. ``meta["preprocess"]`` records the settings and the
-        original attractor and end points.
+        acceleration); attractor = origin. ``meta["preprocess"]`` records the settings, the
+        original attractor and end points, and the end points' spread as a share of the extent.
     """
+    share = check_end_spread(end_spread_warning)
     trajs = [center_on_end(subsample_arclength(tr, n_points)) for tr in ds.trajectories]
+    spread, size = end_spread(ds), extent(ds)
+    spread_share = spread / size if size > 0 else 0.0
+    if spread_share > share:
+        units = f" {ds.units}" if ds.units else " units"
+        _tell("warning", f"dataset '{ds.name}': the demonstrations end up to {spread:.3g}{units} apart, "
+                         f"{100 * spread_share:.0f} % of the data's extent ({size:.3g}{units}), and are each "
+                         "shifted to end at one attractor; check that they record one task and drop those "
+                         f"that end elsewhere (data.end_spread_warning={share:g} sets this threshold)")
     meta = dict(ds.meta)
     meta["preprocess"] = {
         "subsample": "arc length",
@@ -152,6 +193,7 @@ def preprocess(ds: Dataset, n_points: int = N_POINTS) -> Dataset:
         "centre": "each demonstration on its own last point",
         "original_attractor": [float(v) for v in ds.attractor],
         "original_end_points": [[float(v) for v in tr.x[-1]] for tr in ds.trajectories],
+        "end_spread_share": spread_share,
     }
     return Dataset(
         name=ds.name, dim=ds.dim, trajectories=trajs, attractor=np.zeros(ds.dim),
@@ -574,14 +616,13 @@ def auto_length_scale(ds: Dataset) -> float:
     1 when the largest side of the demonstrations' bounding box lies in [0.1, 10], else the one
     that brings it into (1, 10] from above or [0.1, 1) from below (LASA's ≈ 50 mm: c = 0.1, cm).
     ψ's initialisation and the optimiser's step suit an extent of order 1 (docs/design.md §4.2)."""
-    x = np.concatenate([tr.x for tr in ds.trajectories])
-    extent = float((x.max(0) - x.min(0)).max())
-    if not np.isfinite(extent) or extent <= 0:
+    size = extent(ds)
+    if not np.isfinite(size) or size <= 0:
         return 1.0
-    if extent > 10.0:
-        return 10.0 ** -int(np.ceil(np.log10(extent / 10.0)))
-    if extent < 0.1:
-        return 10.0 ** int(np.ceil(np.log10(0.1 / extent)))
+    if size > 10.0:
+        return 10.0 ** -int(np.ceil(np.log10(size / 10.0)))
+    if size < 0.1:
+        return 10.0 ** int(np.ceil(np.log10(0.1 / size)))
     return 1.0
 
 
