@@ -21,6 +21,7 @@ import json
 import logging
 import os
 import platform
+import re
 import subprocess
 import sys
 import time
@@ -47,6 +48,20 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in text).strip("-")
 
 
+STAMP_FORMAT = "%Y-%m-%d_%H-%M-%S"
+"""The timestamp that starts an automatically named run directory (:func:`create_run_dir`)."""
+_STAMP = re.compile(r"\d{4}-\d{2}-\d{2}_\d{2}-\d{2}-\d{2}_")
+
+
+def run_tag(run_dir: str | Path) -> str:
+    """The name of a run directory without the timestamp :func:`create_run_dir` starts it with
+    (``2024-05-01_12-00-00_arm2_demo1_first_order_s0`` → ``arm2_demo1_first_order_s0``); a name
+    without one, or with nothing after it, unchanged."""
+    name = Path(run_dir).name
+    match = _STAMP.match(name)
+    return name[match.end():] if match and match.end() < len(name) else name
+
+
 def create_run_dir(command: str, explicit: str | None = None, tag: str = "", root: Path | None = None) -> Path:
     """Create a new run directory and return it.
 
@@ -61,7 +76,7 @@ def create_run_dir(command: str, explicit: str | None = None, tag: str = "", roo
         return path
     base = (root or RUNS_ROOT) / command
     base.mkdir(parents=True, exist_ok=True)
-    stamp = datetime.now().strftime("%Y-%m-%d_%H-%M-%S")
+    stamp = datetime.now().strftime(STAMP_FORMAT)
     name = f"{stamp}_{_slug(tag)}" if tag else stamp
     for i in range(1000):
         path = base / (name if i == 0 else f"{name}_{i}")

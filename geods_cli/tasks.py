@@ -387,7 +387,7 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     from geods_cli.plots import model_figures
 
     loaded = runs.load_run(cfg.run)
-    tag = Path(cfg.run).name + (f"_{cfg.name}" if cfg.name else "")
+    tag = runs.run_tag(cfg.run) + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
     model = _evaluated_model(loaded, cfg.eval)
     res = evaluate(model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon, substeps=cfg.eval.substeps)
