@@ -23,6 +23,36 @@ def _one_line(err: Exception) -> str:
     return "; ".join(lines[:2]) if lines else type(err).__name__
 
 
+def _quoting_hint(overrides: list[str]) -> str:
+    """How to quote the first override Hydra's grammar cannot read ('' when each reads alone).
+
+    A value holding a space the shell split off (``dataset=my`` ``demos/x``) is joined back; a
+    value with characters the grammar reserves (``~ ( ) [ ] { } , ' " \\`` and others) needs quotes
+    inside the argument: ``'dataset="my demos/x"'``."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.errors import HydraException
+
+    parser = OverridesParser.create()
+    for i, override in enumerate(overrides):
+        try:
+            parser.parse_override(override)
+        except HydraException:
+            pass
+        else:
+            continue
+        if "=" not in override:  # the shell split a value at a space: join it back to its key's
+            start = next((j for j in range(i - 1, -1, -1) if "=" in overrides[j]), None)
+            if start is None:
+                return ""
+            end = next((j for j in range(i, len(overrides)) if "=" in overrides[j]), len(overrides))
+            override = " ".join(overrides[start:end])
+        key, value = override.split("=", 1)
+        if '"' in value:
+            return ""
+        return f"quote a value with spaces or characters such as ~ ( ) , inside the argument: '{key}=\"{value}\"'"
+    return ""
+
+
 def compose(command: str, overrides: list[str]):
     """The resolved config of ``command`` with ``overrides`` (a DictConfig)."""
     from hydra import compose as hydra_compose
@@ -41,7 +71,8 @@ def compose(command: str, overrides: list[str]):
                 f"unknown config key '{key}' for geods {command}; see conf/{command}.yaml "
                 "(add keys with +key=value only if you know why)"
             ) from None
-        raise ConfigError(f"bad arguments for geods {command}: {msg}") from None
+        hint = _quoting_hint(list(overrides))
+        raise ConfigError(f"bad arguments for geods {command}: {msg}" + (f"; {hint}" if hint else "")) from None
 
 
 def compose_typed(schema: type, command: str, overrides: list[str]):

@@ -21,6 +21,7 @@ imported on first use.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 from geods_cli.data.arm2 import ARM2_NAMES, ARM2_SETS, arm2_dataset, simulate_arm2
@@ -152,8 +153,8 @@ def resolve_dataset(
     Parameters
     ----------
     name : str or Path
-        A registry name (see :func:`dataset_names`), or a path: a dataset folder, a CSV file, a
-        folder of CSV files or a glob pattern (imported with :func:`import_csv`).
+        A registry name (see :func:`dataset_names`), or a path (``~`` expanded): a dataset folder,
+        a CSV file, a folder of CSV files or a glob pattern (imported with :func:`import_csv`).
     root : Path
         Folder of generated and shipped datasets.
     seed : int, optional
@@ -189,8 +190,8 @@ def resolve_dataset(
                 )
             return ds
         return _build(canonical, seed, **kw)
-    path = Path(text)
-    if path.exists() or any(c in text for c in "*?["):
+    text = os.path.expanduser(text)  # a quoted ~/... reaches here unexpanded by the shell
+    if Path(text).exists() or any(c in text for c in "*?["):
         return import_csv(text, **kw)
     if text.startswith(LASA_PREFIX):
         lasa_dataset(text)  # raises the list of LASA shapes
