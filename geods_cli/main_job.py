@@ -68,20 +68,17 @@ def main(argv: list[str]) -> Path:
 
 
 def _figure(results, out: Path) -> None:
-    from geods_cli.plots import plt, save
+    """The comparison figure: per model, its demonstrations and test rollouts (first two
+    coordinates, the data's units) with their DTWD."""
+    from geods_cli.plots import demonstrations_and_rollouts, plt, save
 
     fig, axes = plt.subplots(1, len(results), figsize=(5 * len(results), 4.5), squeeze=False)
     for ax, (kind, (tdir, edir, _, em)) in zip(axes[0], results.items()):
         loaded = runs.load_run(tdir)
         roll = np.load(edir / "rollouts.npz")["x"]
-        for tr in loaded.train.trajectories:
-            ax.plot(*tr.x[:, :2].T, color="tab:blue", lw=1)
-        for tr in loaded.test.trajectories:
-            ax.plot(*tr.x[:, :2].T, color="tab:green", lw=1.5)
-        for i in range(roll.shape[1]):
-            ax.plot(*roll[:, i, :2].T, color="tab:red", ls="--", lw=1.2)
-        ax.scatter(0, 0, marker="*", s=150, c="k", zorder=5)
-        ax.set_title(f"{kind}: DTWD {em['dtwd']:.3f} ({em['convention']})", fontsize=10)
+        demonstrations_and_rollouts(ax, loaded.train, loaded.test, roll, loaded.attractor)
+        ax.set_title(f"{kind.replace('_', ' ')}: DTWD {em['dtwd']:.3f} ({em['convention']})", fontsize=10)
+    fig.suptitle(f"{next(iter(results.values()))[2]['dataset']}: learned DS against the demonstrations", fontsize=11)
     save(fig, out / runs.FIGURES, "comparison")
 
 

@@ -10,6 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
 
@@ -38,6 +39,34 @@ def _t(a):
     return torch.as_tensor(np.asarray(a), dtype=torch.float64)
 
 
+def label_axes(ax, units: str, dims: int = 2) -> None:
+    """Axis labels ``x1``, ``x2`` (and ``x3`` on a 3-D axis) with the data's units."""
+    unit = f" ({units})" if units else ""
+    setters = [ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None)][:dims]
+    for i, set_label in enumerate(setters, start=1):
+        set_label(f"x{i}{unit}")
+
+
+def demonstrations_and_rollouts(ax, train, test, rollouts: np.ndarray, attractor, dims: int = 2,
+                                extra: list | None = None) -> None:
+    """The train (blue) and test (green) demonstrations, the DS rollouts from the test starts (red,
+    dashed) and x* on ``ax`` (their first ``dims`` coordinates), labelled in the data's units, with
+    a legend; ``extra``: more legend handles (e.g. the streamlines)."""
+    for tr in train.trajectories:
+        ax.plot(*tr.x[:, :dims].T, color="tab:blue", lw=1.5, alpha=0.8)
+    for tr in test.trajectories:
+        ax.plot(*tr.x[:, :dims].T, color="tab:green", lw=1.5, alpha=0.8)
+    for i in range(rollouts.shape[1]):
+        ax.plot(*rollouts[:, i, :dims].T, color="tab:red", lw=1.2, ls="--")
+    ax.scatter(*np.asarray(attractor)[:dims], marker="*", s=160, c="k", zorder=5)
+    handles = [Line2D([], [], color="tab:blue", lw=1.5, label=f"train demonstrations ({len(train)})"),
+               Line2D([], [], color="tab:green", lw=1.5, label=f"test demonstrations ({len(test)})"),
+               Line2D([], [], color="tab:red", lw=1.2, ls="--", label="DS rollouts from the test starts"),
+               Line2D([], [], color="k", marker="*", ms=11, ls="", label="attractor x*")] + list(extra or [])
+    ax.legend(handles=handles, fontsize=7, loc="best", framealpha=0.85)
+    label_axes(ax, train.units, dims)
+
+
 def loss_curve(history: dict, folder: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(5, 3.2))
     ax.semilogy(np.arange(1, len(history["loss"]) + 1), history["loss"], lw=1)
@@ -56,7 +85,9 @@ def demonstrations(ds, folder: Path, name: str = "demonstrations") -> list[Path]
     ax = fig.add_subplot(111, projection="3d" if d == 3 else None)
     for tr in ds.trajectories:
         ax.plot(*tr.x[:, : min(d, 3)].T, lw=1.2)
-    ax.scatter(*np.asarray(ds.attractor)[: min(d, 3)], marker="*", s=120, c="k", zorder=5)
+    ax.scatter(*np.asarray(ds.attractor)[: min(d, 3)], marker="*", s=120, c="k", zorder=5, label="attractor x*")
+    ax.legend(fontsize=8, loc="best")
+    label_axes(ax, ds.units, min(d, 3))
     ax.set_title(f"{ds.name}: {len(ds.trajectories)} demonstrations")
     return save(fig, folder, name)
 
@@ -80,14 +111,9 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
             label = "acceleration at rest"
     fig, ax = plt.subplots(figsize=(5.5, 5))
     ax.streamplot(gx, gy, field[:, 0].reshape(gx.shape), field[:, 1].reshape(gx.shape), color="0.6", density=1.2, linewidth=0.7)
-    for tr in train.trajectories:
-        ax.plot(*tr.x.T, color="tab:blue", lw=1.5, alpha=0.8)
-    for tr in test.trajectories:
-        ax.plot(*tr.x.T, color="tab:green", lw=1.5, alpha=0.8)
-    for i in range(rollouts.shape[1]):
-        ax.plot(*rollouts[:, i].T, color="tab:red", lw=1.2, ls="--")
-    ax.scatter(*att, marker="*", s=160, c="k", zorder=5)
-    ax.set_title(f"{label}; train (blue), test (green), DS rollouts (red)", fontsize=9)
+    demonstrations_and_rollouts(ax, train, test, rollouts, att,
+                                extra=[Line2D([], [], color="0.6", lw=0.7, label=f"streamlines of the {label}")])
+    ax.set_title(f"{train.name}: {label} of the learned DS", fontsize=9)
     ax.set_xlim(lo[0], hi[0]), ax.set_ylim(lo[1], hi[1])
     out += save(fig, folder, "streamlines")
 
@@ -107,6 +133,7 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
             ax.add_patch(Ellipse(p, 2 * scale * np.sqrt(w[1]), 2 * scale * np.sqrt(w[0]), angle=ang, fill=False, color="w", lw=1))
         for tr in train.trajectories:
             ax.plot(*tr.x.T, color="w", lw=0.8, alpha=0.6)
+        label_axes(ax, train.units)
         ax.set_title("metric determinant and metric ellipses (xᵀGx = const)", fontsize=9)
         out += save(fig, folder, "metric")
 
@@ -116,7 +143,8 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
         with torch.no_grad():
             for tr in train.trajectories:
                 ax.plot(tr.x[:, 0], tr.x[:, 1], model.psi(_t(tr.x)).numpy()[:, 0], color="k", lw=1.2)
-        ax.set_xlabel("x1"), ax.set_ylabel("x2"), ax.set_zlabel("ψ")
+        label_axes(ax, train.units)
+        ax.set_zlabel("ψ")
         ax.set_title("embedded surface Ψ(x) = [x, ψ(x)] with the demonstrations", fontsize=9)
         out += save(fig, folder, "surface")
 
@@ -129,6 +157,7 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
         for tr in train.trajectories:
             ax.plot(*tr.x.T, color="tab:blue", lw=1)
         ax.scatter(*att, marker="*", s=160, c="k", zorder=5)
+        label_axes(ax, train.units)
         ax.set_title("potential isolines φ = ½(x−x*)ᵀK(x−x*) over ψ (shaded)", fontsize=9)
         out += save(fig, folder, "potential")
     return out
@@ -136,12 +165,9 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
 
 def _figures_3d(model, train, test, rollouts, folder: Path) -> list[Path]:
     fig = plt.figure(figsize=(6, 5))
-    ax = fig.add_subplot(111, projection="3d")
-    for tr in train.trajectories:
-        ax.plot(*tr.x[:, :3].T, color="tab:blue", lw=1.2)
-    for tr in test.trajectories:
-        ax.plot(*tr.x[:, :3].T, color="tab:green", lw=1.2)
-    for i in range(rollouts.shape[1]):
-        ax.plot(*rollouts[:, i, :3].T, color="tab:red", ls="--", lw=1.2)
-    ax.set_title("train (blue), test (green), DS rollouts (red)", fontsize=9)
+    dims = min(model.dim, 3)
+    ax = fig.add_subplot(111, projection="3d" if dims == 3 else None)
+    demonstrations_and_rollouts(ax, train, test, rollouts, model.attractor.numpy(), dims)
+    ax.set_title(f"{train.name}: the learned DS's rollouts" + (f" (first {dims} of {model.dim} coordinates)"
+                                                               if model.dim > dims else ""), fontsize=9)
     return save(fig, folder, "streamlines")
