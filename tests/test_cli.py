@@ -274,9 +274,13 @@ def test_split_index_chooses_the_train_set(workdir, tiny):
     _one_line_error(geods("train", "model=first_order", "data.split_index=35", *tiny), contains="choose 0 to 34")
 
 
-def test_second_order_without_accelerations_rejected(workdir):
+def test_second_order_trains_on_recordings_without_accelerations(workdir):
     paths = [_write_csv(workdir / f"d{i}.csv", _good_rows()) for i in range(3)]
-    _one_line_error(geods("train", f"dataset={workdir}", "model=second_order", "data.n_train=2"), contains="acceleration")
+    res = geods("train", f"dataset={workdir}", "model=second_order", "data.n_train=2", "train.max_epochs=2",
+                "model.psi.hidden=[4]", "train.checkpoint_every=0")
+    run = _ok(res)
+    assert f"note: dataset '{workdir.name}': accelerations of every demonstration derived from the recorded positions" in res.stderr
+    assert json.loads((run / "metrics.json").read_text())["order"] == 2
     assert all(p.is_file() for p in paths)
 
 
