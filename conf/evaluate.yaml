@@ -1,6 +1,7 @@
 # geods evaluate run=<train run dir> [eval.convention=paper_text]
 defaults:
   - eval: default
+  - deploy: default
   - hydra: geods
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none

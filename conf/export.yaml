@@ -1,6 +1,7 @@
 # geods export run=<train run dir> format=onnx|torchscript
 # One self-contained policy file (float32) and policy.json; checked against the torch model before writing.
 defaults:
+  - deploy: default        # the deployed form exported (conf/deploy/; deploy=none: the trained field)
   - hydra: geods
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
@@ -8,9 +9,6 @@ defaults:
 
 run: ???                   # the train run directory to export
 format: onnx               # onnx (onnxruntime, C/C++/C#/Java/Python) | torchscript (torch.jit.load, libtorch)
-deploy: auto               # auto: the system as it is meant to run (first order: with its speed floor, docs/design.md §2.6);
-                           # none: the trained field unchanged
-speed_floor: 0.02          # rho of the first-order deployed form: never slower than rho |K(x - x*)|
 check:                     # the file against the torch model, in float32, before anything is written
   states: 10000            # 40 % in the data box, 40 % in the box enlarged `far` times, 20 % around the attractor
   far: 10.0

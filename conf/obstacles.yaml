@@ -10,6 +10,7 @@ defaults:
   - motion: first        # first | second_static | second_velocity | geodesic | hybrid (conf/motion/)
   - obstacle: ball       # ball | semicircle | horseshoe | square | custom | arm2_demo (conf/obstacle/)
   - modifier: none       # none | dissipation | bump: presets for a trained field, applied last
+  - deploy: default      # a trained field's deployed form (conf/deploy/; deploy=none: as trained; flat fields: unaffected)
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
 
@@ -23,8 +24,6 @@ seed: 0
 field: flat
 motion: first            # set by the motion preset above (motion=<name>)
 method: direct           # direct (ψ̂ = ψ + Σ η k) | classical (ambient obstacle metric)
-deploy: auto             # auto: a trained first-order field with its speed floor (same paths, never slower than
-speed_floor: 0.02        # speed_floor |K(x - x*)|: docs/design.md §2.6) | none: as trained; flat fields: unaffected
 
 flat:                    # the hand-made base field of field=flat
   dim: 2

@@ -1,6 +1,7 @@
 # geods simulate run=<franka_demos train run> controller=operational_space|qp_ik|qp_id
 #   operational_space and qp_ik track a first-order run, qp_id a second-order run.
 defaults:
+  - deploy: robot          # the deployed form (conf/deploy/robot.yaml: the authors' robot values; deploy=none: plain)
   - hydra: geods
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
@@ -11,19 +12,10 @@ controller: operational_space
 scenario: nominal          # nominal | push (external force impulse mid-motion) | obstacle (sphere on the path)
 protocol: geods            # geods: settings tuned for the simulated arm | paper: the authors' settings
 demos: test                # test: the run's 3 test demonstrations | all: all 7
-deploy: auto               # auto: the deployed form (first order: speed floor + pull; second order: directional) | none: plain
-speed_floor: 0.02          # first order: never slower than speed_floor |K(x - x*)| (the same paths)
 deformation:               # scenario=obstacle: Gaussian bump at the obstacle, psi_hat = psi + weight * k
   weight: 0.3              # eta, the bump's height (larger: more clearance, more torque)
   epsilon: 0.5
   margin: 0.05
-directional:               # qp_id: the second-order DS steered toward a first-order run's field (the authors' QP-ID)
-  weight: 15.0             # lambda of -lambda (v/max(|v|,eps) - f1/|f1|), m/s^2; 0: the plain second-order DS
-  run: null                # first-order train run; null: the run's init_from, else its warm start's first-order fit
-  eps: 0.05                # m/s: below this |v|, v/|v| is scaled down
-pull:                      # operational_space, qp_ik: f(x) - weight exp(-tau |x|^2) x near the attractor (stable)
-  weight: 1.0              # 1/s; 0: the plain first-order DS
-  tau: 50.0                # 1/m^2 (fades over ~15-30 cm)
 sim:                       # SimulateSettings fields (geods_cli/robot/settings.py); null: the protocol's value
   timeout: null            # s allowed for the learned phase (geods 30, paper 40)
   approach_timeout: null   # s allowed for the approach (10); the joint approach gets its planned duration + this

@@ -158,6 +158,62 @@ class TrainConfig:
         return self.seed if self.data.dataset_seed is None else self.data.dataset_seed
 
 
+@dataclass(frozen=True)
+class AttractorPull:
+    """The parameters of ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*): a linear pull toward the attractor
+    that fades within ~1/√τ of it (the first-order analogue of the exponential dissipation near
+    the attractor, docs/design.md §2.6), taken by
+    :class:`~geods_cli.dynamics.deployed.PulledToAttractor` and its numpy face.
+
+    It keeps global stability (V = ½(x − x*)ᵀK(x − x*): V̇ gains −w e (x − x*)ᵀK(x − x*) ≤ 0, e the
+    exponential factor) and removes the slow directions a steep ψ leaves near x* (the flow along
+    ∇ψ crawls at k/(1 + |∇ψ|²)).
+    """
+
+    weight: NonNegative = 0.0      # w (1/s); 0: off
+    tau: Positive = 50.0           # τ (1/length²): in metres, e = 0.6 at 10 cm, 0.14 at 20 cm, 0.01 at 30 cm
+
+
+@dataclass(frozen=True)
+class DirectionalSpec:
+    """Directional dissipation ẍ = f(x, ẋ) − λ_dir (ẋ/|ẋ| − f₁/|f₁|) of a second order toward its
+    first-order model, with the options of
+    :class:`~geods_cli.dynamics.deployed.DirectionalParams`, each scale relative to the training
+    data (resolved by :func:`directional_params`). The defaults are the LASA table's deployed
+    column: x* the only equilibrium at rest (the pull gate), V + κφ₁ a Lyapunov function (the
+    descent budget), no blow-up (the cap)."""
+
+    strength: NonNegative = 20.0      # lambda_dir (authors: 20 in simulation, 15 on the robot); 0: no directional term
+    in_metric: bool = False           # the term inside G^-1 (the authors' code; dissipative) | as printed
+    norm: Literal["euclidean", "metric"] = "euclidean"  # the unit vectors' length: Euclidean (printed) | the metric G's
+    energy_cap: Optional[Positive] = 0.25    # x the data's largest energy V: above it the term may not raise V; null: off
+    energy_floor: Optional[Positive] = None  # x the same: below it the term may not raise V either; null: off
+    descent_budget: Optional[Positive] = 1.0  # kappa x (the data's largest V / f1's largest potential on the data); null: off
+    speed_scale: Optional[Positive] = 0.1    # x the data's median speed: eps of x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
+    gate_at_rest: Optional[Positive] = 1.0   # x speed_scale: the gate's speed (needs speed_scale); null: off
+    gate_mode: Literal["push", "pull"] = "pull"  # pull: the pull against f1 at rest capped at half the push | push
+    clamp: Positive = 1e-9                   # |x'| below it is clamped in x'/max(|x'|, clamp) (data units/s)
+    reference_clamp: Optional[Positive] = None  # |f1| below it is clamped (null: clamp)
+
+    @property
+    def printed(self) -> bool:
+        """The paper's printed term with no option (what the single-state numpy form computes)."""
+        return (not self.in_metric and self.norm == "euclidean" and self.energy_cap is None
+                and self.energy_floor is None and self.descent_budget is None and self.speed_scale is None
+                and self.gate_at_rest is None)
+
+
+@dataclass(frozen=True)
+class DeploySpec:
+    """The deployed form of a trained system (the ``deploy`` config group, ``conf/deploy/``)."""
+
+    form: Literal["auto", "none"] = "auto"  # auto: the terms below | none: the trained field
+    speed_floor: Positive = 0.02            # rho: a first order never slower than rho |K(x - x*)| (the same paths)
+    pull: AttractorPull = field(default_factory=AttractorPull)     # a first order's pull near x* (weight 0: off)
+    directional: DirectionalSpec = field(default_factory=DirectionalSpec)  # a second order's steering
+    reference: Optional[str] = None         # the first-order train run; null: init_from, else the warm start's fit
+
+
 @dataclass
 class EvalSettings:
     convention: Literal["paper_code", "paper_text"] = "paper_code"
@@ -166,7 +222,7 @@ class EvalSettings:
     substeps: PositiveInt = 1  # integrator steps per rollout sample (dt / substeps each; the path is still sampled every dt)
     figures: bool = True
     grid: PositiveInt = 25
-    speed_floor: Optional[Positive] = None  # first order: evaluate SpeedFloor(model, rho) (same paths, never slower than rho|K(x - x*)|)
+    system: Literal["trained", "deployed"] = "trained"  # the test rollouts' system: as trained | its deployed form (deploy)
     # the grid-start check (geods_cli.stability): round(check_grid**(2/d))**d starts (check_grid² in 2-D, 125 for 10 in 3-D)
     # over the data box enlarged by check_margin,
     # reached when within check_tol x the data's extent of x* after check_horizon s; plain and deployed (0: off)
@@ -174,13 +230,13 @@ class EvalSettings:
     check_margin: NonNegative = 0.3
     check_tol: Positive = 0.01
     check_horizon: Positive = 300.0
-    check_floor: Positive = 0.02  # rho of the first-order deployed form (SpeedFloor) in the check
 
 
 @dataclass
 class EvaluateConfig:
     run: str = MISSING
     eval: EvalSettings = field(default_factory=EvalSettings)
+    deploy: DeploySpec = field(default_factory=DeploySpec)  # the deployed form (eval.system=deployed and the grid check)
     run_dir: Optional[str] = None
     name: str = ""
 

@@ -7,11 +7,14 @@
   shapes and dtypes, the geods version, the source run and the check below;
 - ``config.yaml``, ``provenance.json``, ``metrics.json`` as every run.
 
-The file computes in float32 the system as it is meant to run (``deploy=auto``, the default): a
-first-order manifold system in its deployed form, the speed floor
-(:class:`~geods_cli.dynamics.deployed.SpeedFloor`, ρ = ``speed_floor``: the trained paths, never
-slower than ρ|K(x − x*)|, so no start crawls where ∇ψ is steep); other systems as trained.
-``deploy=none`` exports the trained field of :meth:`geods_cli.runs.LoadedRun.field` unchanged.
+The file computes in float32 the system as it is meant to run, its deployed form
+(:func:`geods_cli.deployment.deploy` under the ``deploy`` group, ``conf/deploy/``): a first order
+with its speed floor (the trained paths, never slower than ρ|K(x − x*)|, so no start crawls where
+∇ψ is steep), a second order steered toward its first-order model by directional dissipation. A
+second order with no first-order model (no ``init_from``, no warm start, no ``deploy.reference``)
+is exported as trained, which one log line and ``policy.json``'s ``deployed`` say; so does the
+Euclideanizing Flow, which has no deployed form. ``deploy=none`` exports the trained field of
+:meth:`geods_cli.runs.LoadedRun.field` unchanged.
 Order 1 maps ``x`` (B, d) to the velocity ẋ (B, d); order 2 maps ``(x, v)`` (B, d) each to the
 acceleration ẍ (B, d). B is free: one state is B = 1.
 
@@ -44,7 +47,7 @@ import torch
 from annotated_types import Ge
 
 from geods_cli import __version__, runs
-from geods_cli.config import NonNegativeInt, Positive
+from geods_cli.config import DeploySpec, NonNegativeInt, Positive
 from geods_cli.errors import RunError
 
 __all__ = ["CheckSettings", "ExportConfig", "FORMATS", "PolicyModule", "export_policy", "load_policy", "write_policy_file",
@@ -68,8 +71,7 @@ class CheckSettings:
 class ExportConfig:
     run: str = "???"              # the train run directory to export
     format: Literal["onnx", "torchscript"] = "onnx"
-    deploy: Literal["auto", "none"] = "auto"  # auto: first order with its speed floor; none: the trained field
-    speed_floor: Positive = 0.02  # rho of the first-order deployed form
+    deploy: DeploySpec = field(default_factory=DeploySpec)  # the deployed form (conf/deploy/; deploy=none: as trained)
     check: CheckSettings = field(default_factory=CheckSettings)
     latency_calls: NonNegativeInt = 2000  # single-state calls timed for metrics.json (0: no timing)
     run_dir: Optional[str] = None
@@ -237,25 +239,21 @@ def single_state_latency(policy, dim: int, order: int, calls: int = 2000, seed: 
 # --------------------------------------------------------------------------- the task
 
 
-def deployed_system(model, deploy: str = "auto", speed_floor: float = 0.02) -> tuple[torch.nn.Module, str]:
-    """The system to run and its description: with ``deploy="auto"`` a first-order manifold system
-    with its speed floor (:func:`geods_cli.deployment.speed_floored`), anything else (and
-    ``deploy="none"``) as trained."""
-    from geods_cli.deployment import speed_floored
+def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings, spec: DeploySpec = DeploySpec()) -> dict:
+    """Write the policy file of ``loaded``'s deployed form under ``spec`` into ``folder`` and check it;
+    returns the policy.json dict.
 
-    system = speed_floored(model, speed_floor) if deploy == "auto" else model
-    return system, ("none" if system is model else f"speed floor (rho {speed_floor:g})")
-
-
-def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings, deploy: str = "auto",
-                  speed_floor: float = 0.02) -> dict:
-    """Write the policy file of ``loaded`` into ``folder`` and check it; returns the policy.json dict.
-
-    Raises :class:`RunError` (one line) if the exporter fails or the check exceeds its tolerance.
+    Raises :class:`RunError` (one line) if the exporter fails or the check exceeds its tolerance, and
+    :class:`~geods_cli.errors.ConfigError` for a deploy setting the run cannot take.
     """
-    if not hasattr(loaded.model, "order") or loaded.model.order not in (1, 2):
+    from geods_cli.deployment import deploy
+
+    if loaded.model.order not in (1, 2):
         raise RunError(f"run {loaded.path} holds no first- or second-order system; nothing to export")
-    system, deployed = deployed_system(loaded.model, deploy, speed_floor)
+    deployed = deploy(loaded, spec)
+    system = deployed.system
+    if not deployed.deployed and spec.form != "none":
+        runs.log.warning("export: run %s is exported as trained: %s", loaded.path, deployed.form)
     module = PolicyModule(system)
     inputs, outputs = _io(module.order, system.dim, loaded.train.units)
     path = folder / FILES[fmt]
@@ -276,7 +274,7 @@ def export_policy(loaded, fmt: str, folder: Path, check: CheckSettings, deploy: 
         "format": fmt, "file": path.name, "order": module.order, "dim": int(system.dim),
         "units": loaded.train.units, "attractor": [float(a) for a in system.attractor.detach().numpy()],
         "inputs": inputs, "outputs": outputs, "dtype": "float32",
-        "model": loaded.config.model.kind, "deployed": deployed, "dataset": loaded.config.dataset,
+        "model": loaded.config.model.kind, "deployed": deployed.form, "dataset": loaded.config.dataset,
         "geods_version": __version__, "source_run": str(Path(loaded.path).resolve()),
         "check": {"states": int(sum(len(x) for x, _ in states.values())), "tolerance": check.tolerance,
                   "relative_error": errors, "far": check.far},
@@ -289,7 +287,7 @@ def run_export(cfg: ExportConfig) -> Path:
 
     loaded = runs.load_run(cfg.run)
     with tempfile.TemporaryDirectory(prefix="geods-export-") as scratch:
-        policy = export_policy(loaded, cfg.format, Path(scratch), cfg.check, cfg.deploy, cfg.speed_floor)
+        policy = export_policy(loaded, cfg.format, Path(scratch), cfg.check, cfg.deploy)
         tag = Path(cfg.run).name + f"_{cfg.format}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("export", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
         shutil.move(str(Path(scratch) / policy["file"]), run_dir / policy["file"])

@@ -334,28 +334,38 @@ def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool)
 # --------------------------------------------------------------------------- evaluate
 
 
-def _evaluated_model(loaded, settings):
-    """The trained model, or (``eval.speed_floor``) its time reparametrisation with a speed floor
-    (SpeedFloor checks the run and ρ; its refusal becomes a one-line config error)."""
-    if settings.speed_floor is None:
-        return loaded.model
-    from geods_cli.dynamics.deployed import SpeedFloor
+def _deployed(loaded, spec):
+    """The deployed form of ``loaded`` under ``spec`` (:func:`geods_cli.deployment.deploy`), or None
+    when its first-order reference run moved or is gone (logged: the plain system stands)."""
+    from geods_cli.deployment import deploy
 
     try:
-        return SpeedFloor(loaded.model, float(settings.speed_floor))
-    except ValueError as err:
-        raise ConfigError(f"eval.speed_floor: {err} ({loaded.config.model.kind} run {loaded.path}); "
-                          "drop eval.speed_floor or pass a positive one for a first-order run") from None
+        return deploy(loaded, spec)
+    except (ConfigError, RunError) as err:
+        runs.log.warning("no deployed form for run %s (%s)", loaded.path, err)
+        return None
 
 
-def grid_check(loaded, settings) -> dict:
+def _evaluated_model(loaded, cfg: EvaluateConfig):
+    """The system the test rollouts measure and what it is: the trained model, or
+    (``eval.system=deployed``) its deployed form (a one-line config error when it has none)."""
+    if cfg.eval.system == "trained":
+        return loaded.model, "trained"
+    deployed = _deployed(loaded, cfg.deploy)
+    if deployed is None or not deployed.deployed:
+        why = "see the log" if deployed is None else deployed.form
+        raise ConfigError(f"eval.system=deployed: run {loaded.path} ({loaded.config.model.kind}) has no deployed form "
+                          f"({why}); use eval.system=trained")
+    runs.log.info("evaluate: the deployed form, %s", deployed.form)
+    return deployed.system, deployed.form
+
+
+def grid_check(loaded, settings, spec) -> dict:
     """The grid-start check of a trained run (:func:`geods_cli.stability.stability_check` over all its
-    demonstrations' positions, about ``check_grid``² starts in any dimension): ``check_reached`` (the share of the grid's starts that reach x* within
-    the horizon), ``check_starts``, ``check_diverged``, and the same of its deployed form
-    (``check_reached_deployed``, ...; :mod:`geods_cli.deployment`): a first order with its speed
-    floor, a second order steered toward its first-order model (:func:`geods_cli.deployment.first_order_reference`)."""
-    from geods_cli.deployment import directional_deployment, first_order_reference, speed_floored
-    from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+    demonstrations' positions, about ``check_grid``² starts in any dimension): ``check_reached`` (the
+    share of the grid's starts that reach x* within the horizon), ``check_starts``,
+    ``check_diverged``, and the same of its deployed form under ``spec``
+    (``check_reached_deployed``, ...; :func:`geods_cli.deployment.deploy`) where it has one."""
     from geods_cli.stability import stability_check
 
     points = np.concatenate([t.x for t in (*loaded.train.trajectories, *loaded.test.trajectories)])
@@ -363,21 +373,16 @@ def grid_check(loaded, settings) -> dict:
     kw = dict(grid=per_axis, margin=settings.check_margin, tol=settings.check_tol,
               horizon=settings.check_horizon, dt=settings.dt)
     systems = {"": loaded.model}
-    if isinstance(loaded.model, FirstOrderDS):
-        systems["_deployed"] = speed_floored(loaded.model, settings.check_floor)
-    elif isinstance(loaded.model, SecondOrderDS):
-        try:
-            reference = first_order_reference(loaded)
-        except (ConfigError, RunError) as err:  # the reference run moved or is gone: the plain check stands
-            runs.log.warning("grid check: no deployed form (%s)", err)
-        else:
-            if reference is not None:
-                systems["_deployed"] = directional_deployment(loaded.model, reference.model, loaded.train)
+    deployed = _deployed(loaded, spec)
+    if deployed is not None and deployed.deployed:
+        systems["_deployed"] = deployed.system
     out = {}
     for suffix, system in systems.items():
         r = stability_check(system, points, **kw)
         out.update({f"check_reached{suffix}": 1.0 - r.n_failed / r.n_starts, f"check_starts{suffix}": r.n_starts,
                     f"check_diverged{suffix}": r.n_diverged})
+    if deployed is not None:
+        out["check_deployed_form"] = deployed.form
     runs.log.info("grid check: %s", json.dumps(out))
     return out
 
@@ -389,17 +394,17 @@ def run_evaluate(cfg: EvaluateConfig) -> Path:
     loaded = runs.load_run(cfg.run)
     tag = runs.run_tag(cfg.run) + (f"_{cfg.name}" if cfg.name else "")
     run_dir = runs.start_run("evaluate", to_dict(cfg), cfg.run_dir, tag, loaded.config.seed)
-    model = _evaluated_model(loaded, cfg.eval)
+    model, system = _evaluated_model(loaded, cfg)
     res = evaluate(model, loaded.test, dt=cfg.eval.dt, horizon=cfg.eval.horizon, substeps=cfg.eval.substeps)
     s, c = res["summary"], cfg.eval.convention
     metrics = {
         "convention": c, "rmse": s[f"rmse_{c}"], "cs": s[f"cs_{c}"], "dtwd": s[f"dtwd_{c}"],
         "rmse_std": s[f"rmse_{c}_std"], "cs_std": s[f"cs_{c}_std"], "dtwd_std": s[f"dtwd_{c}_std"],
         "train_run": str(loaded.path), "model": loaded.config.model.kind, "dataset": loaded.config.dataset,
-        "n_test": len(loaded.test), **{k: v for k, v in s.items()},
+        "n_test": len(loaded.test), "system": system, **{k: v for k, v in s.items()},
     }
     if cfg.eval.check_grid:
-        metrics.update(grid_check(loaded, cfg.eval))
+        metrics.update(grid_check(loaded, cfg.eval, cfg.deploy))
     runs.write_metrics(run_dir, metrics)
     rows = res["per_trajectory"]
     keys = list(rows[0])

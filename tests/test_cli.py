@@ -62,14 +62,19 @@ def test_train_evaluate_first_and_second_order(workdir, tiny, trained):
     ev2 = _ok(geods("evaluate", f"run={second}", "eval.convention=paper_text", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.figures=false"))
     em2 = json.loads((ev2 / "metrics.json").read_text())
     assert em2["convention"] == "paper_text" and em2["rmse"] < em["rmse"]  # a mean, not a sum
-    # a first-order run with a speed floor: the same run evaluated faster (rho 2 > 1: active
-    # everywhere on the tiny, nearly flat model), a second-order run refused in one line
+    # a first-order run in its deployed form, the speed floor: the same run evaluated faster (rho 2 > 1:
+    # active everywhere on the tiny, nearly flat model); the second-order run steered toward its init_from
+    # run; with deploy=none there is no deployed form, refused in one line
     plain = json.loads((_ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.figures=false")) / "metrics.json").read_text())
-    floored = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.speed_floor=2.0", "eval.grid=6"))
+    floored = _ok(geods("evaluate", f"run={trained}", "eval.horizon=2.0", "eval.check_horizon=2.0", "eval.system=deployed", "deploy.speed_floor=2.0", "eval.grid=6"))
     fm = json.loads((floored / "metrics.json").read_text())
     assert fm["final_distance"] < plain["final_distance"] and fm["rmse"] != plain["rmse"]
     assert (floored / "figures" / "streamlines.png").is_file()
-    _one_line_error(geods("evaluate", f"run={second}", "eval.speed_floor=0.02"), contains="first-order")
+    assert fm["system"].startswith("speed floor (rho 2)")
+    steered = _ok(geods("evaluate", f"run={second}", "eval.system=deployed", "eval.horizon=2.0", "eval.check_grid=0",
+                        "eval.figures=false"))
+    assert json.loads((steered / "metrics.json").read_text())["system"] == f"directional dissipation (lambda 20) toward {trained}"
+    _one_line_error(geods("evaluate", f"run={second}", "eval.system=deployed", "deploy=none"), contains="no deployed form")
 
 
 def test_load_api(trained):

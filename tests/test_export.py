@@ -65,9 +65,9 @@ def _reloaded(folder: Path, loaded, tmp_path: Path, deploy: str = "auto"):
     else:  # the deployed form, in float64
         import torch
 
-        from geods_cli.export import deployed_system
+        from geods_cli.deployment import deploy as deployed
 
-        system, _ = deployed_system(loaded.model.double(), deploy)
+        system = deployed(loaded).system
         with torch.no_grad():
             xs, vs = torch.as_tensor(x), torch.as_tensor(v)
             ref = (system(xs) if loaded.model.order == 1 else system(xs, vs)).numpy()
@@ -87,7 +87,10 @@ def test_export_reloads_in_a_fresh_process_and_computes_the_field(arm_runs, orde
     assert [i["name"] for i in policy["inputs"]] == (["x"] if order == 1 else ["x", "v"])
     assert policy["source_run"] == str(Path(arm_runs[order]).resolve())
     assert max(policy["check"]["relative_error"].values()) <= 1e-5
-    assert policy["deployed"] == ("speed floor (rho 0.02)" if order == 1 else "none")
+    # the deployed form: a first order with its speed floor, a second order (warm-started: its first-order fit
+    # kept) steered toward that fit
+    assert policy["deployed"] == ("speed floor (rho 0.02)" if order == 1 else
+                                  f"directional dissipation (lambda 20) toward {loaded.path}:warm_start")
     y, y1, ref = _reloaded(out, loaded, tmp_path)
     scale = np.abs(ref).max()
     assert np.abs(y - ref).max() <= 1e-5 * scale  # float32 file against the float64 field
@@ -101,7 +104,7 @@ def test_export_deploy_none_is_the_trained_field_and_auto_never_crawls(arm_runs,
 
     loaded = load_run(arm_runs[1])
     plain = run_command("export", [f"run={arm_runs[1]}", "deploy=none", "check.states=500", "latency_calls=0"])
-    assert json.loads((plain / "policy.json").read_text())["deployed"] == "none"
+    assert json.loads((plain / "policy.json").read_text())["deployed"].startswith("none")
     y, _, ref = _reloaded(plain, loaded, tmp_path, deploy="none")
     assert np.abs(y - ref).max() <= 1e-5 * np.abs(ref).max()
     floor = run_command("export", [f"run={arm_runs[1]}", "check.states=500", "latency_calls=0"])

@@ -5,10 +5,9 @@ horizon: 20.0              # rollout length in seconds
 substeps: 1                # integrator steps per sample (each dt/substeps); >1 where a steep psi makes the step blow up
 figures: true
 grid: 25                   # streamline/heat-map grid resolution per axis
-speed_floor: null          # first-order runs: e.g. 0.02 evaluates the same paths never slower than 0.02 |K(x - x*)|
+system: trained            # the test rollouts: trained | deployed (the deploy group's form: a first order with its speed floor)
 check_grid: 10             # grid-start check: about check_grid^2 starts in any dimension (round(check_grid^(2/d)) per axis)
                            # over the data box enlarged by check_margin; the share
 check_margin: 0.3          # within check_tol x the data's extent of x* after check_horizon s, for the plain system and its
-check_tol: 0.01            # deployed form (first order: the speed floor check_floor; docs/design.md §2.6); 0: off
+check_tol: 0.01            # deployed form (the deploy group; docs/design.md §2.6); check_grid 0: off
 check_horizon: 300.0
-check_floor: 0.02

@@ -1,6 +1,9 @@
 # LASA handwriting benchmark (not in the paper): all 30 shapes, EF / first / second order,
 # 3 seeds (each a fresh 4/3 split), the evaluation metrics in mm, and the CONDOR-style grid
 # stability check. Trained in centimetres (length_scale 0.1): see geods_cli/lasa/experiment.py.
+defaults:
+  - /deploy/directional@deploy.directional: default   # the deployed column's settings (the deploy group's)
+  - _self_
 name: lasa
 description: "LASA benchmark: 30 shapes x 3 seeds, trained in cm, metrics in mm"
 lasa:
@@ -40,31 +43,16 @@ deploy:                    # a column without training: 2nd order + directional 
   label: second_order_dd
   base: second_order
   reference: first_order
-  directional: 20.0        # lambda_dir (authors: 20 in simulation, 15 on the robot)
-  in_metric: false         # true: inside G^-1 (the authors' code; keeps V-dot <= 0, but the push along a steep
-                           # grad psi is divided by 1 + |grad psi|^2); false: as printed
-  norm: euclidean          # metric: unit vectors in the metric G, added as printed (dissipative too)
-  energy_cap: 0.25         # x the training data's largest energy V: above it the term may not raise V (no pumping to a
-                           # blow-up; null: off)
-  energy_floor: null       # x the same: below it the term may not raise V either, so {V <= floor} is a region of
-                           # attraction of x* (no cycle through it; geods_cli/dynamics/deployed.py); null: off
-  descent_budget: 1.0      # kappa x (the data's largest V / the 1st order's largest potential phi1 on the data): the term's
-                           # power at most kappa x the rate phi1 falls, so V + kappa phi1 is a Lyapunov function (no cycle,
-                           # no blow-up); null: off
-  speed_scale: 0.1         # x the training data's median speed: eps of the smoothed x'/sqrt(|x'|^2 + eps^2); null: x'/|x'|
-                           # as printed, whose friction holds a start at rest where the 2nd order's pull opposes f1
-  gate_at_rest: 1.0        # x speed_scale: the gate's speed (null: off). With gate_mode pull, x* is the only equilibrium of
-                           # the deployed system; where test rollouts leave the data they follow f1
-  gate_mode: pull          # pull: the 2nd order's pull at rest capped at half the push where it opposes f1 (the push whole) |
-                           # push: the push less its uphill part along K(x - x*) where a state at rest could balance it
-                           # (slows the final approach where the pull is weak)
+                           # directional: the deployed form's settings (conf/deploy/directional/default.yaml, composed
+                           # in above: lambda 20, energy cap 0.25, descent budget 1, speed scale 0.1, the pull gate)
   eval_substeps: 5         # the column's test rollouts in k steps per eval_dt sample (dt 0.002, the grid's step; samples
                            # still every eval_dt); 1: the authors' step
 speed_floor:               # a column without training: the 1st-order model reparametrised in time, never slower
   enabled: true            # than floor x |K(x - x*)| (same paths, same Lyapunov function; geods_cli/lasa/deploy.py)
   label: first_order_sf
   base: first_order
-  floor: 0.02              # rho; where the trained flow is faster it is unchanged
+  floor: null              # rho; null: the deploy group's speed_floor (0.02). Where the trained flow is faster it is
+                           # unchanged
 followup:                  # after the sweep: each listed method's failed grid starts again, to a longer horizon,
   horizon: 3000.0          # to tell slow from stuck (geods_cli/lasa/followup.py); null: off
   methods: [first_order, second_order_dd, first_order_sf]   # empty: all; the plain 2nd order is left out (most of its

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from geods_cli.config import NonNegative, Positive
+from geods_cli.config import AttractorPull
 from geods_cli.dynamics.fast import BatchedNumpySystem, batched, batched_manifold
 from geods_cli.dynamics.modifiers import Modifier
 from geods_cli.dynamics.systems import DynamicalSystem, FirstOrderDS, ManifoldDS
@@ -39,6 +39,7 @@ __all__ = [
     "NumpyDirectional",
     "NumpyPull",
     "NumpySpeedFloor",
+    "PulledToAttractor",
     "SpeedFloor",
     "check_energy_levels",
     "check_gate",
@@ -404,9 +405,9 @@ class DirectionalDissipation(Modifier):
         below the floor; then, with a descent budget κ, less what its power ⟨ẋ, w⟩_G has beyond
         κ × the reference's descent rate −K₁(x − x*)·ẋ."""
         p = self.params
-        nv, npl, nmi = self.base.metric_norm(x, torch.stack([v, v + w, v - w]))   # one ∇ψ for the three
-        power = 0.25 * (npl ** 2 - nmi ** 2)                                        # ⟨ẋ, w⟩_G by polarisation
-        speed2 = (nv ** 2).clamp_min(p.eps ** 2)
+        sq, power = self.base.metric_inner(x, torch.stack([v, v]), torch.stack([v, w]))  # |ẋ|²_G, ⟨ẋ, w⟩_G: one ∇ψ
+        nv = sq.clamp_min(0.0).sqrt()
+        speed2 = sq.clamp_min(p.eps ** 2)
         if p.energy_cap is not None or p.energy_floor is not None:
             cut = self._ramp(x, nv) * power.clamp_min(0.0)
             w, power = w - cut / speed2 * v, power - cut
@@ -554,6 +555,9 @@ def numpy_twin(system):
     if type(system) is SpeedFloor:
         base = batched_manifold(system.base)
         return None if base is None else system.rebuild(base)
+    if type(system) is PulledToAttractor:
+        base = numpy_twin(system.base)
+        return None if base is None else system.rebuild(base)
     return batched(system)
 
 
@@ -562,20 +566,31 @@ def numpy_twin(system):
 # --------------------------------------------------------------------------------------------
 
 
-@dataclass
-class AttractorPull:
-    """The parameters of ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*): a linear pull toward the attractor
-    that fades within ~1/√τ of it (the first-order analogue of the exponential dissipation near
-    the attractor, docs/design.md §2.6).
+class PulledToAttractor(DynamicalSystem):
+    """ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*) of a first-order ``base`` (:class:`AttractorPull`).
 
-    It keeps global stability (V = ½(x − x*)ᵀK(x − x*): V̇ gains −w e (x − x*)ᵀK(x − x*) ≤ 0, e the
-    exponential factor) and removes the slow directions a steep ψ leaves near x* (the flow along
-    ∇ψ crawls at k/(1 + |∇ψ|²)). A plain (mutable) dataclass: it is also the ``pull`` group of the
-    ``geods simulate`` config.
+    Raises
+    ------
+    ValueError
+        For a base of another order.
     """
 
-    weight: NonNegative = 1.0      # w (1/s); 0 disables
-    tau: Positive = 50.0           # τ (1/m²): e = 0.6 at 10 cm, 0.14 at 20 cm, 0.01 at 30 cm
+    order = 1
+
+    def __init__(self, base: DynamicalSystem, params: AttractorPull):
+        if base.order != 1:
+            raise ValueError(f"the attractor pull acts on a first-order system; got order {base.order}")
+        super().__init__(base.dim, base.attractor)
+        self.base, self.params = base, params
+
+    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
+        e = x - self.attractor.to(x)
+        fade = torch.exp(-self.params.tau * (e * e).sum(-1, keepdim=True))
+        return self.base(x) - self.params.weight * fade * e
+
+    def rebuild(self, base: DynamicalSystem) -> "PulledToAttractor":
+        """The same pull on another base system."""
+        return PulledToAttractor(base, self.params)
 
 
 class NumpySpeedFloor:

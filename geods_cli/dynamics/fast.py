@@ -268,6 +268,14 @@ class BatchedNumpySystem:
         v = v.detach().cpu().numpy()
         return torch.from_numpy(np.sqrt((v * v).sum(-1) + (g * v).sum(-1) ** 2)[..., None])
 
+    def metric_inner(self, x, u, w):
+        """⟨u, w⟩_G(x) = u·w + (∇ψ·u)(∇ψ·w) on float64 tensors; u, w (..., B, d) → (..., B, 1)."""
+        import torch
+
+        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
+        u, w = u.detach().cpu().numpy(), w.detach().cpu().numpy()
+        return torch.from_numpy(((u * w).sum(-1) + (g * u).sum(-1) * (g * w).sum(-1))[..., None])
+
     def __call__(self, x, v=None):
         import torch
 

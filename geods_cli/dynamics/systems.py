@@ -67,6 +67,10 @@ class ManifoldDS(DynamicalSystem):
         """|v|_G(x) = sqrt(vᵀG(x)v); v (..., B, d) → (..., B, 1) (several vectors share one ∇ψ)."""
         return gm.metric_norm(self.embedding.jet(x).grad, v)
 
+    def metric_inner(self, x: Tensor, u: Tensor, w: Tensor) -> Tensor:
+        """⟨u, w⟩_G(x) = uᵀG(x)w; u, w (..., B, d) → (..., B, 1) (several pairs share one ∇ψ)."""
+        return gm.metric_inner(self.embedding.jet(x).grad, u, w)
+
     def metric_det(self, x: Tensor) -> Tensor:
         """det G(x), shape (B,)."""
         return gm.metric_det(self.embedding.jet(x).grad)

@@ -45,6 +45,14 @@ def metric_norm(grad: Tensor, v: Tensor) -> Tensor:
     return ((v * v).sum(-1, keepdim=True) + (av * av).sum(-1, keepdim=True)).sqrt()
 
 
+def metric_inner(grad: Tensor, u: Tensor, w: Tensor) -> Tensor:
+    """⟨u, w⟩_G = uᵀGw = u·w + (Au)·(Aw); grad (B, n, d), u and w (..., B, d) → (..., B, 1). Exact
+    where the polarisation ¼(|u + w|²_G − |u − w|²_G) cancels (|u| ≪ |w|)."""
+    au = (grad @ u.unsqueeze(-1)).squeeze(-1)  # (..., B, n)
+    aw = (grad @ w.unsqueeze(-1)).squeeze(-1)
+    return (u * w).sum(-1, keepdim=True) + (au * aw).sum(-1, keepdim=True)
+
+
 def solve_metric(grad: Tensor, w: Tensor) -> Tensor:
     """G⁻¹w by Sherman–Morrison/Woodbury; grad (B, n, d), w (B, d) → (B, d)."""
     if grad.shape[-2] == 1:

@@ -24,16 +24,11 @@ def _deployed(records: list[dict], exp: ExperimentConfig, n_jobs: int | None, co
     sf, d = exp.speed_floor, exp.deploy
     columns = []
     if sf.enabled:
-        columns.append((sf.label, lambda: DP.floored_records(records, base=sf.base, label=sf.label, floor=sf.floor,
+        columns.append((sf.label, lambda: DP.floored_records(records, base=sf.base, label=sf.label, floor=sf.rho,
                                                              n_jobs=n_jobs, compute=compute)))
     if d.enabled:
         columns.append((d.label, lambda: DP.deployed_records(records, base=d.base, reference=d.reference, label=d.label,
-                                                             directional=d.directional, in_metric=d.in_metric, norm=d.norm,
-                                                             energy_cap=d.energy_cap, energy_floor=d.energy_floor,
-                                                             descent_budget=d.descent_budget,
-                                                             speed_scale=d.speed_scale,
-                                                             gate_at_rest=d.gate_at_rest, gate_mode=d.gate_mode,
-                                                             eval_substeps=d.eval_substeps,
+                                                             spec=d.directional, eval_substeps=d.eval_substeps,
                                                              n_jobs=n_jobs, compute=compute)))
     for label, measure in columns:
         try:

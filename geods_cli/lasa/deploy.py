@@ -8,9 +8,9 @@ Two deployments (both optional, configured per experiment):
   model of the same task, so that the motion keeps to the demonstrated directions whatever the
   current velocity (authors: λ_dir = 20 in simulation, 15 on the robot); ``in_metric`` puts the
   term inside G⁻¹ like the authors' code, ``norm: metric`` measures the unit vectors in G: both
-  are dissipative (V̇ ≤ 0 kept). The other options (smoothed unit vector, gate at rest, energy
-  cap and floor, descent budget) are given relative to the training data (:func:`data_energy`,
-  :func:`data_potential`, :func:`data_speed`).
+  are dissipative (V̇ ≤ 0 kept). The settings are a :class:`~geods_cli.config.DirectionalSpec`,
+  resolved on the training data by :func:`geods_cli.deployment.directional_params` like every
+  other deployed form.
 * **first order + speed floor** (``speed_floor``): the trained gradient flow reparametrised in time,
   ẋ = s(x) f(x) with s = max(1, ρ|K(x − x*)|/|f(x)|)
   (:class:`~geods_cli.dynamics.deployed.SpeedFloor`): the same paths and Lyapunov function, the
@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import Sequence
 
 from geods_cli import runs
-from geods_cli.deployment import data_energy, data_potential, data_speed
+from geods_cli.config import DirectionalSpec
 from geods_cli.lasa.posthoc import measure_all
 
 __all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key", "floor_key"]
@@ -46,34 +46,32 @@ __all__ = ["deployed_records", "floored_records", "deployed_model", "deploy_key"
 _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "test_mse")
 
 
-def deploy_key(base: dict, reference: dict, directional: float, in_metric: bool = False,
-               norm: str = "euclidean", energy_cap: float | None = None, eval_substeps: int = 1,
-               speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
-               energy_floor: float | None = None, descent_budget: float | None = None) -> str:
-    """8 hex digits naming one deployment of ``base`` steered by ``reference`` (and, with
-    ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample)."""
-    settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(directional)}
-    if in_metric:  # (absent for the printed form: the keys measured before the options existed stay valid)
+def deploy_key(base: dict, reference: dict, spec: DirectionalSpec, eval_substeps: int = 1) -> str:
+    """8 hex digits naming one deployment ``spec`` of ``base`` steered by ``reference`` (and, with
+    ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample). An option at
+    its printed-form value is left out of the hash, so a deployment keeps its key as options are
+    added."""
+    settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(spec.strength)}
+    if spec.in_metric:
         settings["in_metric"] = True
-    if norm != "euclidean":
-        settings["norm"] = norm
-    if energy_cap is not None:
-        settings["energy_cap"] = float(energy_cap)
-    if energy_floor is not None:
-        settings["energy_floor"] = float(energy_floor)
-    if descent_budget is not None:
-        settings["descent_budget"] = float(descent_budget)
+    if spec.norm != "euclidean":
+        settings["norm"] = spec.norm
+    for name in ("energy_cap", "energy_floor", "descent_budget"):
+        if getattr(spec, name) is not None:
+            settings[name] = float(getattr(spec, name))
     if int(eval_substeps) != 1:
         settings["eval_substeps"] = int(eval_substeps)
-    if speed_scale is not None:
-        settings["speed_scale"] = float(speed_scale)
-    if gate_at_rest is not None:
-        settings["gate_at_rest"] = float(gate_at_rest)
-        if gate_mode != "push":
+    if spec.speed_scale is not None:
+        settings["speed_scale"] = float(spec.speed_scale)
+    if spec.gate_at_rest is not None:
+        settings["gate_at_rest"] = float(spec.gate_at_rest)
+        if spec.gate_mode != "push":
             from geods_cli.dynamics.deployed import PULL_ALLOWANCE
 
             # the allowance is a constant of the term: keyed, so a deployment measured with another is not reused
-            settings.update(gate_mode=gate_mode, pull_allowance=PULL_ALLOWANCE)
+            settings.update(gate_mode=spec.gate_mode, pull_allowance=PULL_ALLOWANCE)
+    if spec.clamp != DirectionalSpec.clamp or spec.reference_clamp is not None:
+        settings.update(clamp=float(spec.clamp), reference_clamp=spec.reference_clamp)
     blob = json.dumps(settings, sort_keys=True).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
@@ -84,41 +82,26 @@ def floor_key(base: dict, floor: float) -> str:
     return hashlib.sha1(blob).hexdigest()[:8]
 
 
-def _floored(first, floor: float):
-    import torch
-
-    from geods_cli.dynamics.deployed import SpeedFloor
-
-    return SpeedFloor(first.to(torch.float64), floor)
-
-
-def _directional(second, first, directional: float, in_metric: bool = False, norm: str = "euclidean",
-                 energy_cap: float | None = None, speed_scale: float | None = None,
-                 gate_at_rest: float | None = None, gate_mode: str = "push", energy_floor: float | None = None,
-                 descent_budget: float | None = None):
-    import torch
-
-    from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams
-
-    params = DirectionalParams(strength=directional, in_metric=in_metric, norm=norm, energy_cap=energy_cap,
-                               speed_scale=speed_scale, gate_at_rest=gate_at_rest, gate_mode=gate_mode,
-                               energy_floor=energy_floor, descent_budget=descent_budget)
-    return DirectionalDissipation(second.to(torch.float64), first.to(torch.float64), params)
-
-
 def deployed_model(record: dict):
-    """The system a deployed record measured, rebuilt from its runs: the base first-order model
-    with its speed floor, or the base second-order model plus directional dissipation toward its
-    reference first-order model."""
+    """The system a deployed record measured, rebuilt from its runs and the absolute parameters it
+    recorded: the base first-order model with its speed floor, or the base second-order model plus
+    directional dissipation toward its reference first-order model."""
+    import torch
+
+    from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, SpeedFloor
+
     base = runs.load_run(record["train_run"])
     if record.get("speed_floor") is not None:
-        return _floored(base.model, float(record["speed_floor"]))
+        return SpeedFloor(base.model.to(torch.float64), float(record["speed_floor"]))
     first = runs.load_run(record["reference_run"])
-    return _directional(base.model, first.model, float(record["directional"]), bool(record.get("directional_in_metric")),
-                        record.get("directional_norm", "euclidean"), record.get("directional_energy_cap_value"),
-                        record.get("directional_speed_scale_value"), record.get("directional_gate_at_rest"),
-                        record.get("directional_gate_mode", "push"), record.get("directional_energy_floor_value"),
-                        record.get("directional_descent_budget_value"))
+    params = DirectionalParams(
+        float(record["directional"]), in_metric=bool(record.get("directional_in_metric")),
+        norm=record.get("directional_norm", "euclidean"), energy_cap=record.get("directional_energy_cap_value"),
+        speed_scale=record.get("directional_speed_scale_value"), gate_at_rest=record.get("directional_gate_at_rest"),
+        gate_mode=record.get("directional_gate_mode", "push"), energy_floor=record.get("directional_energy_floor_value"),
+        descent_budget=record.get("directional_descent_budget_value"), eps=record.get("directional_clamp", 1e-9),
+        reference_eps=record.get("directional_reference_clamp"))
+    return DirectionalDissipation(base.model.to(torch.float64), first.model.to(torch.float64), params)
 
 
 def _grid_of(folder: Path | None) -> dict | None:
@@ -172,36 +155,30 @@ def _held(model, npz: str) -> int:
     return int(model.stuck_at_rest(torch.as_tensor(np.load(npz)["starts"], dtype=torch.float64)).sum())
 
 
-def _measure(base: dict, reference: dict, directional: float, in_metric: bool, norm: str, label: str,
-             energy_cap: float | None, speed_scale: float | None, gate_at_rest: float | None, gate_mode: str,
-             eval_substeps: int, grid_from: Path | None, energy_floor: float | None, descent_budget: float | None,
-             folder: Path) -> dict:
+def _measure(base: dict, reference: dict, spec: DirectionalSpec, label: str, eval_substeps: int,
+             grid_from: Path | None, folder: Path) -> dict:
+    import torch
+
+    from geods_cli.deployment import directional_params
+    from geods_cli.dynamics.deployed import DirectionalDissipation
+
     second, first = runs.load_run(base["train_run"]), runs.load_run(reference["train_run"])
     if second.model.order != 2 or first.model.order != 1:
         raise ValueError(f"deployment needs a second-order base and a first-order reference; got orders "
                          f"{second.model.order} ({base['method']}) and {first.model.order} ({reference['method']})")
+    p = directional_params(spec, second.model, first.model, second.train)
     fields = {"reference_method": reference["method"], "reference_run": reference["train_run"],
-              "directional": float(directional), "directional_in_metric": bool(in_metric), "directional_norm": norm}
-    cap = low = kappa = None
-    if energy_cap is not None or energy_floor is not None or descent_budget is not None:
-        scale = data_energy(second.model, second.train)
-    if energy_cap is not None:
-        cap = float(energy_cap) * scale
-        fields.update(directional_energy_cap=float(energy_cap), directional_energy_cap_value=cap)
-    if energy_floor is not None:
-        low = float(energy_floor) * scale
-        fields.update(directional_energy_floor=float(energy_floor), directional_energy_floor_value=low)
-    if descent_budget is not None:   # κ in units of the data's largest V per the reference's largest potential
-        kappa = float(descent_budget) * scale / data_potential(first.model, second.train)
-        fields.update(directional_descent_budget=float(descent_budget), directional_descent_budget_value=kappa)
-    eps = None
-    if speed_scale is not None:
-        eps = float(speed_scale) * data_speed(second.train)
-        fields.update(directional_speed_scale=float(speed_scale), directional_speed_scale_value=eps)
-    if gate_at_rest is not None:
-        fields.update(directional_gate_at_rest=float(gate_at_rest), directional_gate_mode=gate_mode)
-    model = _directional(second.model, first.model, directional, in_metric, norm, cap, eps, gate_at_rest, gate_mode, low,
-                         kappa)
+              "directional": float(spec.strength), "directional_in_metric": bool(spec.in_metric),
+              "directional_norm": spec.norm}
+    for name, value in (("energy_cap", p.energy_cap), ("energy_floor", p.energy_floor),
+                        ("descent_budget", p.descent_budget), ("speed_scale", p.speed_scale)):
+        if value is not None:   # the spec's share of the data's scale, and the absolute value it gave
+            fields.update({f"directional_{name}": float(getattr(spec, name)), f"directional_{name}_value": value})
+    if spec.gate_at_rest is not None:
+        fields.update(directional_gate_at_rest=float(spec.gate_at_rest), directional_gate_mode=spec.gate_mode)
+    if spec.clamp != DirectionalSpec.clamp or spec.reference_clamp is not None:
+        fields.update(directional_clamp=p.eps, directional_reference_clamp=p.reference_eps)
+    model = DirectionalDissipation(second.model.to(torch.float64), first.model.to(torch.float64), p)
     return _measured(base, second, model, label, folder, fields, eval_substeps, grid_from)
 
 
@@ -209,37 +186,26 @@ def _measure_floor(base: dict, floor: float, label: str, folder: Path) -> dict:
     first = runs.load_run(base["train_run"])
     if first.model.order != 1:
         raise ValueError(f"a speed floor needs a first-order base; {base['method']} has order {first.model.order}")
-    return _measured(base, first, _floored(first.model, floor), label, folder, {"speed_floor": float(floor)})
+    import torch
+
+    from geods_cli.dynamics.deployed import SpeedFloor
+
+    return _measured(base, first, SpeedFloor(first.model.to(torch.float64), floor), label, folder,
+                     {"speed_floor": float(floor)})
 
 
-def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, directional: float,
-                     in_metric: bool = False, norm: str = "euclidean", energy_cap: float | None = None,
-                     speed_scale: float | None = None, gate_at_rest: float | None = None, gate_mode: str = "push",
-                     eval_substeps: int = 1, n_jobs: int | None = None,
-                     energy_floor: float | None = None, descent_budget: float | None = None,
-                     compute: bool = True) -> list[dict]:
-    """Records of ``base`` + directional dissipation toward ``reference``, one per (row, rep) where
-    both jobs finished (measured once, then read from the cache).
+def deployed_records(records: Sequence[dict], *, base: str, reference: str, label: str, spec: DirectionalSpec,
+                     eval_substeps: int = 1, n_jobs: int | None = None, compute: bool = True) -> list[dict]:
+    """Records of ``base`` + directional dissipation ``spec`` toward ``reference``, one per (row, rep)
+    where both jobs finished (measured once, then read from the cache).
 
-    ``in_metric``: the term inside G⁻¹ (the authors' code; dissipative) or as printed; ``norm``:
-    Euclidean (printed) or metric unit vectors (dissipative; see
-    :class:`~geods_cli.dynamics.deployed.DirectionalDissipation`); ``energy_cap``: None, or a
-    multiple of the training data's largest energy (:func:`data_energy`) above which the term may not
-    raise the energy (no blow-up); ``energy_floor``: None, or a multiple of the same below which it may
-    not either (a region of attraction of x*: no cycle through it); ``descent_budget``: None, or κ
-    in units of the training data's largest energy per the reference's largest potential
-    (:func:`data_potential`): the term's power may not exceed κ × the rate at which the reference's
-    potential φ₁ falls, so V + κφ₁ is a Lyapunov function of the deployed system; ``speed_scale``:
-    None, or a multiple of the training data's median speed (:func:`data_speed`), the ε of the
-    smoothed unit vector ẋ/sqrt(|ẋ|² + ε²) (no stiction at rest); ``gate_at_rest``: None, or the
-    gate's speed as a multiple of ε: the push along f₁ less its uphill part where a state at rest could
-    balance it (``gate_mode="push"``), or the base's
-    pull at rest against f₁ capped at half the push (``"pull"``): no equilibrium but x*, needs
-    ``speed_scale``; ``eval_substeps``: the evaluation's integrator steps per rollout
-    sample (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured
-    with another count is reused). ``n_jobs`` measurements run at
-    once (joblib processes; None: one per core, 1: in this process). ``compute`` False: only the
-    cached measurements (the others are left out; :func:`geods_cli.lasa.posthoc.measure_all`).
+    ``spec``'s relative settings are resolved on each base job's training data
+    (:func:`geods_cli.deployment.directional_params`; the record keeps the shares and the absolute
+    values); ``eval_substeps``: the evaluation's integrator steps per rollout sample
+    (:func:`geods_cli.evaluation.streamlines`; the grid check of the same deployment measured with
+    another count is reused). ``n_jobs`` measurements run at once (joblib processes; None: one per
+    core, 1: in this process). ``compute`` False: only the cached measurements (the others are left
+    out; :func:`geods_cli.lasa.posthoc.measure_all`).
     """
     done = {(r["row"], r["rep"], r["method"]): r for r in records if r.get("status") == "done"}
     tasks: list[tuple[Path, tuple]] = []
@@ -248,31 +214,33 @@ def deployed_records(records: Sequence[dict], *, base: str, reference: str, labe
             continue
         ref = done[(row, rep, reference)]
         here = Path(b["train_run"]).parent
-        system = (b, ref, directional, in_metric, norm, energy_cap)
-        same = {"speed_scale": speed_scale, "gate_at_rest": gate_at_rest, "gate_mode": gate_mode,
-                "energy_floor": energy_floor, "descent_budget": descent_budget}
-        folder = here / f"deployed-{deploy_key(*system, eval_substeps=eval_substeps, **same)}"
-        grid_from = here / f"deployed-{deploy_key(*system, **same)}"  # the same system
-        tasks.append((folder, (b, ref, directional, bool(in_metric), norm, label, energy_cap, speed_scale,
-                               gate_at_rest, gate_mode, int(eval_substeps), grid_from if grid_from != folder else None,
-                               energy_floor, descent_budget)))
-    where = "inside G^-1" if in_metric else "with metric unit vectors" if norm == "metric" else "as printed"
-    if speed_scale is not None:
-        where += f", speed scale {speed_scale:g}x the data's median speed"
-    if gate_at_rest is not None:
-        what = "no uphill push" if gate_mode == "push" else "the pull against f1 capped"
-        where += f", {what} at rest (gate {gate_at_rest:g}x the speed scale)"
-    if int(eval_substeps) != 1:
-        where += f", evaluated in {int(eval_substeps)} steps per sample"
-    if energy_cap is not None:
-        where += f", energy cap {energy_cap:g}x the data's"
-    if energy_floor is not None:
-        where += f", energy floor {energy_floor:g}x the data's"
-    if descent_budget is not None:
-        where += f", descent budget {descent_budget:g}"
-    out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {where}, lambda "
-                                                   f"{directional:g}, toward {reference})", compute=compute)
+        folder = here / f"deployed-{deploy_key(b, ref, spec, eval_substeps)}"
+        grid_from = here / f"deployed-{deploy_key(b, ref, spec)}"  # the same system
+        tasks.append((folder, (b, ref, spec, label, int(eval_substeps), grid_from if grid_from != folder else None)))
+    out = measure_all(tasks, _measure, n_jobs, what=f"deploy ({base} + directional dissipation {_described(spec)}"
+                                                   f"{_substeps(eval_substeps)}, toward {reference})", compute=compute)
     return [_with_stiction(r) for r in out if r is not None]
+
+
+def _substeps(eval_substeps: int) -> str:
+    return f", evaluated in {int(eval_substeps)} steps per sample" if int(eval_substeps) != 1 else ""
+
+
+def _described(spec: DirectionalSpec) -> str:
+    """The directional settings in words (progress lines)."""
+    where = "inside G^-1" if spec.in_metric else "with metric unit vectors" if spec.norm == "metric" else "as printed"
+    if spec.speed_scale is not None:
+        where += f", speed scale {spec.speed_scale:g}x the data's median speed"
+    if spec.gate_at_rest is not None:
+        what = "no uphill push" if spec.gate_mode == "push" else "the pull against f1 capped"
+        where += f", {what} at rest (gate {spec.gate_at_rest:g}x the speed scale)"
+    if spec.energy_cap is not None:
+        where += f", energy cap {spec.energy_cap:g}x the data's"
+    if spec.energy_floor is not None:
+        where += f", energy floor {spec.energy_floor:g}x the data's"
+    if spec.descent_budget is not None:
+        where += f", descent budget {spec.descent_budget:g}"
+    return f"{where}, lambda {spec.strength:g}"
 
 
 def _with_stiction(record: dict) -> dict:

@@ -197,26 +197,27 @@ def stability_note(exp: ExperimentConfig) -> str:
     deployed = []
     sf, d = exp.speed_floor, exp.deploy
     if sf.enabled:
-        deployed.append(f"{name(sf.label)}: the {name(sf.base)} model never slower than {sf.floor:g} × |K(x − x*)| "
+        deployed.append(f"{name(sf.label)}: the {name(sf.base)} model never slower than {sf.rho:g} × |K(x − x*)| "
                         "(same paths, time reparametrised)")
     if d.enabled:
+        o = d.directional
         deployed.append(f"{name(d.label)}: the {name(d.base)} model of the same split plus directional dissipation "
-                        f"toward its {name(d.reference)} model, λ_dir = {d.directional:g}"
-                        + (" inside G⁻¹" if d.in_metric else "")
-                        + (" (unit vectors in the metric G)" if d.norm == "metric" else "")
-                        + (f", not raising the energy above {d.energy_cap:g} × the training data's largest"
-                           if d.energy_cap is not None else "")
-                        + (f", nor below {d.energy_floor:g} × that energy (no cycle through x*'s neighbourhood)"
-                           if d.energy_floor is not None else "")
-                        + (f", its power at most {d.descent_budget:g} (× the data's largest V over {name(d.reference)}'s "
+                        f"toward its {name(d.reference)} model, λ_dir = {o.strength:g}"
+                        + (" inside G⁻¹" if o.in_metric else "")
+                        + (" (unit vectors in the metric G)" if o.norm == "metric" else "")
+                        + (f", not raising the energy above {o.energy_cap:g} × the training data's largest"
+                           if o.energy_cap is not None else "")
+                        + (f", nor below {o.energy_floor:g} × that energy (no cycle through x*'s neighbourhood)"
+                           if o.energy_floor is not None else "")
+                        + (f", its power at most {o.descent_budget:g} (× the data's largest V over {name(d.reference)}'s "
                            "largest potential φ₁) times the rate φ₁ falls (V + κφ₁ never rises: no cycle)"
-                           if d.descent_budget is not None else "")
-                        + (f", ẋ/|ẋ| smoothed at {d.speed_scale:g} × the data's median speed"
-                           if d.speed_scale is not None else "")
-                        + (f", its push along f₁ without an uphill part at rest (gate at {d.gate_at_rest:g} × that speed)"
-                           if d.gate_at_rest is not None and d.gate_mode == "push" else "")
-                        + (f", the base's pull against f₁ at rest capped at {PULL_ALLOWANCE:g} × the push (gate at {d.gate_at_rest:g} × that speed)"
-                           if d.gate_at_rest is not None and d.gate_mode == "pull" else "")
+                           if o.descent_budget is not None else "")
+                        + (f", ẋ/|ẋ| smoothed at {o.speed_scale:g} × the data's median speed"
+                           if o.speed_scale is not None else "")
+                        + (f", its push along f₁ without an uphill part at rest (gate at {o.gate_at_rest:g} × that speed)"
+                           if o.gate_at_rest is not None and o.gate_mode == "push" else "")
+                        + (f", the base's pull against f₁ at rest capped at {PULL_ALLOWANCE:g} × the push (gate at {o.gate_at_rest:g} × that speed)"
+                           if o.gate_at_rest is not None and o.gate_mode == "pull" else "")
                         + (f", its test rollouts in {d.eval_substeps} steps per sample" if d.eval_substeps != 1 else ""))
     if deployed:
         note += ", except (no retraining) " + "; ".join(deployed)

@@ -104,7 +104,7 @@ def _trajectories(dataset) -> list[np.ndarray]:
     return [np.asarray(t.x, dtype=np.float64) for t in dataset.trajectories]
 
 
-def _field_from_run(run, source: str) -> Field:
+def _field_from_run(run, source: str, reference_run: str | None = None) -> Field:
     model = copy.deepcopy(run.model).to(DTYPE).eval()
     for p in model.parameters():
         p.requires_grad_(False)
@@ -116,7 +116,7 @@ def _field_from_run(run, source: str) -> Field:
         from geods_cli.deployment import first_order_reference
 
         try:
-            found = first_order_reference(run)
+            found = first_order_reference(run, reference_run)
         except (ConfigError, RunError) as err:  # its init_from run is gone: the plain system, said once
             print(f"geods obstacles: warning: no deployed form for {source} ({err})", file=sys.stderr)
             found = None
@@ -132,7 +132,7 @@ def load_field(s: ObstacleSettings, field_system=None) -> Field:
         if isinstance(field_system, DynamicalSystem):
             system = copy.deepcopy(field_system).to(DTYPE).eval()
             return Field(system, source="given")
-        return _field_from_run(field_system, "given run")
+        return _field_from_run(field_system, "given run", s.deploy.reference)
     if s.field == "flat":
         return _flat_field(s)
     try:
@@ -142,7 +142,7 @@ def load_field(s: ObstacleSettings, field_system=None) -> Field:
     path = Path(s.field)
     if not path.exists():
         raise RunError(f"field={s.field} is neither 'flat' nor an existing run directory")
-    return _field_from_run(load_run(path), str(path))
+    return _field_from_run(load_run(path), str(path), s.deploy.reference)
 
 
 # --------------------------------------------------------------------------------------------
@@ -182,6 +182,35 @@ def _with_dissipation(system: DynamicalSystem, s: ObstacleSettings, reference: D
     if d.exponential > 0:
         system = ExponentialDissipation(system, d.exponential, d.exponential_tau)
     return system
+
+
+#: The motions a trained field runs in its deployed form (:func:`_deployed`).
+DEPLOYED_MOTIONS = ("first", "second_static", "second_velocity", "hybrid")
+
+
+def _deployed(system, free, field: Field, kernels, s: ObstacleSettings):
+    """The scenario's system and its obstacle-free twin in their deployed form
+    (:func:`geods_cli.deployment.deploy_field` under ``s.deploy``), and the form in words ("none"
+    when they run as built). Only a trained field is deployed, with no explicit dissipation or
+    bump. A first order gets its speed floor; a second order (static, velocity-gated or hybrid)
+    with a first-order model is steered toward that model deformed by the same static kernels, so
+    that it avoids the obstacle too, and its twin toward the undeformed model. The geodesic motion
+    has none: it is the free geodesic flow of the deformed manifold, with no potential and no
+    first-order model to steer toward."""
+    from geods_cli.deployment import deploy_field
+
+    if (s.deploy.form == "none" or field.source == "flat" or s.motion not in DEPLOYED_MOTIONS
+            or s.dissipation.directional > 0 or s.bump.enabled):
+        return system, free, "none"
+    if s.motion == "first":
+        out, twin = deploy_field(system, s.deploy), deploy_field(free, s.deploy)
+    else:
+        if field.reference is None:
+            return system, free, "none"
+        out = deploy_field(system, s.deploy, field.train_data, deform(field.reference, kernels, s.method), source="its "
+                           "first-order model")
+        twin = deploy_field(free, s.deploy, field.train_data, field.reference)
+    return out.system, twin.system, (out.form if out.deployed else "none")
 
 
 def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
@@ -225,20 +254,7 @@ def build_scenario(s: ObstacleSettings, field_system=None) -> Scenario:
         system = hybrid(base, gated, s.method, s.hybrid.tau, s.hybrid.level, s.hybrid.cos_ref)
     system = _with_dissipation(system, s, reference)
     free = _with_dissipation(free, s, reference)
-    deployed = "none"
-    if s.deploy == "auto" and field.source != "flat" and s.motion == "first":
-        from geods_cli.deployment import speed_floored
-
-        system, free = speed_floored(system, s.speed_floor), speed_floored(free, s.speed_floor)
-        deployed = f"the speed floor {s.speed_floor:g}"
-    elif (s.deploy == "auto" and s.motion in ("second_static", "second_velocity") and field.reference is not None
-          and s.dissipation.directional == 0 and not s.bump.enabled):
-        from geods_cli.deployment import directional_deployment
-
-        # steered toward the first-order model deformed by the same (static) kernels, so it avoids the obstacle too
-        system = directional_deployment(system, deform(field.reference, kernels, s.method), field.train_data)
-        free = directional_deployment(free, field.reference, field.train_data)
-        deployed = "directional dissipation toward its first-order model"
+    system, free, deployed = _deployed(system, free, field, kernels, s)
     starts = build_starts(s.starts, obstacle, attractor, s.seed, field.test_starts)
     if s.motion == "first" and s.starts.kind == "ring":
         included = starts.axis_angle.numpy() >= s.starts.exclude_angle

@@ -22,6 +22,7 @@ from typing import Literal
 from geods_cli.config import (
     Cosine,
     Degrees,
+    DeploySpec,
     NonNegative,
     NonNegativeInt,
     OpenUnit,
@@ -259,12 +260,11 @@ class ObstacleSettings:
     field: str = "flat"
     motion: Motion = "first"
     method: Literal["direct", "classical"] = "direct"
-    # a trained field runs in its deployed form: first order with the speed floor (the same paths, never slower
-    # than speed_floor |K(x - x*)|), a second order with a first-order model (init_from or warm start) steered
-    # toward that model deformed by the same kernels (second_static, second_velocity; geods_cli.deployment);
-    # none: as trained. The flat field is unaffected.
-    deploy: Literal["auto", "none"] = "auto"
-    speed_floor: Positive = 0.02
+    # a trained field runs in its deployed form (the deploy group; geods_cli.obstacles.runner._deployed): first
+    # order with the speed floor, a second order with a first-order model (init_from, warm start or
+    # deploy.reference) steered toward that model deformed by the same kernels; form none: as trained. The flat
+    # field and the geodesic motion are unaffected.
+    deploy: DeploySpec = _field(default_factory=DeploySpec)
     flat: FlatFieldSettings = _field(default_factory=FlatFieldSettings)
     obstacle: ObstacleSpec = _field(default_factory=ObstacleSpec)
     kernel: KernelSettings = _field(default_factory=KernelSettings)

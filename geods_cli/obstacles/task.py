@@ -42,8 +42,7 @@ class ObstaclesCommand:
     field: str = "flat"
     motion: str = "first"
     method: str = "direct"
-    deploy: str = "auto"
-    speed_floor: float = 0.02
+    deploy: Any = None
     flat: Any = None
     obstacle: Any = None
     kernel: Any = None

@@ -10,17 +10,16 @@ second-order run (as in the paper). The test demonstrations of the run (its 4/3 
 replayed; the obstacle scenario deforms the learned manifold with a Gaussian kernel at the
 obstacle (the paper's direct method, ψ̂ = ψ + η k), with no retraining.
 
-The system runs in its deployed form (``deploy=auto``, recorded in ``metrics.json``;
-``deploy=none``: the trained system alone):
+The system runs in its deployed form, built by :func:`geods_cli.deployment.deploy` in numpy under
+the ``deploy`` group, by default ``conf/deploy/robot.yaml`` (the authors' robot values, in metres
+and seconds; recorded in ``metrics.json``):
 
-* ``speed_floor`` (operational_space, qp_ik): the first-order flow never slower than
-  ρ|K(x − x*)|, ρ = 0.02 (:class:`~geods_cli.dynamics.deployed.SpeedFloor`: the same paths);
-* ``directional`` (qp_id): the second-order DS is steered toward the first-order field of
-  ``directional.run``, else of the run's ``init_from``, else of its warm start's first-order fit,
-  −λ(ẋ/|ẋ| − f₁/|f₁|), λ = 15 — what the authors'
-  QP-ID runs did (docs/design.md §2.6).
-* ``pull`` (operational_space, qp_ik): f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor, which
-  keeps global stability and removes the slow directions a steep ψ leaves near x*.
+* operational_space, qp_ik: the first-order flow never slower than ρ|K(x − x*)| (the speed floor:
+  the same paths), plus f(x) − w e^{−τ|x−x*|²}(x − x*) near the attractor (the pull), which keeps
+  global stability and removes the slow directions a steep ψ leaves near x*;
+* qp_id: the second-order DS steered toward the first-order field of ``deploy.reference``, else of
+  the run's ``init_from``, else of its warm start's first-order fit, −λ(ẋ/max(|ẋ|, ε) − f₁/|f₁|),
+  λ = 15 — what the authors' QP-ID runs did (docs/design.md §2.6).
 
 ``deploy=none`` gives the plain learned systems.
 """
@@ -34,12 +33,16 @@ from typing import Any, Dict, Literal, Optional
 import numpy as np
 
 from geods_cli import runs
-from geods_cli.config import MISSING, NonNegative, OpenUnit, Positive, to_dict, typed
-from geods_cli.dynamics.deployed import (AttractorPull, DirectionalParams, NumpyDirectional, NumpyPull,
-                                         NumpySpeedFloor)
-from geods_cli.errors import ConfigError, RunError
+from geods_cli.config import MISSING, AttractorPull, DeploySpec, DirectionalSpec, NonNegative, OpenUnit, to_dict, typed
+from geods_cli.errors import ConfigError
 
 CONTROLLER_ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
+
+#: ``conf/deploy/robot.yaml``: the authors' robot values in metres and seconds (a test keeps them equal).
+ROBOT_DEPLOY = DeploySpec(
+    pull=AttractorPull(weight=1.0, tau=50.0),
+    directional=DirectionalSpec(strength=15.0, energy_cap=None, descent_budget=None, speed_scale=None,
+                                gate_at_rest=None, clamp=0.05, reference_clamp=1e-12))
 
 
 @dataclass
@@ -51,29 +54,6 @@ class ObstacleDeformation:
     margin: NonNegative = 0.05     # influence radius = obstacle radius + margin (m)
 
 
-#: |f₁| below this is clamped in the unit vector f₁/|f₁| of the qp_id steering (m/s).
-REFERENCE_EPS = 1e-12
-
-
-@dataclass
-class DirectionalConfig:
-    """qp_id: steer the second-order DS toward a first-order run's field, the printed directional
-    dissipation ẍ = f₂(x, ẋ) − λ (ẋ/max(|ẋ|, ε) − f₁(x)/|f₁(x)|)
-    (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`, docs/design.md §2.6). The
-    authors' QP-ID runs used λ = 15 with their first-order model. On by default when a first-order
-    run is known (``run``, else the run's ``init_from``, else its warm start's first-order fit); without one the plain
-    second-order DS is used (logged, ``directional_weight`` = 0)."""
-
-    weight: NonNegative = 15.0     # λ (m/s²); 0 disables
-    run: Optional[str] = None      # first-order train run; null: the run's init_from, else its warm start's fit
-    eps: Positive = 0.05           # speed (m/s) below which ẋ/|ẋ| is scaled down (no kick at rest)
-
-    def params(self) -> DirectionalParams:
-        """The term's parameters: λ = ``weight``, the speed clamp ``eps``, |f₁| clamped at
-        :data:`REFERENCE_EPS`."""
-        return DirectionalParams(strength=self.weight, eps=self.eps, reference_eps=REFERENCE_EPS)
-
-
 @dataclass
 class SimulateConfig:
     run: str = MISSING
@@ -81,11 +61,8 @@ class SimulateConfig:
     scenario: Literal["nominal", "push", "obstacle"] = "nominal"
     protocol: Literal["geods", "paper"] = "geods"  # geods (tuned for this simulated arm) | paper (the authors' settings)
     demos: Literal["test", "all"] = "test"         # test: the run's test split | all: all seven demonstrations
-    deploy: Literal["auto", "none"] = "auto"       # auto: the deployed form (below) | none: the trained system alone
-    speed_floor: Positive = 0.02                   # rho of the first order's speed floor (deploy=auto)
+    deploy: DeploySpec = field(default_factory=lambda: ROBOT_DEPLOY)  # the deployed form (conf/deploy/robot.yaml)
     deformation: ObstacleDeformation = field(default_factory=ObstacleDeformation)
-    directional: DirectionalConfig = field(default_factory=DirectionalConfig)
-    pull: AttractorPull = field(default_factory=AttractorPull)
     sim: Dict[str, Any] = field(default_factory=dict)  # overrides of SimulateSettings fields (checked by _settings)
     run_dir: Optional[str] = None
     name: str = ""
@@ -161,24 +138,8 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
     return settings, [(centre, sigma, d.weight)]
 
 
-def _directional_reference(loaded, d: DirectionalConfig):
-    """The first-order model of the directional dissipation and where it comes from
-    (:func:`geods_cli.deployment.first_order_reference`: ``directional.run``, the run's
-    ``init_from``, or its warm start's first-order fit), or None (none known: the plain DS)."""
-    from geods_cli.deployment import first_order_reference
-
-    try:
-        found = first_order_reference(loaded, d.run)
-    except ConfigError as err:
-        raise ConfigError(f"directional.run: {err}" if d.run else str(err)) from None
-    if found is None:
-        runs.log.info("simulate: run %s has no first-order model (no init_from, no warm start) and no directional.run "
-                      "is given: qp_id tracks the plain second-order DS", loaded.path)
-    return found
-
-
 def run_simulate_task(cfg: SimulateConfig) -> Path:
-    from geods_cli.dynamics.fast import NumpyDS
+    from geods_cli.deployment import deploy
     from geods_cli.robot.episode import plan_approaches
     from geods_cli.robot.model import PandaModel
     from geods_cli.robot.report import write_simulation
@@ -193,27 +154,15 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
             f"controller {cfg.controller} tracks a {kind}-order DS but run {cfg.run} is order {loaded.model.order}; "
             f"pass run=<a {kind}-order franka_demos train run>"
         )
-    try:
-        ds = NumpyDS.from_model(loaded.model)
-    except TypeError as err:
-        raise RunError(f"run {cfg.run} cannot drive the robot: {err}") from None
     kernels = []
     if cfg.scenario == "obstacle":
         settings, kernels = _obstacle_on_path(loaded, settings, cfg.deformation)
-        ds = ds.with_kernels(kernels)
-    reference = None
-    deployed = cfg.deploy == "auto"
-    if deployed and need == 2 and cfg.directional.weight > 0:
-        reference = _directional_reference(loaded, cfg.directional)
-    if reference is not None:
-        first = NumpyDS.from_model(reference.model)
-        if kernels:  # the reference field must see the obstacle too
-            first = first.with_kernels(kernels)
-        ds = NumpyDirectional(ds, first, cfg.directional.params())
-    if deployed and need == 1:
-        ds = NumpySpeedFloor(ds, cfg.speed_floor)
-        if cfg.pull.weight > 0:
-            ds = NumpyPull(ds, cfg.pull)
+    try:
+        deployed = deploy(loaded, cfg.deploy, backend="numpy", kernels=kernels)
+    except ConfigError as err:
+        raise ConfigError(f"run {cfg.run} cannot drive the robot: {err}") from None
+    ds = deployed.system
+    runs.log.info("simulate: the DS runs as %s", deployed.form)
     demos, attractor = _demos(loaded, cfg.demos)
     settings = replace(settings, attractor=attractor)
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
@@ -226,13 +175,15 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     metrics = sim.metrics
     metrics.update({"controller": cfg.controller, "scenario": cfg.scenario, "protocol": cfg.protocol,
                     "train_run": str(loaded.path), "n_demos": len(demos)})
-    metrics["deploy"] = cfg.deploy
+    on = deployed.deployed
+    metrics["deploy"] = cfg.deploy.form
+    metrics["deployed"] = deployed.form
     if need == 1:
-        metrics["pull_weight"] = float(cfg.pull.weight) if deployed else 0.0
-        metrics["speed_floor"] = float(cfg.speed_floor) if deployed else 0.0
+        metrics["pull_weight"] = float(cfg.deploy.pull.weight) if on else 0.0
+        metrics["speed_floor"] = float(cfg.deploy.speed_floor) if on else 0.0
     if need == 2:
-        metrics["directional_weight"] = float(cfg.directional.weight) if reference is not None else 0.0
-        metrics["directional_run"] = reference.source if reference is not None else ""
+        metrics["directional_weight"] = float(cfg.deploy.directional.strength) if on else 0.0
+        metrics["directional_run"] = deployed.reference.source if deployed.reference is not None else ""
     if kernels:
         metrics["obstacle_center"] = [float(c) for c in kernels[0][0]]
         metrics["obstacle_sigma"] = kernels[0][1]

@@ -14,7 +14,7 @@ from typing import Annotated, Literal, Optional
 
 from annotated_types import Ge, Interval
 
-from geods_cli.config import AboveOne, NonNegative, NonNegativeInt, Positive, PositiveInt, typed
+from geods_cli.config import AboveOne, DeploySpec, DirectionalSpec, NonNegative, NonNegativeInt, Positive, PositiveInt, typed
 from geods_cli.errors import ConfigError
 
 LAUNCHERS_BUILTIN = ("inline",)
@@ -83,23 +83,15 @@ class LasaRowsConfig:
 @dataclass
 class DeployConfig:
     """A table column measured without training: the ``base`` second-order model of each (row, rep)
-    plus directional dissipation λ_dir(ẋ/|ẋ| − f₁/|f₁|) toward the ``reference`` first-order model
-    of the same split (the paper's deployment of a second-order DS; :mod:`geods_cli.lasa.deploy`)."""
+    plus directional dissipation toward the ``reference`` first-order model of the same split (the
+    paper's deployment of a second-order DS; :mod:`geods_cli.lasa.deploy`), its settings the
+    ``deploy`` group's (:class:`~geods_cli.config.DirectionalSpec`, relative to the training data)."""
 
     enabled: bool = False
     label: str = "second_order_dd"
     base: str = "second_order"
     reference: str = "first_order"
-    directional: Positive = 20.0  # lambda_dir (authors: 20 in simulation, 15 on the robot)
-    in_metric: bool = False  # the term inside G^-1 (the authors' code; dissipative) or as printed
-    norm: Literal["euclidean", "metric"] = "euclidean"  # euclidean (printed) | metric: unit vectors in the metric G (dissipative)
-    energy_cap: Optional[Positive] = None  # x the training data's largest energy V: above it the term may not raise V
-    energy_floor: Optional[Positive] = None  # x the same: below it the term may not raise V either (a region of attraction)
-    descent_budget: Optional[Positive] = None  # kappa x (data's largest V / its largest potential of f1): the term's power at
-    #                                         most kappa x the rate f1's potential falls (V + kappa phi1 never rises)
-    speed_scale: Optional[Positive] = None  # x the training data's median speed: eps of x'/sqrt(|x'|^2 + eps^2) (no stiction)
-    gate_at_rest: Optional[Positive] = None  # x speed_scale: the gate's speed; near rest no state is balanced but x*
-    gate_mode: Literal["push", "pull"] = "push"  # push: the push along f1 less its uphill part | pull: the pull against f1 at rest capped at half the push
+    directional: DirectionalSpec = field(default_factory=DirectionalSpec)
     eval_substeps: PositiveInt = 1  # the column's evaluation: integrator steps per rollout sample (each eval_dt / eval_substeps)
 
 
@@ -112,7 +104,12 @@ class SpeedFloorConfig:
     enabled: bool = False
     label: str = "first_order_sf"
     base: str = "first_order"
-    floor: Positive = 0.02  # rho: the slowest speed allowed as a fraction of |K(x - x*)|
+    floor: Optional[Positive] = None  # rho: the slowest speed as a fraction of |K(x - x*)|; None: the deploy group's
+
+    @property
+    def rho(self) -> float:
+        """ρ: ``floor``, else the deploy group's :attr:`~geods_cli.config.DeploySpec.speed_floor`."""
+        return DeploySpec.speed_floor if self.floor is None else float(self.floor)
 
 
 @dataclass
@@ -246,15 +243,13 @@ def check_experiment(exp: ExperimentConfig, where: str) -> None:
             raise ConfigError(f"{where}.deploy names methods {missing} that {where}.methods lacks; choose from {list(exp.methods)}")
         if d.label in exp.methods:
             raise ConfigError(f"{where}.deploy.label {d.label!r} is already a trained method; pick another label")
-        if d.in_metric and d.norm == "metric":
-            raise ConfigError(f"{where}.deploy: in_metric=true with norm=metric has no sign in the energy; "
-                              "set one of them")
-        # the term's own rules (torch loads only here)
-        from geods_cli.dynamics.deployed import check_energy_levels, check_gate
+        from geods_cli.dynamics.deployed import DirectionalParams  # the term's own rules (torch loads only here)
 
+        o = d.directional
         try:
-            check_gate(d.gate_at_rest, d.speed_scale, d.gate_mode)
-            check_energy_levels(d.energy_cap, d.energy_floor, descent_budget=d.descent_budget)
+            DirectionalParams(o.strength, in_metric=o.in_metric, norm=o.norm, energy_cap=o.energy_cap,
+                              energy_floor=o.energy_floor, descent_budget=o.descent_budget, speed_scale=o.speed_scale,
+                              gate_at_rest=o.gate_at_rest, gate_mode=o.gate_mode)
         except ValueError as err:
             raise ConfigError(f"{where}.deploy.{err}") from None
     if exp.speed_floor.enabled:

@@ -5,6 +5,7 @@ first-order job with a speed floor."""
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -12,6 +13,7 @@ import pytest
 import torch
 
 from geods_cli import runs
+from geods_cli.config import DirectionalSpec
 from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, SpeedFloor
 from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
@@ -20,6 +22,23 @@ from geods_cli.lasa.deploy import deploy_key, deployed_model, deployed_records, 
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
+#: the printed term, no option: what each test below adds its options to
+PRINTED = DirectionalSpec(energy_cap=None, descent_budget=None, speed_scale=None, gate_at_rest=None, gate_mode="push")
+
+
+def spec(directional: float, **options) -> DirectionalSpec:
+    return replace(PRINTED, strength=directional, **options)
+
+
+def records(recs, directional: float, eval_substeps: int = 1, n_jobs=None, compute: bool = True, **options):
+    """The deployed column of ``recs`` with the printed term at ``directional`` plus ``options``."""
+    return deployed_records(recs, base="second_order", reference="first_order", label="dd",
+                            spec=spec(directional, **options), eval_substeps=eval_substeps, n_jobs=n_jobs,
+                            compute=compute)
+
+
+def key(second, first, directional: float, eval_substeps: int = 1, **options) -> str:
+    return deploy_key(second, first, spec(directional, **options), eval_substeps)
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +48,7 @@ def pair(train_pair):
 
 def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     first, second = pair
-    out = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)
+    out = records(pair, directional=20.0)
     assert len(out) == 1
     rec = out[0]
     assert rec["method"] == "dd" and rec["row"] == "a" and rec["rep"] == 0 and rec["status"] == "done"
@@ -46,42 +65,41 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     # measured once: a second call reads the cache; another lambda is another measurement
     cache = sorted(p for p in (Path(second["train_run"]).parent).glob("deployed-*/metrics.json"))
     stamp = cache[0].stat().st_mtime_ns
-    again = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)
+    again = records(pair, directional=20.0)
     assert again[0]["dtwd_paper_code"] == rec["dtwd_paper_code"] and cache[0].stat().st_mtime_ns == stamp
     # two pending measurements (another lambda; a second row) run in two worker processes
     twin = [{**first, "row": "b", "key": "twin1"}, {**second, "row": "b", "key": "twin2"}]
-    other = deployed_records([*pair, *twin], base="second_order", reference="first_order", label="dd",
-                             directional=5.0, n_jobs=2)
+    other = records([*pair, *twin], directional=5.0, n_jobs=2)
     assert [r["row"] for r in other] == ["a", "b"] and all(r["directional"] == 5.0 for r in other)
     assert other[0]["dtwd_paper_code"] == pytest.approx(other[1]["dtwd_paper_code"], rel=1e-12)
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 3
     # the term inside G^-1 is another deployment (own folder), rebuilt as such
-    inside = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    inside = records(pair, directional=20.0,
                               in_metric=True, n_jobs=1)[0]
     assert inside["directional_in_metric"] is True and deployed_model(inside).params.in_metric
     assert not deployed_model(rec).params.in_metric
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
     # so are metric unit vectors; the printed form's key (and cache) is the one it always had
-    normed = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    normed = records(pair, directional=20.0,
                               norm="metric", n_jobs=1)[0]
     assert normed["directional_norm"] == "metric" and deployed_model(normed).params.norm == "metric"
     assert deployed_model(rec).params.norm == "euclidean"
-    assert len({deploy_key(second, first, 20.0), deploy_key(second, first, 20.0, norm="metric"),
-                deploy_key(second, first, 20.0, in_metric=True)}) == 3
+    assert len({key(second, first, 20.0), key(second, first, 20.0, norm="metric"),
+                key(second, first, 20.0, in_metric=True)}) == 3
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 5
     # an energy cap: a multiple of the training data's largest energy, recorded in both forms
-    capped = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    capped = records(pair, directional=20.0,
                               energy_cap=0.5, n_jobs=1)[0]
     scale = data_energy(s.model, s.train)
     assert capped["directional_energy_cap"] == 0.5 and capped["directional_energy_cap_value"] == pytest.approx(0.5 * scale)
     assert deployed_model(capped).params.energy_cap == pytest.approx(0.5 * scale)
     assert deployed_model(rec).params.energy_cap is None
     assert "directional_energy_cap" not in rec
-    assert deploy_key(second, first, 20.0, energy_cap=0.5) not in {deploy_key(second, first, 20.0),
-                                                                  deploy_key(second, first, 20.0, energy_cap=1.0)}
+    assert key(second, first, 20.0, energy_cap=0.5) not in {key(second, first, 20.0),
+                                                                  key(second, first, 20.0, energy_cap=1.0)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 6
     # an energy floor: the same scale, its own key and folder, rebuilt with the cap it came with
-    floored = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    floored = records(pair, directional=20.0,
                                energy_cap=0.5, energy_floor=0.1, n_jobs=1)[0]
     assert floored["directional_energy_floor"] == 0.1
     assert floored["directional_energy_floor_value"] == pytest.approx(0.1 * scale)
@@ -89,11 +107,11 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert rebuilt.params.energy_floor == pytest.approx(0.1 * scale)
     assert rebuilt.params.energy_cap == pytest.approx(0.5 * scale)
     assert deployed_model(capped).params.energy_floor is None and "directional_energy_floor" not in capped
-    assert deploy_key(second, first, 20.0, energy_cap=0.5, energy_floor=0.1) != deploy_key(second, first, 20.0,
+    assert key(second, first, 20.0, energy_cap=0.5, energy_floor=0.1) != key(second, first, 20.0,
                                                                                           energy_cap=0.5)
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
     # a speed scale: a multiple of the training data's median speed, recorded in both forms
-    smooth = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    smooth = records(pair, directional=20.0,
                               speed_scale=0.1, n_jobs=1)[0]
     median = float(np.median(np.concatenate([np.linalg.norm(t.v, axis=-1) for t in s.train.trajectories])))
     assert smooth["directional_speed_scale"] == 0.1
@@ -104,35 +122,35 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     ref_s = evaluate(DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), smoothed), s.test,
                      dt=0.05, horizon=4.0)["summary"]
     assert smooth["dtwd_paper_code"] == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
-    assert deploy_key(second, first, 20.0, speed_scale=0.1) not in {deploy_key(second, first, 20.0),
-                                                                   deploy_key(second, first, 20.0, speed_scale=0.2)}
+    assert key(second, first, 20.0, speed_scale=0.1) not in {key(second, first, 20.0),
+                                                                   key(second, first, 20.0, speed_scale=0.2)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 8
     # a gate at rest (on top of the speed scale): recorded, rebuilt, keyed
-    gated = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
-                             speed_scale=0.1, gate_at_rest=0.5, n_jobs=1)[0]
+    gated = records(pair, directional=20.0,
+                             speed_scale=0.1, gate_at_rest=0.5, gate_mode="push", n_jobs=1)[0]
     assert gated["directional_gate_at_rest"] == 0.5 and "directional_gate_at_rest" not in smooth
     assert deployed_model(gated).params.gate_at_rest == 0.5 and deployed_model(smooth).params.gate_at_rest is None
-    assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
-        deploy_key(second, first, 20.0, speed_scale=0.1), deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
+    assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
+        key(second, first, 20.0, speed_scale=0.1), key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
     # the pull gate: recorded, rebuilt, keyed apart from the push gate (whose key is the one without a mode)
-    pulled = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    pulled = records(pair, directional=20.0,
                               speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull", n_jobs=1)[0]
     assert pulled["directional_gate_mode"] == "pull" and gated["directional_gate_mode"] == "push"
     assert deployed_model(pulled).params.gate_mode == "pull" and deployed_model(gated).params.gate_mode == "push"
-    assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
-        deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
-        deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
+    assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
+        key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
+        key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
     import geods_cli.dynamics.deployed as deployed
 
-    pull_key = deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull")
+    pull_key = key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull")
     deployed.PULL_ALLOWANCE, kept = 0.9, deployed.PULL_ALLOWANCE
     try:  # another allowance is another deployment
-        assert deploy_key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
+        assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
     finally:
         deployed.PULL_ALLOWANCE = kept
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 10
     # a descent budget: κ in units of the data's largest V per the reference's largest potential φ₁
-    budget = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    budget = records(pair, directional=20.0,
                               energy_cap=0.5, descent_budget=0.1, n_jobs=1)[0]
     x = np.concatenate([t.x for t in s.train.trajectories])
     e = x - f.model.attractor.detach().double().numpy()
@@ -144,25 +162,25 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert deployed_model(budget).params.descent_budget == pytest.approx(0.1 * unit)
     assert deployed_model(capped).params.descent_budget is None
     assert "directional_descent_budget" not in capped
-    assert deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=0.1) not in {
-        deploy_key(second, first, 20.0, energy_cap=0.5), deploy_key(second, first, 20.0, energy_cap=0.5, descent_budget=1.0)}
+    assert key(second, first, 20.0, energy_cap=0.5, descent_budget=0.1) not in {
+        key(second, first, 20.0, energy_cap=0.5), key(second, first, 20.0, energy_cap=0.5, descent_budget=1.0)}
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 11
     json.dumps(rec)  # a plain JSON record like every job's
 
 
 def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
     first, second = pair
-    plain = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0)[0]
+    plain = records(pair, directional=20.0)[0]
     from geods_cli.tables import jobs
 
     def no_grid(*a, **k):
         raise AssertionError("the grid check of the same system must be reused")
 
     monkeypatch.setattr(jobs, "_stability", no_grid)
-    fine = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0,
+    fine = records(pair, directional=20.0,
                             eval_substeps=4, n_jobs=1)[0]
-    assert deploy_key(second, first, 20.0, eval_substeps=4) != deploy_key(second, first, 20.0)
-    assert deploy_key(second, first, 20.0, eval_substeps=1) == deploy_key(second, first, 20.0)
+    assert key(second, first, 20.0, eval_substeps=4) != key(second, first, 20.0)
+    assert key(second, first, 20.0, eval_substeps=1) == key(second, first, 20.0)
     assert fine["eval_substeps"] == 4 and "eval_substeps" not in plain
     # the evaluation is the sub-stepped one ...
     s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
@@ -178,10 +196,9 @@ def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
 
 def test_pairs_need_both_finished_jobs(pair):
     first, second = pair
-    assert deployed_records([second], base="second_order", reference="first_order", label="dd", directional=20.0) == []
+    assert records([second], directional=20.0) == []
     missing = {**first, "status": "error"}
-    assert deployed_records([missing, second], base="second_order", reference="first_order", label="dd",
-                            directional=20.0) == []
+    assert records([missing, second], directional=20.0) == []
 
 
 def test_cache_only_leaves_unmeasured_deployments_out(pair):
@@ -190,16 +207,16 @@ def test_cache_only_leaves_unmeasured_deployments_out(pair):
     from geods_cli.lasa.posthoc import pending
 
     first, second = pair
-    kw = dict(base="second_order", reference="first_order", label="dd", directional=3.0)
+    kw = dict(directional=3.0)
     before = set(Path(second["train_run"]).parent.glob("deployed-*"))
     pending()
-    assert deployed_records(pair, compute=False, **kw) == []
+    assert records(pair, compute=False, **kw) == []
     assert set(Path(second["train_run"]).parent.glob("deployed-*")) == before, "nothing measured, no folder made"
     assert [(left, of) for _, left, of in pending()] == [(1, 1)] and pending() == []
     assert floored_records([first], base="first_order", label="sf", floor=0.37, compute=False) == []
     assert [(left, of) for _, left, of in pending()] == [(1, 1)]
-    measured = deployed_records(pair, n_jobs=1, **kw)
-    again = deployed_records(pair, compute=False, **kw)
+    measured = records(pair, n_jobs=1, **kw)
+    again = records(pair, compute=False, **kw)
     assert len(again) == 1 and again[0]["dtwd_paper_code"] == measured[0]["dtwd_paper_code"] and pending() == []
 
 
@@ -214,17 +231,18 @@ def test_deploy_config_names_trained_methods():
                              deploy=DeployConfig(enabled=True, label="first_order"))
     with pytest.raises(ConfigError, match="label"):
         check_experiment(clash, "lasa")
-    for bad, match in [(DeployConfig(enabled=True, norm="riemannian"), "deploy.norm"),
-                       (DeployConfig(enabled=True, norm="metric", in_metric=True), "no sign"),
-                       (DeployConfig(enabled=True, energy_cap=0.0), "energy_cap"),
-                       (DeployConfig(enabled=True, energy_floor=0.0), r"deploy.energy_floor = 0.0 is out of range \(must be > 0\)"),
-                       (DeployConfig(enabled=True, energy_cap=0.25, energy_floor=0.25), "below energy_cap"),
-                       (DeployConfig(enabled=True, descent_budget=0.0), r"deploy.descent_budget = 0.0 is out of range \(must be > 0\)"),
+    on = lambda **o: DeployConfig(enabled=True, directional=spec(20.0, **o))  # noqa: E731
+    for bad, match in [(on(norm="riemannian"), "deploy.directional.norm"),
+                       (on(norm="metric", in_metric=True), "no sign"),
+                       (on(energy_cap=0.0), "energy_cap"),
+                       (on(energy_floor=0.0), r"deploy.directional.energy_floor = 0.0 is out of range \(must be > 0\)"),
+                       (on(energy_cap=0.25, energy_floor=0.25), "below energy_cap"),
+                       (on(descent_budget=0.0), r"deploy.directional.descent_budget = 0.0 is out of range \(must be > 0\)"),
                        (DeployConfig(enabled=True, eval_substeps=0), "eval_substeps"),
-                       (DeployConfig(enabled=True, speed_scale=0.0), "speed_scale"),
-                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.0), r"deploy.gate_at_rest = 0.0 is out of range \(must be > 0\)"),
-                       (DeployConfig(enabled=True, gate_at_rest=0.1), "gate_at_rest needs a speed_scale"),
-                       (DeployConfig(enabled=True, speed_scale=0.1, gate_at_rest=0.1, gate_mode="both"), "gate_mode")]:
+                       (on(speed_scale=0.0), "speed_scale"),
+                       (on(speed_scale=0.1, gate_at_rest=0.0), r"deploy.directional.gate_at_rest = 0.0 is out of range \(must be > 0\)"),
+                       (on(gate_at_rest=0.1), "gate_at_rest needs a speed_scale"),
+                       (on(speed_scale=0.1, gate_at_rest=0.1, gate_mode="both"), "gate_mode")]:
         with pytest.raises(ConfigError, match=match):
             check_experiment(ExperimentConfig(rows={"a": []}, methods={"first_order": [], "second_order": []},
                                               deploy=bad), "lasa")

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from geods_cli import runs
+from geods_cli.config import DirectionalSpec
 from geods_cli.errors import ConfigError
 from geods_cli.lasa.deploy import deployed_records
 from geods_cli.lasa.followup import followup_key, followup_records
@@ -131,7 +132,8 @@ def test_method_filter_and_records_without_failures(pair):
 
 
 def test_deployed_records_are_followed_up_with_the_deployed_system(pair):
-    dd = deployed_records(pair, base="second_order", reference="first_order", label="dd", directional=20.0, n_jobs=1)
+    printed = DirectionalSpec(energy_cap=None, descent_budget=None, speed_scale=None, gate_at_rest=None)
+    dd = deployed_records(pair, base="second_order", reference="first_order", label="dd", spec=printed, n_jobs=1)
     if dd[0]["stability_failed"] == 0:
         pytest.skip("the deployed fixture converged within the short horizon")
     rec = followup_records(dd, horizon=30.0, methods=["dd"])[0]

@@ -10,6 +10,7 @@ import pytest
 
 from geods_cli.lasa.table import lasa_table, stability_note
 from geods_cli.tables import published as P
+from geods_cli.config import DirectionalSpec
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, StabilityConfig
 
 
@@ -121,10 +122,17 @@ def test_lasa_caption_names_the_grid_settings():
     note = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True, horizon=1500.0, method="rk4")))
     assert "1500 s" in note and "rk4" in note and "no modifier" in note
     assert stability_note(ExperimentConfig()) == ""
-    both = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True), deploy=DeployConfig(enabled=True),
+    printed = DirectionalSpec(energy_cap=None, descent_budget=None, speed_scale=None, gate_at_rest=None)
+    both = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True),
+                                           deploy=DeployConfig(enabled=True, directional=printed),
                                            speed_floor=SpeedFloorConfig(enabled=True, floor=0.25)))
     assert "except (no retraining)" in both and "0.25 × |K(x − x*)|" in both and "λ_dir = 20" in both
     assert "energy" not in both and "steps per sample" not in both
     opts = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True),
-                                           deploy=DeployConfig(enabled=True, energy_cap=0.25, eval_substeps=5)))
+                                           deploy=DeployConfig(enabled=True, directional=DirectionalSpec(
+                                               descent_budget=None, speed_scale=None, gate_at_rest=None),
+                                               eval_substeps=5)))
+    # the default column: the deploy group's settings, each named
+    default = stability_note(ExperimentConfig(stability=StabilityConfig(enabled=True), deploy=DeployConfig(enabled=True)))
+    assert "energy above 0.25 ×" in default and "0.1 × the data's median speed" in default and "capped" in default
     assert "energy above 0.25 ×" in opts and "in 5 steps per sample" in opts

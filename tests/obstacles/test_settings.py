@@ -142,7 +142,7 @@ def test_a_trained_first_order_field_runs_deployed_unless_deploy_none():
     auto = build_scenario(settings_from_dict({"plots": {"enabled": False}}), trained)
     assert isinstance(auto.system, SpeedFloor) and isinstance(auto.free, SpeedFloor)
     assert auto.system.floor == 0.02
-    plain = build_scenario(settings_from_dict({"deploy": "none"}), trained)
+    plain = build_scenario(settings_from_dict({"deploy": {"form": "none"}}), trained)
     assert not isinstance(plain.system, SpeedFloor)
     flat = build_scenario(settings_from_dict({}))
     assert not isinstance(flat.system, SpeedFloor)
@@ -164,7 +164,7 @@ def test_a_deployed_scenario_draws_its_figures(tmp_path):
     assert metrics["n_starts"] >= 2
     figures = list((tmp_path / "figures").glob("*"))
     assert figures and all(p.suffix == ".png" for p in figures)
-    assert "deployed with the speed floor 0.02" in (tmp_path / "summary.md").read_text()
+    assert "deployed with speed floor (rho 0.02)" in (tmp_path / "summary.md").read_text()
 
 
 def test_a_trained_second_order_field_is_steered_toward_its_first_order_model(data_root, workdir):
@@ -174,6 +174,7 @@ def test_a_trained_second_order_field_is_steered_toward_its_first_order_model(da
     model keep the system as built."""
     from geods_cli.commands import run_command
     from geods_cli.dynamics.deployed import DirectionalDissipation
+    from geods_cli.dynamics.modifiers import HybridDS
     from geods_cli.obstacles.runner import build_scenario
 
     tiny = [f"data.root={data_root}", "data.n_points=80", "model.psi.hidden=[8,8]", "train.max_epochs=15",
@@ -185,7 +186,10 @@ def test_a_trained_second_order_field_is_steered_toward_its_first_order_model(da
     assert isinstance(auto.system, DirectionalDissipation) and isinstance(auto.free, DirectionalDissipation)
     assert "directional" in auto.deployed
     assert auto.system.reference.embedding is not auto.free.reference.embedding  # the deformed reference
-    for other in ({**base, "deploy": "none"}, {**base, "field": str(alone)}, {**base, "motion": "hybrid"}):
+    hybrid = build_scenario(settings_from_dict({**base, "motion": "hybrid"}))  # the hybrid field steered alike
+    assert isinstance(hybrid.system, DirectionalDissipation) and isinstance(hybrid.system.base, HybridDS)
+    for other in ({**base, "deploy": {"form": "none"}}, {**base, "field": str(alone)},
+                  {**base, "motion": "geodesic", "starts": {"speed": 0.1}}):
         sc = build_scenario(settings_from_dict(other))
         assert not isinstance(sc.system, DirectionalDissipation) and sc.deployed == "none"
 
@@ -201,6 +205,6 @@ def test_the_deployed_second_order_goes_round_the_ball_where_the_plain_one_enter
                                 "model.psi.hidden=[16,16]"])
     m = {d: json.loads((run_command("obstacles", [f"field={run}", "motion=second_velocity", "obstacle=ball",
                                                   f"deploy={d}"]) / "metrics.json").read_text())
-         for d in ("auto", "none")}
-    assert m["auto"]["penetrated"] == 0.0 and m["auto"]["reached"] == 1.0, m["auto"]
+         for d in ("default", "none")}
+    assert m["default"]["penetrated"] == 0.0 and m["default"]["reached"] == 1.0, m["default"]
     assert m["none"]["penetrated"] > 0.0 or m["none"]["reached"] < 1.0, m["none"]

@@ -39,10 +39,11 @@ def test_simulate_task_end_to_end(tiny_runs, tmp_path):
     assert m["deploy"] == "auto" and m["speed_floor"] == 0.02 and m["pull_weight"] == 1.0  # the deployed form
     assert (out / "config.yaml").is_file() and (out / "paths.npz").is_file()
     # second order through QP-ID with directional dissipation toward the init_from run's field
-    out2 = run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=15", *QUICK_SIM,
+    out2 = run_command("simulate", [f"run={second}", "controller=qp_id", "deploy.directional.strength=15", *QUICK_SIM,
                                     "demos=test", f"run_dir={tmp_path / 'id'}"])
     m2 = json.loads((out2 / "metrics.json").read_text())
     assert m2["controller"] == "qp_id" and m2["directional_run"] == str(first)
+    assert m2["deployed"] == f"directional dissipation (lambda 15, printed) toward {first}"
     assert m2["qp_failures"] == 0
     plain = run_command("simulate", [f"run={second}", "controller=qp_id", "deploy=none", *QUICK_SIM,
                                      f"run_dir={tmp_path / 'plain'}"])
@@ -59,9 +60,9 @@ def test_controller_and_run_order_must_match(tiny_runs, tmp_path):
         run_command("simulate", [f"run={first}", "controller=qp_id", f"run_dir={tmp_path / 'a'}"])
     with pytest.raises(ConfigError, match="first-order"):
         run_command("simulate", [f"run={second}", "controller=operational_space", f"run_dir={tmp_path / 'b'}"])
-    with pytest.raises(ConfigError, match="directional.run"):  # a second-order run without init_from
-        run_command("simulate", [f"run={second}", "controller=qp_id", "directional.weight=1",
-                                 f"directional.run={second}", f"run_dir={tmp_path / 'c'}"])
+    with pytest.raises(ConfigError, match="must be a first-order run"):  # a second-order reference
+        run_command("simulate", [f"run={second}", "controller=qp_id", "deploy.directional.strength=1",
+                                 f"deploy.reference={second}", f"run_dir={tmp_path / 'c'}"])
     with pytest.raises(ConfigError, match="controller = 'pid' is not one of operational_space, qp_ik, qp_id"):
         run_command("simulate", [f"run={first}", "controller=pid", f"run_dir={tmp_path / 'd'}"])
     with pytest.raises(ConfigError, match=r"demonstration 'demo_\d' starts at .* which the Panda cannot reach"):

@@ -270,7 +270,9 @@ def test_reproduce_configs_compose(data_root):
     assert quick.profile == "quick" and quick.evaluation.name == "evaluation_quick"
     assert lasa.tables == ["lasa"] and lasa.lasa.lasa.shapes == ["Angle", "Sshape"]
     for profile in (full.lasa, lasa.lasa):  # the deployed column: x* its only equilibrium (the pull gate)
-        assert (profile.deploy.gate_mode, profile.deploy.gate_at_rest, profile.deploy.speed_scale) == ("pull", 1.0, 0.1)
+        d = profile.deploy.directional
+        assert (d.gate_mode, d.gate_at_rest, d.speed_scale) == ("pull", 1.0, 0.1)
+        assert profile.speed_floor.rho == 0.02 if profile is full.lasa else profile.speed_floor.rho == 0.1
     jobs = experiment_jobs(full.evaluation, Path("J"), str(data_root))
     assert len(jobs) == 6 * 4 * 5  # EF, first, second (Theorem 1), second (Euclidean damping)
     ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
@@ -288,11 +290,19 @@ def test_reproduce_configs_compose(data_root):
     # every setting of the LASA deployment columns can be overridden on the command line, in both profiles
     from dataclasses import fields
 
+    from dataclasses import is_dataclass as dataclass_fields
+
+    from geods_cli.config import DirectionalSpec
     from geods_cli.tables.schema import DeployConfig, SpeedFloorConfig
 
     for extra in ([], ["profile=quick"]):
-        for group, schema in (("deploy", DeployConfig), ("speed_floor", SpeedFloorConfig)):
-            over = [f"lasa.{group}.{f.name}={getattr(getattr(lasa.lasa, group), f.name)}" for f in fields(schema)]
+        for group, schema in (("deploy", DeployConfig), ("speed_floor", SpeedFloorConfig),
+                              ("deploy.directional", DirectionalSpec)):
+            node = lasa.lasa
+            for part in group.split("."):
+                node = getattr(node, part)
+            over = [f"lasa.{group}.{f.name}={getattr(node, f.name)}" for f in fields(schema)
+                    if not dataclass_fields(getattr(node, f.name))]
             over = [o.replace("=None", "=null") for o in over]
             typed(ReproduceConfig, compose("lasa", extra + over))
 
