@@ -19,6 +19,10 @@ its artefacts cached on disk under ``$TORCHINDUCTOR_CACHE_DIR``, by default
 C++ compiler, an unsupported platform) training continues in eager mode after one warning line
 (:func:`loss_and_backward`). Adam and the scheduler stay eager.
 
+Before the first iteration :func:`fit` sets glibc's allocator to keep freed memory in the process
+(:func:`keep_freed_memory`): each full-batch iteration then reuses the last one's activation
+memory instead of having the kernel map it in again, page by page.
+
 The returned model is the last iterate, as in the authors' code. At a constant learning rate Adam's
 full-batch loss spikes now and then (docs/findings.md §3), and the last iterate can land on
 one; ``keep_best`` returns instead the iterate with the lowest training loss seen (every
@@ -105,6 +109,38 @@ def use_threads(settings: TrainSettings) -> None:
     """Set torch's thread count to ``settings.threads`` (0 or None: leave it); :func:`fit` does it first."""
     if settings.threads:
         torch.set_num_threads(settings.threads)
+
+
+#: glibc's ``mallopt`` parameter numbers (malloc.h) and the values :func:`keep_freed_memory` sets.
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+_TRIM_THRESHOLD = 1 << 30  # bytes free at the top of the heap before glibc gives them back to the kernel
+_MMAP_THRESHOLD = 32 << 20  # blocks at least this large get a fresh mmap each; glibc's largest allowed value
+
+
+def keep_freed_memory() -> bool:
+    """Keep the memory that freed tensors leave in this process for the next allocations (glibc on
+    Linux; elsewhere nothing happens and the result is False). :func:`fit` does it first.
+
+    torch's CPU allocator takes every tensor from malloc. glibc serves a large block either with a
+    fresh ``mmap`` (blocks above ``M_MMAP_THRESHOLD``, unmapped again on free) or from the heap,
+    whose free top it hands back to the kernel once it exceeds ``M_TRIM_THRESHOLD``; both
+    thresholds start at 128 KiB and adapt. A full-batch iteration allocates and frees the same
+    multi-MiB activations (the Euclideanizing Flow's (points × features) cos/sin per layer) every
+    time, so with the defaults the kernel maps them in again, page by page and zero-filled, in
+    every iteration. Fixed thresholds (blocks up to 32 MiB from the heap, up to 1 GiB of free heap
+    kept) let each iteration reuse the last one's memory: the process keeps its peak heap, and no
+    number changes (where a tensor lives does not change what is computed in it).
+    """
+    import ctypes
+    import platform
+
+    if platform.system() != "Linux" or platform.libc_ver()[0] != "glibc":
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    return bool(libc.mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD)) and bool(libc.mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD))
 
 
 LOSSES = {"mse": torch.nn.functional.mse_loss, "smooth_l1": torch.nn.functional.smooth_l1_loss}
@@ -200,6 +236,7 @@ def fit(
     """
     dtype = DTYPES[settings.dtype]
     use_threads(settings)
+    keep_freed_memory()
     model.to(dtype)
     model.train()
     data = data.to(dtype)

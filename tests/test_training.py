@@ -235,3 +235,41 @@ def test_compiled_training_equals_eager_within_float32_rounding():
     compiled = fit(_model("first_order"), data, TrainSettings(max_epochs=30, checkpoint_every=0, compile=True))
     assert len(compiled.loss) == 30
     torch.testing.assert_close(torch.tensor(compiled.loss), torch.tensor(eager.loss), rtol=1e-4, atol=0)
+
+
+def test_fit_keeps_freed_memory_first(monkeypatch):
+    import geods_cli.training as training
+
+    calls = []
+    monkeypatch.setattr(training, "keep_freed_memory", lambda: calls.append(1) or True)
+    fit(_model(), _data(), TrainSettings(max_epochs=2, dtype="float64"))
+    assert calls == [1]
+
+
+@pytest.mark.skipif(not __import__("sys").platform.startswith("linux"), reason="glibc's allocator")
+def test_kept_memory_is_reused_by_the_next_iteration_without_page_faults():
+    # An EF step on 2000 points allocates and frees MiB-sized (points x features) tensors; with glibc's
+    # default thresholds the kernel maps them in again every iteration (thousands of faults per step).
+    import platform
+    import resource
+
+    from geods_cli.dynamics.flows import EuclideanizingFlow
+    from geods_cli.training import keep_freed_memory
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("not glibc")
+    assert keep_freed_memory()
+    g = torch.Generator().manual_seed(0)
+    x, v = torch.randn(2000, 2, generator=g), torch.randn(2000, 2, generator=g)
+    model = EuclideanizingFlow(2, n_layers=4)
+
+    def step():
+        torch.nn.functional.mse_loss(model(x), v).backward()
+
+    for _ in range(3):
+        step()
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(3):
+        step()
+    faults = (resource.getrusage(resource.RUSAGE_SELF).ru_minflt - before) / 3
+    assert faults < 1000, f"{faults:.0f} page faults per step: freed memory went back to the kernel"
