@@ -5,8 +5,10 @@ milliseconds per full-batch training step (forward + backward + Adam) of the fir
 second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form`, the same
 compiled (``train.compile``), and through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff,
 Γ by the Koszul formula: the generic computation), and their ratios (timed alternately); seconds
-per epoch and whole ``geods train`` runs of EF, first and second order on arm2_demo1; the
-field-evaluation and rollout throughput, the single-state query latencies and (when the robot
+per epoch and whole ``geods train`` runs of EF (eager and with ``train.compile``), first and second
+order on arm2_demo1, and, first, where EF's epoch goes (:func:`bench_ef_epoch`: the parts of the
+bare step with glibc's default allocator and with the memory kept, then ``fit``'s epoch eager and
+compiled, each against the default bare step); the field-evaluation and rollout throughput, the single-state query latencies and (when the robot
 stack is installed) the per-tick control breakdown. Timings are medians over repeated runs.
 """
 
@@ -105,8 +107,9 @@ def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20, compiled: 
 
 def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
     """Wall seconds of whole ``geods train`` runs on arm2_demo1 with ``train=fast`` (the stall rule):
-    first order, second order started from it (``init_from``) and EF, each as the command runs it
-    (data, training, checkpoint, run directory) in a scratch folder; epochs and stop reason beside."""
+    first order, second order started from it (``init_from``), EF and EF with ``train.compile=true``
+    (its compile, or its load from the disk cache, included), each as the command runs it (data,
+    training, checkpoint, run directory) in a scratch folder; epochs, stop reason and final loss beside."""
     import json
     import tempfile
     from pathlib import Path
@@ -119,16 +122,20 @@ def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
     with tempfile.TemporaryDirectory() as root:
         generate_dataset("arm2_demo1", Path(root))
         first = None
-        for model in ("first_order", "second_order", "euclideanizing_flow"):
+        for label in ("first_order", "second_order", "euclideanizing_flow", "euclideanizing_flow, train.compile"):
+            model = label.split(",")[0]
             ov = [f"model={model}", "train=fast", f"train.threads={threads}", f"data.root={root}",
-                  f"run_dir={root}/{model}"]
+                  f"run_dir={root}/{label.replace(', ', '_').replace('.', '_')}"]
             if model == "second_order":
                 ov.append(f"init_from={first}")
+            if label.endswith("train.compile"):
+                ov.append("train.compile=true")
             t = time.perf_counter()
             run = run_train(compose_train(ov, f"bench, {model}"), progress=False)
             seconds = time.perf_counter() - t
             metrics = json.loads((Path(run) / "metrics.json").read_text())
-            out[model] = {"seconds": seconds, "epochs": metrics.get("epochs"), "stop_reason": metrics.get("stop_reason")}
+            out[label] = {"seconds": seconds, "epochs": metrics.get("epochs"), "stop_reason": metrics.get("stop_reason"),
+                          "final_loss": metrics.get("final_loss")}
             if model == "first_order":
                 first = run
     return out
@@ -246,6 +253,108 @@ def bench_epochs(threads: int = 2, steps: int = 5, rounds: int = 3) -> dict[str,
         return side_by_side(configs, steps=steps, rounds=rounds, warmup=2, threads=threads)
 
 
+def _minor_faults() -> int:
+    """Minor page faults of this process so far (pages the kernel mapped in on first touch)."""
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def _step_parts(model, data, settings, steps: int, warmup: int = 3) -> dict[str, float]:
+    """Median milliseconds of each part of an eager full-batch step, as :func:`geods_cli.training.fit`
+    runs it (zero_grad, forward, loss, backward, the loss read as a float, Adam), their sum per step
+    (``step``), and the minor page faults per step."""
+    from geods_cli.training import LOSSES, make_optimizer
+
+    opt, _ = make_optimizer(model, settings)
+    crit = LOSSES[settings.loss]
+    names = ("zero_grad", "forward", "loss", "backward", "float(loss)", "adam")
+    samples: dict[str, list[float]] = {k: [] for k in names + ("step",)}
+    faults = 0
+    for i in range(warmup + steps):
+        f0, t = _minor_faults(), [time.perf_counter()]
+        opt.zero_grad(set_to_none=True)
+        t.append(time.perf_counter())
+        pred = model(data.x)
+        t.append(time.perf_counter())
+        loss = crit(pred, data.v)
+        t.append(time.perf_counter())
+        loss.backward()
+        t.append(time.perf_counter())
+        float(loss.detach())
+        t.append(time.perf_counter())
+        opt.step()
+        t.append(time.perf_counter())
+        if i >= warmup:
+            faults += _minor_faults() - f0
+            for k, a, b in zip(names, t, t[1:]):
+                samples[k].append(b - a)
+            samples["step"].append(t[-1] - t[0])
+    out = {k: 1e3 * statistics.median(v) for k, v in samples.items()}
+    out["faults"] = faults / steps
+    return out
+
+
+def _fit_epoch_ms(model, data, settings, epochs: int, skip: int) -> float:
+    """Median milliseconds per epoch of :func:`geods_cli.training.fit` itself (its whole loop: the step,
+    the divergence and keep_best checks, the scheduler, the history, the stall rule) over ``epochs``
+    epochs, from the wall times it records, the first ``skip`` left out (warm-up, compiling)."""
+    from dataclasses import replace
+
+    from geods_cli.training import fit
+
+    history = fit(model, data, replace(settings, max_epochs=epochs, checkpoint_every=0, threads=None))
+    seconds = np.diff([0.0, *history.seconds])[skip:]
+    return 1e3 * float(np.median(seconds))
+
+
+def bench_ef_epoch(threads: int = 2, steps: int = 10, epochs: int = 30) -> list[tuple[str, float, str]]:
+    """Where EF's training epoch goes on arm2_demo1 (the default EF config, float32): rows
+    ``(what, ms, note)``.
+
+    First the parts of an eager step with glibc's default allocator thresholds (this must run before
+    anything in the process calls :func:`geods_cli.training.keep_freed_memory`, so ``main`` runs it
+    first), then the same after it, then epochs of :func:`geods_cli.training.fit` itself, eager and
+    with ``train.compile`` (compiled graphs come from the disk cache when there, else the first
+    epochs compile and are skipped)."""
+    import tempfile
+    from dataclasses import replace
+    from pathlib import Path
+
+    from geods_cli.data import generate_dataset
+    from geods_cli.models import build_model
+    from geods_cli.tables.experiment import compose_train
+    from geods_cli.tables.timing import _data
+    from geods_cli.training import DTYPES, keep_freed_memory
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        with tempfile.TemporaryDirectory() as root:
+            generate_dataset("arm2_demo1", Path(root))
+            cfg = compose_train(["model=euclideanizing_flow", f"data.root={root}"], "bench, EF epoch")
+            data, train = _data(cfg, 1)
+        settings = cfg.train
+        data = data.to(DTYPES[settings.dtype])
+
+        def model():
+            torch.manual_seed(cfg.seed)
+            return build_model(cfg.model, train.dim, train.attractor).to(DTYPES[settings.dtype]).train()
+
+        rows = []
+        for allocator, parts in (("default allocator", None), ("memory kept", keep_freed_memory)):
+            if parts is not None:
+                parts()
+            p = _step_parts(model(), data, settings, steps)
+            rows += [(f"{k} ({allocator})", p[k], "") for k in ("zero_grad", "forward", "loss", "backward", "float(loss)", "adam")]
+            rows.append((f"bare step ({allocator})", p["step"], f"{p['faults']:.0f} page faults/step"))
+        rows.append(("fit epoch, eager", _fit_epoch_ms(model(), data, settings, epochs, skip=2), ""))
+        rows.append(("fit epoch, train.compile", _fit_epoch_ms(model(), data, replace(settings, compile=True), epochs + 5, skip=5), ""))
+    finally:
+        torch.set_num_threads(old)
+    return rows
+
+
 def _write_csv(rows: list[tuple], path) -> None:
     import csv
     from pathlib import Path
@@ -273,6 +382,8 @@ def main(argv=None) -> None:
     if args.threads:
         torch.set_num_threads(args.threads)
     rows: list[tuple] = []  # (section, what, path, value, unit): everything printed, for the CSV
+    # first: its baseline needs glibc's default allocator thresholds, which training changes for the process
+    ef = bench_ef_epoch(threads=torch.get_num_threads())
     print(f"geods bench — {platform.processor() or platform.machine()}, torch {torch.__version__}, "
           f"{torch.get_num_threads()} threads, float32, psi 2x64 tanh, 3800 points")
     print(f"{'what':38s} {'closed form ms':>15s} {'autodiff oracle ms':>19s} {'ratio':>7s} {'compiled ms':>12s} "
@@ -286,15 +397,20 @@ def main(argv=None) -> None:
     for name, c, o in bench_field(repeats=args.repeats):
         print(f"{name:38s} {c:15.2f} {o:19.2f} {o / c:6.1f}x")
         rows += [("step", name, "closed form", c, "ms"), ("step", name, "autodiff oracle", o, "ms")]
+    base = ef[[w for w, _, _ in ef].index("bare step (default allocator)")][1]
+    print(f"{'EF epoch, arm2_demo1 (' + str(torch.get_num_threads()) + ' threads)':38s} {'ms':>15s} {'bare step (default)/this':>25s}")
+    for what, ms, note in ef:
+        print(f"{what:38s} {ms:15.2f} {base / ms:24.2f}x  {note}")
+        rows.append(("EF epoch", what, "arm2_demo1, default EF config", ms, "ms"))
     print(f"{'training epoch, arm2_demo1 (' + str(torch.get_num_threads()) + ' threads)':38s} {'s/epoch':>15s} {'x first order':>19s}")
     epochs = bench_epochs(threads=torch.get_num_threads())
     for m, t in epochs.items():
         print(f"{m:38s} {t['seconds_per_epoch']:15.4f} {t['seconds_per_epoch'] / epochs['first_order']['seconds_per_epoch']:18.2f}x")
         rows.append(("epoch", m, f"arm2_demo1, {t['n_points']} points", t["seconds_per_epoch"], "s"))
     if not args.no_whole:
-        print(f"{'whole geods train, arm2_demo1, train=fast':38s} {'wall s':>15s} {'epochs':>19s} {'stop':>10s}")
+        print(f"{'whole geods train, arm2_demo1, train=fast':38s} {'wall s':>15s} {'epochs':>19s} {'stop':>10s} {'final loss':>11s}")
         for m, t in bench_whole_trainings(threads=torch.get_num_threads()).items():
-            print(f"{m:38s} {t['seconds']:15.1f} {t['epochs']!s:>19s} {t['stop_reason']!s:>10s}")
+            print(f"{m:38s} {t['seconds']:15.1f} {t['epochs']!s:>19s} {t['stop_reason']!s:>10s} {t['final_loss']:11.4g}")
             rows.append(("whole training", m, "arm2_demo1, train=fast", t["seconds"], "s"))
     sec, fast = bench_rollout()
     print(f"rollout order 2, 100 starts x 2000 steps (float64): torch {sec:.2f} s = {1e6 * sec / 2000:.0f} us/step, "
