@@ -237,6 +237,23 @@ def test_compiled_training_equals_eager_within_float32_rounding():
     torch.testing.assert_close(torch.tensor(compiled.loss), torch.tensor(eager.loss), rtol=1e-4, atol=0)
 
 
+@pytest.mark.slow
+def test_compiled_ef_training_equals_eager_within_float32_rounding():
+    """train.compile applies to the Euclideanizing Flow too (its custom cos/sin autograd node included)."""
+    from geods_cli.dynamics.flows import EuclideanizingFlow
+
+    data = _data(order=1).to(torch.float32)
+
+    def model():
+        torch.manual_seed(0)
+        return EuclideanizingFlow(2, n_layers=4, n_features=32)
+
+    eager = fit(model(), data, TrainSettings(max_epochs=20, checkpoint_every=0))
+    compiled = fit(model(), data, TrainSettings(max_epochs=20, checkpoint_every=0, compile=True))
+    assert len(compiled.loss) == 20 and compiled.loss[-1] < 0.7 * compiled.loss[0]
+    torch.testing.assert_close(torch.tensor(compiled.loss), torch.tensor(eager.loss), rtol=1e-4, atol=0)
+
+
 def test_fit_keeps_freed_memory_first(monkeypatch):
     import geods_cli.training as training
 
