@@ -144,6 +144,9 @@ class TrainConfig:
     data: DataConfig = field(default_factory=DataConfig)
     model: ModelConfig = field(default_factory=ModelConfig)
     train: TrainSettings = field(default_factory=TrainSettings)
+    # where the training starts (geods_cli.models.resolve_start): auto picks it from init_from, train.warm_start
+    # and model.stiffness.init_mode; a run's config.yaml records the start it ran
+    start: Literal["auto", "fresh", "descent", "from_run", "warm_start"] = "auto"
     init_from: Optional[str] = None
     resume: Optional[str] = None
     run_dir: Optional[str] = None

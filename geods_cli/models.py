@@ -1,12 +1,23 @@
-"""Name → constructor registry for the trainable systems.
+"""Name → constructor registry for the trainable systems, and where their training starts.
 
 Run directories store the model *config* (plain YAML), never pickled objects, and are rebuilt
 through :func:`build_model`, so old runs keep loading after a refactor.
+
+The start of a training (:data:`START_KINDS`, ``start=`` of ``geods train``; :func:`resolve_start`)
+is one of
+
+* ``fresh``: the model as built (K = init·I or the authors' random draw, D = 2√K);
+* ``descent``: K where the training demonstrations descend its potential (:func:`descent_start`);
+* ``from_run``: ψ and K of a trained first-order run (``init_from``, :func:`start_from`);
+* ``warm_start``: a second order whose ψ and K first fit the first-order flow in the same run
+  (:func:`warm_start`), the paper's incremental learning.
+
+Whatever changes K, a second order's D follows it by :func:`critically_damp`, the one rule.
 """
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Literal
 
 import torch
 
@@ -37,6 +48,105 @@ def critical_damping(stiffness: SPDMatrix, dtype: torch.dtype) -> torch.Tensor:
     """D = 2√K, the critically damped start in flat space (unit mass)."""
     with torch.no_grad():
         return (2.0 * spd_sqrt(stiffness().double())).to(dtype)
+
+
+def critically_damp(model, damping) -> None:
+    """A second-order ``model`` whose damping config ``damping`` asks for the default start
+    (``init`` null, ``init_mode: fixed``) gets D = 2√K of its current K, in place, with D's
+    configured structure and learnability; any other D (an explicit ``init``, the authors' random
+    draw) and a first-order model are left as they are."""
+    if model.order != 2 or not isinstance(model, SecondOrderDS):
+        return
+    if damping.init is not None or damping.init_mode != "fixed":
+        return
+    dtype = next(model.parameters()).dtype
+    fresh = SPDMatrix(model.dim, damping.structure, critical_damping(model.stiffness, dtype), damping.learnable)
+    model.damping.load_state_dict(fresh.state_dict())
+
+
+StartKind = Literal["fresh", "descent", "from_run", "warm_start"]
+START_KINDS: tuple[str, ...] = ("fresh", "descent", "from_run", "warm_start")
+
+
+def resolve_start(cfg) -> str:
+    """The start a training ``cfg`` (a TrainConfig) runs: ``cfg.start``, or with ``start=auto`` the
+    one its other settings select (``init_from`` → from_run; a second order with
+    ``train.warm_start`` → warm_start; ``model.stiffness.init_mode=descent`` → descent; else fresh).
+
+    Raises
+    ------
+    ConfigError
+        One line for a start the model or the settings cannot take.
+    """
+    kind, manifold = cfg.start, cfg.model.kind in ("first_order", "second_order")
+    if kind == "auto":
+        if cfg.init_from:
+            return "from_run"
+        if cfg.model.kind == "second_order" and cfg.train.warm_start:
+            return "warm_start"
+        return "descent" if manifold and cfg.model.stiffness.init_mode == "descent" else "fresh"
+    if kind == "from_run" and not cfg.init_from:
+        raise ConfigError("start=from_run needs init_from=<a first-order train run>")
+    if kind != "from_run" and cfg.init_from:
+        raise ConfigError(f"init_from is a start from a run: drop init_from or use start=from_run (got start={kind})")
+    if kind == "warm_start" and cfg.model.kind != "second_order":
+        raise ConfigError(f"start=warm_start fits a first order before the second: it needs model=second_order, "
+                          f"got model={cfg.model.kind}")
+    if kind in ("descent", "from_run") and not manifold:
+        raise ConfigError(f"start={kind} needs a manifold model (first_order, second_order), got model={cfg.model.kind}")
+    return kind
+
+
+def descent_start(model, x: torch.Tensor, v: torch.Tensor, stiffness, damping) -> None:
+    """``start=descent``: K (in place) where the demonstrations (positions ``x``, velocities ``v``,
+    training units) descend its potential (:func:`geods_cli.dynamics.spd.descent_spd`,
+    det K = init^d, init 1 when null); D follows (:func:`critically_damp`)."""
+    from geods_cli.dynamics.spd import descent_spd
+
+    dtype = next(model.parameters()).dtype
+    scale = 1.0 if stiffness.init is None else float(stiffness.init)
+    k = descent_spd(x - model.attractor.to(torch.float64), v, scale)
+    model.stiffness.load_state_dict(SPDMatrix(model.dim, stiffness.structure, k.to(dtype), stiffness.learnable).state_dict())
+    critically_damp(model, damping)
+
+
+def start_from(model, source, name: str, damping, scale: float = 1.0) -> None:
+    """``start=from_run``: ψ and K (in place) of the trained first-order model ``source`` (in the
+    data's units, as :func:`geods_cli.runs.load_run` gives it; modified) of the run ``name``, ψ
+    mapped to ``model``'s training units (positions × ``scale``: ψ(x) ← ψ(x/scale)·scale, exactly,
+    :meth:`~geods_cli.geometry.mlp.PsiMLP.rescale`); D follows (:func:`critically_damp`).
+
+    Raises
+    ------
+    ConfigError
+        A source of another dimension, kind or architecture.
+    """
+    if source.dim != model.dim:
+        raise ConfigError(f"init_from run {name} has dimension {source.dim}, the dataset {model.dim}; use a run "
+                          "trained on this dataset")
+    if not (isinstance(source, FirstOrderDS) and isinstance(model, (FirstOrderDS, SecondOrderDS))):
+        raise ConfigError("init_from needs manifold models on both sides (a first_order run, a first_order or "
+                          "second_order model)")
+    if scale != 1.0:
+        source.embedding.rescale(1.0 / scale)
+    try:
+        dtype = next(model.parameters()).dtype
+        model.embedding.load_state_dict({k: v.to(dtype) for k, v in source.embedding.state_dict().items()})
+        model.stiffness.load_state_dict({k: v.to(dtype) for k, v in source.stiffness.state_dict().items()})
+    except RuntimeError as err:
+        raise ConfigError(f"init_from run {name} has another psi/stiffness architecture "
+                          f"({str(err).splitlines()[0][:80]}); use the same model.psi and model.stiffness settings") from None
+    critically_damp(model, damping)
+
+
+def warm_start(model, fit: Callable[[DynamicalSystem], object], damping):
+    """``start=warm_start``: fit (``fit(first)``, returning its history) the first-order gradient flow
+    that shares the second-order ``model``'s ψ and K, then let D follow (:func:`critically_damp`).
+    Returns the history and the first-order model (its ψ and K those ``model`` starts from)."""
+    first = FirstOrderDS(model.embedding, model.stiffness, model.attractor)  # shares ψ and K with `model`
+    history = fit(first)
+    critically_damp(model, damping)
+    return history, first
 
 
 def _psi(cfg: ModelConfig, dim: int) -> PsiMLP:

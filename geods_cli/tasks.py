@@ -85,77 +85,35 @@ def _length_scale(cfg: TrainConfig, model, train) -> float:
     return float(cfg.data.length_scale) if cfg.data.length_scale is not None else auto_length_scale(train)
 
 
-def _descent_start(model, data: TrainData, mcfg) -> None:
-    """``model.stiffness.init_mode=descent``: K starts where the training demonstrations descend its
-    potential (:func:`geods_cli.dynamics.spd.descent_spd`, det K = init^d); a critically damped D
-    (the default, ``damping.init`` null) follows it, D = 2√K."""
-    from geods_cli.dynamics.spd import SPDMatrix, descent_spd
-    from geods_cli.models import _spd, critical_damping
+def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> tuple[History, object]:
+    """``start=warm_start`` (:func:`geods_cli.models.warm_start`): the first-order flow on the same ψ
+    and K fitted under the run's settings, as a first-order run with them would be. Interrupted
+    here, nothing is saved yet: the command is simply rerun."""
+    from geods_cli.models import warm_start
 
-    dtype = next(model.parameters()).dtype
-    scale = 1.0 if mcfg.stiffness.init is None else float(mcfg.stiffness.init)
-    k = descent_spd(data.x - model.attractor.to(torch.float64), data.v, scale)
-    fresh = SPDMatrix(model.dim, mcfg.stiffness.structure, k.to(dtype), mcfg.stiffness.learnable)
-    model.stiffness.load_state_dict(fresh.state_dict())
-    if getattr(model, "damping", None) is not None and mcfg.damping.init is None and mcfg.damping.init_mode == "fixed":
-        model.damping.load_state_dict(_spd(model.dim, mcfg.damping, critical_damping(model.stiffness, dtype),
-                                           "damping").state_dict())
-    runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
-                  [round(float(e), 4) for e in torch.linalg.eigvalsh(model.stiffness().detach().double())])
-
-
-def _init_from(model, source: str, cfg: TrainConfig) -> None:
-    """Incremental learning: start from a trained first-order run's ψ and K."""
-    src = runs.load_run(source)
-    if src.model.dim != model.dim:
-        raise ConfigError(
-            f"init_from run {source} has dimension {src.model.dim}, the dataset {model.dim}; use a run trained on this dataset"
-        )
-    if not hasattr(src.model, "embedding") or not hasattr(model, "embedding"):
-        raise ConfigError("init_from needs manifold models on both sides (first_order/second_order)")
-    try:
-        dtype = next(model.parameters()).dtype
-        model.embedding.load_state_dict({k: v.to(dtype) for k, v in src.model.embedding.state_dict().items()})
-        model.stiffness.load_state_dict({k: v.to(dtype) for k, v in src.model.stiffness.state_dict().items()})
-    except RuntimeError as err:
-        raise ConfigError(
-            f"init_from run {source} has another psi/stiffness architecture ({str(err).splitlines()[0][:80]}); "
-            "use the same model.psi and model.stiffness settings"
-        ) from None
-    _critical_damping(model, cfg)
-
-
-def _critical_damping(model, cfg: TrainConfig) -> None:
-    """A second-order model started from first-order ψ and K: a learnable D without an explicit
-    ``model.damping.init`` starts critically damped, D = 2√K."""
-    if hasattr(model, "damping"):
-        from geods_cli.dynamics.spd import SPDMatrix, spd_sqrt
-
-        dtype = next(model.parameters()).dtype
-        with torch.no_grad():
-            crit = 2.0 * spd_sqrt(model.stiffness().double())
-        if model.damping.learnable and cfg.model.damping.init is None:
-            fresh = SPDMatrix(model.dim, model.damping.structure, crit.to(dtype), True)
-            model.damping.load_state_dict(fresh.state_dict())
-
-
-def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> History:
-    """Incremental learning in one run (the paper's recommendation for second order): fit the
-    first-order gradient flow on the same ψ and K to the demonstrated velocities, under the same
-    settings, then start the second order from it with D critically damped. Returns the
-    first-order history. Interrupted here, nothing is saved yet: the command is simply rerun."""
-    from geods_cli.dynamics.systems import FirstOrderDS
-
-    first = FirstOrderDS(model.embedding, model.stiffness, model.attractor)  # shares ψ and K with `model`
     settings = replace(cfg.train, warm_start=False, checkpoint_every=0)  # as a first-order run with these settings
     runs.log.info("warm start: first order on the same psi and K")
     try:
-        history = _fit_with_progress(first, TrainData(data.x, data.v), settings, None, None, progress)
+        return warm_start(model, lambda first: _fit_with_progress(first, TrainData(data.x, data.v), settings, None,
+                                                                  None, progress), cfg.model.damping)
     except KeyboardInterrupt:
         raise Interrupted("training interrupted during the first-order warm start (nothing saved yet); "
                           "rerun the same command") from None
-    _critical_damping(model, cfg)
-    return history
+
+
+def _start(model, kind: str, data: TrainData, cfg: TrainConfig, scale: float, progress: bool):
+    """Start ``model`` (in training units, ×``scale``) as ``kind`` says (geods_cli.models); returns the
+    warm start's history and first-order model, or (None, None)."""
+    from geods_cli.models import descent_start, start_from
+
+    if kind == "from_run":
+        start_from(model, runs.load_run(cfg.init_from).model, cfg.init_from, cfg.model.damping, scale)
+        return None, None
+    if kind == "descent" or (kind == "warm_start" and cfg.model.stiffness.init_mode == "descent"):
+        descent_start(model, data.x, data.v, cfg.model.stiffness, cfg.model.damping)
+        runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
+                      [round(float(e), 4) for e in torch.linalg.eigvalsh(model.stiffness().detach().double())])
+    return _warm_start(model, data, cfg, progress) if kind == "warm_start" else (None, None)
 
 
 def _note(text: str) -> None:
@@ -180,9 +138,10 @@ def _state_dict(state: TrainState) -> dict:
 
 
 def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
+    """``geods train``: prepare the data, build the model, start it (:func:`geods_cli.models.resolve_start`),
+    fit, save. The run's config.yaml records the start and the training settings that ran."""
     from geods_cli.data import load_dataset, save_dataset
-    from geods_cli.dynamics.systems import FirstOrderDS
-    from geods_cli.models import build_model
+    from geods_cli.models import build_model, resolve_start
 
     state, resumed = None, {}
     if cfg.resume:
@@ -203,15 +162,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:
         train, test = _prepare_data(cfg)
-        tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
-        run_dir = runs.start_run("train", to_dict(cfg), cfg.run_dir, tag, cfg.seed)
         parts = []
-        save_dataset(train, run_dir / runs.DATA / "train")
-        save_dataset(test, run_dir / runs.DATA / "test")
-        if "timing" in train.meta:
-            _note(f"the demonstrations pause, so they are retimed: the same paths at the speed "
-                  f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
-                  "d the distance to the end (data.timing=recorded keeps the recorded timing)")
+    kind = resolve_start(cfg)
 
     use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
     parts = runs.add_numerics(parts, state.epoch if state else 0)
@@ -219,31 +171,36 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     torch.manual_seed(cfg.seed)
     model = build_model(cfg.model, train.dim, train.attractor).to(DTYPES[cfg.train.dtype])
     scale = resumed["length_scale"] if state is not None else _length_scale(cfg, model, train)
-    if scale != 1.0:  # train in scaled units; runs.load_run maps the model back exactly
+    if scale != 1.0:  # train in scaled units, applied here once; runs.load_run maps the model back exactly
         with torch.no_grad():
             model.attractor.mul_(scale)
-        if state is None:
-            _note(f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
-                  "units); the saved model is in the data's units")
-    if cfg.init_from and state is None:
-        _init_from(model, cfg.init_from, cfg)
-        if scale != 1.0:
-            model.embedding.rescale(1.0 / scale)
-    if state is None:
-        torch.manual_seed(cfg.seed)
     data = _train_data(model, train, cfg.data.settle_tail, scale)
-    if state is None and not cfg.init_from and getattr(cfg.model.stiffness, "init_mode", "") == "descent":
-        _descent_start(model, data, cfg.model)
     settings = cfg.train
-    warm = None
-    if state is None and not cfg.init_from and settings.warm_start and cfg.model.kind == "second_order":
-        warm = _warm_start(model, data, cfg, progress)
     if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
         settings = _rana_settings(model, settings, data)
+    if state is None:  # config.yaml: the settings and the start that run
+        tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
+        run_dir = runs.start_run("train", to_dict(replace(cfg, start=kind, train=settings)), cfg.run_dir, tag, cfg.seed)
+        save_dataset(train, run_dir / runs.DATA / "train")
+        save_dataset(test, run_dir / runs.DATA / "test")
+        if "timing" in train.meta:
+            _note(f"the demonstrations pause, so they are retimed: the same paths at the speed "
+                  f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
+                  "d the distance to the end (data.timing=recorded keeps the recorded timing)")
+        if scale != 1.0:
+            _note(f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
+                  "units); the saved model is in the data's units")
+    warm = first = None
+    if state is None:
+        if kind == "from_run":
+            _start(model, kind, data, cfg, scale, progress)
+        torch.manual_seed(cfg.seed)
+        if kind != "from_run":
+            warm, first = _start(model, kind, data, cfg, scale, progress)
+        runs.log.info("start: %s", kind)
 
     if warm is not None:  # the first-order fit, kept for the second order's deployed form
-        first_state = {k: v.detach().clone() for k, v in FirstOrderDS(model.embedding, model.stiffness,
-                                                                       model.attractor).state_dict().items()}
+        first_state = {k: v.detach().clone() for k, v in first.state_dict().items()}
     else:
         first_state = resumed.get("warm_start")
 
@@ -279,6 +236,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "dataset": cfg.dataset,
         "timing": "retimed" if "timing" in train.meta else "recorded",
         "length_scale": scale,
+        "start": kind,
         "model": cfg.model.kind,
         "order": int(model.order),
         "dim": int(train.dim),

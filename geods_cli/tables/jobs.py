@@ -123,6 +123,8 @@ def job_key(spec: dict) -> str:
     if "length_scale" in data and data["length_scale"] is None:  # auto (the default; 1 on the tables' sets): keys unchanged
         data.pop("length_scale")
     data.pop("end_spread_warning", None)  # a warning's threshold: it changes no result
+    if train.get("start") == "auto":  # the start its other settings select (the default): keys unchanged
+        train.pop("start")
     if data.get("timing") == "auto" and data.get("retime_gain") == 1.0 and data.get("retime_speed") is None:
         for k in ("timing", "retime_gain", "retime_speed"):  # the default (the tables' sets never pause): keys unchanged
             data.pop(k)
