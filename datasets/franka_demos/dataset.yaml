@@ -8,6 +8,7 @@ source: 7 kinesthetic demonstrations on a Franka Emika robot, 100 Hz, from nash1
 columns: t,x1,x2,x3,v1,v2,v3,a1,a2,a3
 files: [demo_1.csv, demo_2.csv, demo_3.csv, demo_4.csv, demo_5.csv, demo_6.csv, demo_7.csv]
 meta:
+  sim_task_offset: [0, 0, 0.1]   # geods simulate raises the task 10 cm, as the authors' simulation did
   sampling_hz: 100
   positions: recorded end-effector x, y, z
   derivatives: scipy.signal.savgol_filter of the positions

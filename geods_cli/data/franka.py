@@ -239,7 +239,8 @@ def build_franka_dataset(raw_folder: Path | None = None, **kw) -> Dataset:
               "positions": "recorded end-effector x, y, z",
               "derivatives": "scipy.signal.savgol_filter of the positions", **settings,
               "attractor_rule": "mean end point of the demonstrations",
-              "raw_files": [p.name for p in files]},
+              "raw_files": [p.name for p in files],
+              "sim_task_offset": [0, 0, 0.1]},  # geods simulate raises the task 10 cm (the authors' simulation)
     )
 
 

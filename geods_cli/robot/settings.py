@@ -15,8 +15,11 @@ from geods_cli.robot.world import WorldSettings
 
 __all__ = ["ObstacleSettings", "PushSettings", "SimulateSettings", "TASK_OFFSET"]
 
-TASK_OFFSET = (0.0, 0.0, 0.1)
-"""The authors raise the task 10 cm in simulation."""
+TASK_OFFSET = (0.0, 0.0, 0.0)
+"""Default shift of the task in simulation: none, the recordings are simulated where they were
+recorded. A dataset declares another in its ``dataset.yaml`` (``meta: {sim_task_offset: [x, y,
+z]}``; the shipped ``franka_demos`` the authors' 10 cm up), which ``geods simulate`` reads from the
+run's saved data (:func:`geods_cli.robot.task.task_offset`)."""
 
 
 @dataclass
@@ -74,7 +77,7 @@ class SimulateSettings:
     attractor : 3 floats
         Attractor in the robot frame before the offset (mean end point of the recordings).
     task_offset : 3 floats
-        Shift of the task in simulation (m).
+        Shift of the task in simulation (m): :data:`TASK_OFFSET`, or what the dataset declares.
     align_demo_end : bool
         Shift each demonstration so its own last point is the attractor (the training
         preprocessing, docs/design.md §4); False keeps the recorded positions (+ offset).
@@ -105,7 +108,9 @@ class SimulateSettings:
     timeout : float
         Seconds allowed for the learned phase.
     tolerance, settle_speed : float
-        Convergence: distance to the attractor (m) and speed (m/s).
+        Convergence: distance to the attractor (m) and speed (m/s). 2 mm and 1 mm/s: the learned
+        DS converges to x* exactly, so the arm must come to rest there, not near it (the paper's
+        5 cm at any speed: :meth:`paper`).
     dtw_points : int
         Arc-length subsampling of both paths before DTW (authors 1000).
     record_hz : float
@@ -135,8 +140,8 @@ class SimulateSettings:
     switch_speed: Positive = 0.01
     approach_timeout: Positive = 10.0
     timeout: Positive = 30.0
-    tolerance: Positive = 0.01
-    settle_speed: Positive = 0.01
+    tolerance: Positive = 0.002
+    settle_speed: Positive = 0.001
     dtw_points: PositiveInt = 1000
     record_hz: Positive = 100.0
     push: PushSettings = field(default_factory=PushSettings)

@@ -124,6 +124,28 @@ def _demos(loaded, which: str):
     return demos, tuple(float(c) for c in attractor)
 
 
+def task_offset(loaded, cfg: SimulateConfig) -> tuple[float, float, float]:
+    """Where the task lies in simulation: ``sim.task_offset`` when given, else the shift the run's
+    dataset declares (``meta.sim_task_offset`` in its dataset.yaml, saved with the run's data: the
+    shipped franka_demos, the authors' 10 cm up), else none (a user's recordings are simulated where
+    they were recorded)."""
+    from geods_cli.robot.settings import TASK_OFFSET
+
+    if cfg.sim.get("task_offset") is not None:
+        return tuple(float(c) for c in cfg.sim["task_offset"])
+    declared = loaded.test.meta.get("sim_task_offset")
+    if declared is None:
+        return TASK_OFFSET
+    try:
+        offset = tuple(float(c) for c in declared)
+    except (TypeError, ValueError):
+        offset = ()
+    if len(offset) != 3:
+        raise ConfigError(f"run {loaded.path}: its dataset's meta.sim_task_offset must be 3 numbers (m), got "
+                          f"{declared!r}; fix the dataset.yaml and retrain, or pass sim.task_offset=[x,y,z]")
+    return offset
+
+
 def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
     """Place the sphere on the middle of the first test demonstration (DS coordinates) unless set."""
     from geods_cli.geometry.kernels import sigma_from_radius
@@ -164,7 +186,7 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     ds = deployed.system
     runs.log.info("simulate: the DS runs as %s", deployed.form)
     demos, attractor = _demos(loaded, cfg.demos)
-    settings = replace(settings, attractor=attractor)
+    settings = replace(settings, attractor=attractor, task_offset=task_offset(loaded, cfg))
     tag = f"{cfg.controller}_{cfg.scenario}" + (f"_{cfg.name}" if cfg.name else "")
     # planned before the run directory exists, so an unreachable start leaves nothing behind
     plans = plan_approaches(PandaModel(finger_position=settings.world.finger_position), demos, settings)
@@ -188,6 +210,14 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
         metrics["obstacle_center"] = [float(c) for c in kernels[0][0]]
         metrics["obstacle_sigma"] = kernels[0][1]
     runs.write_metrics(run_dir, metrics)
+    settled = sum(e["stop_cause"] == "converged" for e in metrics["episodes"])
     runs.log.info("simulate %s/%s: dtwd %.3f, converged %.2f, median tick %.0f us", cfg.controller, cfg.scenario,
                   metrics.get("dtwd", float("nan")), metrics.get("converged", float("nan")), metrics.get("tick_median_us", float("nan")))
+    if settled == len(metrics["episodes"]):
+        runs.log.info("simulate: all %d episodes settled within %.1f mm of x* below %.1f mm/s", settled,
+                      settings.tolerance * 1000, settings.settle_speed * 1000)
+    else:
+        runs.log.warning("simulate: %d of %d episodes did not settle within %.1f mm of x*: %s",
+                         len(metrics["episodes"]) - settled, len(metrics["episodes"]), settings.tolerance * 1000,
+                         metrics["stop_cause"])
     return run_dir

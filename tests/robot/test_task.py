@@ -88,3 +88,28 @@ def test_the_run_replays_its_own_demonstrations_in_the_robot_frame(tiny_runs):
     np.testing.assert_allclose(attractor, loaded.test.meta["preprocess"]["original_attractor"])
     for d in every:
         np.testing.assert_allclose(d.positions[-1], attractor, atol=1e-12)
+
+
+def test_the_task_lies_where_the_dataset_declares_it(tiny_runs, tmp_path):
+    """franka_demos declares the authors' 10 cm raise in its dataset.yaml (meta.sim_task_offset),
+    which the run's saved data carries; a user's folder declares none: 0; sim.task_offset wins."""
+    from types import SimpleNamespace
+
+    from geods_cli.commands import run_command
+    from geods_cli.errors import ConfigError
+    from geods_cli.robot.task import SimulateConfig, task_offset
+    from geods_cli.runs import load_run
+
+    loaded = load_run(tiny_runs[0])
+    assert loaded.test.meta["sim_task_offset"] == [0, 0, 0.1]
+    assert task_offset(loaded, SimulateConfig(run="x")) == (0.0, 0.0, 0.1)
+    assert task_offset(loaded, SimulateConfig(run="x", sim={"task_offset": [0, 0, 0.2]})) == (0.0, 0.0, 0.2)
+    users = SimpleNamespace(path="mine", test=SimpleNamespace(meta={}))
+    assert task_offset(users, SimulateConfig(run="x")) == (0.0, 0.0, 0.0)
+    with pytest.raises(ConfigError, match="meta.sim_task_offset must be 3 numbers"):
+        task_offset(SimpleNamespace(path="bad", test=SimpleNamespace(meta={"sim_task_offset": [0, 1]})),
+                    SimulateConfig(run="x"))
+    with pytest.raises(ConfigError, match=r"demonstration 'demo_\d' passes .* cm below the floor plane"):
+        run_command("simulate", [f"run={tiny_runs[0]}", "controller=qp_ik", "sim.task_offset=[0,0,-0.2]",
+                                 f"run_dir={tmp_path / 'floor'}"])
+    assert not (tmp_path / "floor").exists()
