@@ -305,7 +305,7 @@ class PandaModel:
 
     def inverse_kinematics(self, p: np.ndarray, q0: np.ndarray, R: np.ndarray | None = None,
                            iters: int = 200, tol: float = 1e-6, margin: float = 0.0,
-                           max_step: float = 0.5) -> np.ndarray:
+                           max_step: float = 0.5, axis: np.ndarray | None = None) -> np.ndarray:
         """Damped least-squares IK for the flange position (and rotation if given).
 
         Starts at ``q0`` and iterates q ← q + Jᵀ(JJᵀ + 10⁻⁴ I)⁻¹ e with e the position error
@@ -317,6 +317,9 @@ class PandaModel:
         Parameters
         ----------
         p : (3,) flange position (m); R : (3, 3) flange rotation, optional
+        axis : (3,) unit vector, optional
+            Instead of ``R``: only the tool axis (the flange z axis) is brought onto ``axis``,
+            the rotation about it left free (the controller's ``"axis"`` orientation mode).
         q0 : (7,) initial guess
         iters, tol : iteration cap and stopping tolerance on |e|
         margin : float
@@ -334,7 +337,7 @@ class PandaModel:
         lo, hi = lim.lower + margin, lim.upper - margin
         p = np.asarray(p, float)
         q = np.clip(np.array(q0, float), lo, hi)
-        rows = 6 if R is not None else 3
+        rows = 6 if R is not None else (5 if axis is not None else 3)
         damping = 1e-4 * np.eye(rows)
         for _ in range(iters):
             pc, Rc = self.fk(q)
@@ -342,6 +345,15 @@ class PandaModel:
             J = self.jacobian(q)
             if R is not None:
                 err = np.concatenate([err, -pin.log3(Rc @ np.asarray(R).T)])
+            elif axis is not None:
+                # the rotation carrying the tool axis a onto the target, in the plane ⊥ a
+                a = Rc[:, 2]
+                B = np.linalg.svd(a[None, :])[2][1:]  # orthonormal basis of the plane ⊥ a
+                turn = np.cross(a, axis)
+                s_, c_ = np.linalg.norm(turn), float(a @ axis)
+                rot = turn * (np.arctan2(s_, c_) / s_) if s_ > 1e-12 else np.zeros(3)
+                err = np.concatenate([err, B @ rot])
+                J = np.vstack([J[:3], B @ J[3:]])
             else:
                 J = J[:3]
             if np.linalg.norm(err) < tol:

@@ -144,7 +144,7 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
     ticks = np.concatenate([ep.tick_s[ep.controlled] for ep in episodes]) * 1e6
     if not len(ticks):  # every episode ended in its joint approach: no controller tick
         ticks = np.full((1, 3), np.nan)
-    metrics = aggregate_metrics(per, ticks.sum(1), ticks, controller.name)
+    metrics = aggregate_metrics(per, ticks.sum(1), ticks, controller.name, [d.name for d in demos])
     return Simulation(episodes, nominals, per, metrics, settings, model)
 
 
