@@ -58,7 +58,7 @@ PUBLISHED_RATE_HZ = dict(_published.ROBOT_RATE_HZ)
 COLUMNS = ["controller", "order", "n_runs", "n_demos", "dtwd", "dtwd_std", "published_real", "published_real_std",
            "published_sim", "published_sim_std", "within_published_sim", "rate_hz", "published_rate_hz",
            "tick_median_us", "tick_p99_us", "converged", "limit_violations", "qp_failures",
-           "torque_saturation_ticks", "final_error", "train_run", "simulate_runs"]
+           "torque_saturation_ticks", "final_error", "final_error_mm", "stop_cause", "train_run", "simulate_runs"]
 SCENARIO_COLUMNS = ["controller", "scenario", "converged", "dtwd", "limit_violations", "qp_failures",
                     "push_peak_deviation", "push_recovery_time", "push_recovered", "obstacle_min_clearance",
                     "obstacle_collisions", "simulate_run"]
@@ -131,10 +131,32 @@ def _nominal_rows(runs_: list[dict]) -> list[dict]:
             "tick_median_us": tick, "tick_p99_us": avg("tick_p99_us"), "converged": avg("converged"),
             "limit_violations": total("limit_violations"), "qp_failures": total("qp_failures"),
             "torque_saturation_ticks": total("torque_saturation_ticks"), "final_error": avg("final_error"),
+            "final_error_mm": _final_mm(group), "stop_cause": _stop_cause(group),
             "train_run": ";".join(sorted({str(r.get("train_run", "")) for r in group})),
             "simulate_runs": ";".join(r["_dir"] for r in group),
         })
     return rows
+
+
+def _final_mm(group: list[dict]) -> float | None:
+    """The largest distance (mm) to x* at the end of any episode of the runs ``group``."""
+    ends = [float(e["final_error"]) for r in group for e in r.get("episodes", []) if _finite(e.get("final_error"))]
+    if not ends:  # a run from before per-episode records: its mean
+        ends = [float(r["final_error"]) for r in group if _finite(r.get("final_error"))]
+    return 1000.0 * max(ends) if ends else None
+
+
+def _stop_cause(group: list[dict]) -> str:
+    """Why the episodes of ``group`` ended: "converged", else each other cause with its count."""
+    counts: dict[str, int] = {}
+    for r in group:
+        for cause, n in (r.get("stop_causes") or {}).items():
+            counts[cause] = counts.get(cause, 0) + int(n)
+    if not counts:
+        return "—"
+    if set(counts) == {"converged"}:
+        return "converged"
+    return ", ".join(f"{c} {n}" for c, n in counts.items() if c != "converged")
 
 
 def _figure(rows: list[dict], folder: Path) -> None:
@@ -181,8 +203,8 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, fi
     rows = _nominal_rows(nominal)
 
     header = ["Controller", "DS order", "DTWD ours (sim)", "DTWD paper (real)", "DTWD authors' sim",
-              "rate ours [Hz]", "rate paper [Hz]", "tick median / p99 [µs]", "converged", "limit viol.",
-              "QP fail."]
+              "rate ours [Hz]", "rate paper [Hz]", "tick median / p99 [µs]", "converged", "end dist. max [mm]",
+              "stop cause", "limit viol.", "QP fail."]
     body = []
     for r in rows:
         c = r["controller"]
@@ -191,12 +213,15 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, fi
                      _pm(*PUBLISHED_SIM[c]) if c in PUBLISHED_SIM else "",
                      _fmt(r["rate_hz"], 4), f"≈{PUBLISHED_RATE_HZ[c]:.0f}" if c in PUBLISHED_RATE_HZ else "",
                      f"{_fmt(r['tick_median_us'])} / {_fmt(r['tick_p99_us'])}",
-                     _fmt(r["converged"]), _fmt(r["limit_violations"]), _fmt(r["qp_failures"])])
+                     _fmt(r["converged"]), _fmt(r["final_error_mm"]), r["stop_cause"],
+                     _fmt(r["limit_violations"]), _fmt(r["qp_failures"])])
     note = ("DTWD in m: sqrt of the minimal summed squared distance between the executed end-effector path "
             "(learned phase) and the test demonstration, both subsampled by arc length to 1000 points (the "
             "authors' code); mean ± std over the test demonstrations (over runs when several). Ours: simulated "
             "Panda (pybullet, 1 kHz torque control, Python controllers); the paper's rates are its C++ "
-            "controllers on the real robot. Rate = 1e6 / median tick (DS query + dynamics + solve).")
+            "controllers on the real robot. Rate = 1e6 / median tick (DS query + dynamics + solve). End dist.: "
+            "the largest distance of the flange to x* at the end of an episode; stop cause: why the episodes that "
+            "did not settle ended (joint_limit, singularity, torque_saturation, time_limit, stalled), with counts.")
     md = "# Robot experiments (simulated Franka)\n\n" + note + "\n\n" + _md(header, body)
     tex = _tex(header, body, "Robot experiments: DTWD (m) and control rate per controller.", "tab:robot")
 

@@ -69,3 +69,29 @@ def test_robot_results_page(tmp_path):
     assert page.startswith("<!-- written by: python -m geods_cli.tables.robot --simulate ")
     assert "# Robot results" in page and "1.00 ± 0.10" in page
     assert (tmp_path / "docs" / "robot" / "robot.png").is_file()
+
+
+def test_robot_table_gives_the_distance_at_the_end_and_the_stop_cause(tmp_path):
+    from geods_cli.tables.robot import robot_table
+
+    def episodes(*ends):
+        return [{"demo": f"demo_{i}", "final_error": e, "stop_cause": c, "stop_detail": ""}
+                for i, (e, c) in enumerate(ends)]
+
+    base = dict(n_demos=2, limit_violations=0, qp_failures=0, tick_median_us=100.0, tick_p99_us=400.0, dtwd=1.0)
+    dirs = [_fake_run(tmp_path / "os", controller="operational_space", scenario="nominal", converged=1.0,
+                      stop_causes={"converged": 2}, episodes=episodes((0.0004, "converged"), (0.0011, "converged")),
+                      **base),
+            _fake_run(tmp_path / "ik", controller="qp_ik", scenario="nominal", converged=0.5,
+                      stop_causes={"converged": 1, "joint_limit": 1},
+                      episodes=episodes((0.0005, "converged"), (0.0107, "joint_limit")), **base)]
+    out = robot_table(dirs, tmp_path / "table", figures=False)
+    rows = (out / "robot.csv").read_text().splitlines()
+    header = rows[0].split(",")
+    by = {r.split(",")[0]: dict(zip(header, r.split(","))) for r in rows[1:]}
+    assert float(by["operational_space"]["final_error_mm"]) == pytest.approx(1.1)
+    assert by["operational_space"]["stop_cause"] == "converged"
+    assert float(by["qp_ik"]["final_error_mm"]) == pytest.approx(10.7)
+    assert by["qp_ik"]["stop_cause"] == "joint_limit 1"
+    md = (out / "robot.md").read_text()
+    assert "end dist. max [mm]" in md and "stop cause" in md and "joint_limit 1" in md
