@@ -52,3 +52,33 @@ def test_user_recordings_are_executed_as_learned(model, controllers, user_folder
     m = _metrics(run_command("simulate", [f"run={train}", f"controller={controllers[-1]}", "scenario=obstacle",
                                           "sim.progress=false", "sim.figures=false"]))
     assert m["converged"] == 1.0 and m["limit_violations"] == 0 and m["obstacle_collisions"] == 0, m
+
+
+PLACES = ["reach", "high", "low", "out_of_reach"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("place", PLACES)
+def test_recordings_elsewhere_in_the_workspace_settle_at_x_star(place, tmp_path, workdir):
+    """The shipped recordings moved near the reach, up, down (tests/robot/recordings.py), trained
+    briefly, simulated with the defaults: every episode settles within 2 mm of x* (operational
+    space and QP-IK); out of reach: one line naming the demonstration and the miss, no run folder."""
+    from geods_cli.errors import ConfigError
+
+    from recordings import SHIFTS, shifted_recordings
+
+    folder = shifted_recordings(tmp_path / place, SHIFTS[place], demos=(1, 2, 5))
+    train = run_command("train", [f"dataset={folder}", "model=first_order", "data.n_train=2", "data.split_seed=0",
+                                  "train.max_epochs=300"])
+    if place == "out_of_reach":
+        with pytest.raises(ConfigError) as err:
+            run_command("simulate", [f"run={train}", "controller=qp_ik", f"run_dir={tmp_path / 'refused'}"])
+        msg = str(err.value)
+        assert "\n" not in msg and "which the Panda cannot reach" in msg and " mm (tolerance 1 mm)" in msg
+        assert not (tmp_path / "refused").exists()
+        return
+    for controller in ("operational_space", "qp_ik"):
+        m = _metrics(run_command("simulate", [f"run={train}", f"controller={controller}", "sim.progress=false",
+                                              "sim.figures=false"]))
+        assert m["converged"] == 1.0 and m["stop_cause"] == "converged", (controller, m["stop_cause"])
+        assert all(e["final_error"] <= 0.002 for e in m["episodes"]), (controller, m["episodes"])
