@@ -13,6 +13,8 @@ import torch  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
+from geods_cli.dynamics.systems import ManifoldDS  # noqa: E402
+
 
 def save(fig, folder: Path, name: str) -> list[Path]:
     folder.mkdir(parents=True, exist_ok=True)
@@ -42,7 +44,7 @@ def _t(a):
 def label_axes(ax, units: str, dims: int = 2) -> None:
     """Axis labels ``x1``, ``x2`` (and ``x3`` on a 3-D axis) with the data's units."""
     unit = f" ({units})" if units else ""
-    setters = [ax.set_xlabel, ax.set_ylabel, getattr(ax, "set_zlabel", None)][:dims]
+    setters = ([ax.set_xlabel, ax.set_ylabel] + ([ax.set_zlabel] if dims >= 3 else []))[:dims]
     for i, set_label in enumerate(setters, start=1):
         set_label(f"x{i}{unit}")
 
@@ -117,7 +119,7 @@ def model_figures(model, train, test, rollouts: np.ndarray, folder: Path, n: int
     ax.set_xlim(lo[0], hi[0]), ax.set_ylim(lo[1], hi[1])
     out += save(fig, folder, "streamlines")
 
-    if hasattr(model, "embedding"):
+    if isinstance(model, ManifoldDS):
         with torch.no_grad():
             det = model.metric_det(_t(pts)).numpy().reshape(gx.shape)
             psi = model.psi(_t(pts)).numpy()[:, 0].reshape(gx.shape)

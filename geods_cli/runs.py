@@ -33,6 +33,7 @@ from typing import Any
 import torch
 import yaml
 
+from geods_cli.dynamics.systems import ManifoldDS, SecondOrderDS
 from geods_cli.errors import RunError
 
 RUNS_ROOT = Path("runs")
@@ -88,6 +89,10 @@ def create_run_dir(command: str, explicit: str | None = None, tag: str = "", roo
     raise RunError(f"could not create a fresh run directory under {base}")
 
 
+class _RunLog(logging.FileHandler):
+    """The handler writing a run's ``log.txt`` (one at a time: the next run's replaces it)."""
+
+
 def setup_logging(run_dir: Path) -> logging.Logger:
     """Log to ``run_dir/log.txt`` (everything) and stderr (warnings).
 
@@ -97,12 +102,11 @@ def setup_logging(run_dir: Path) -> logging.Logger:
     log.disabled = False
     log.setLevel(logging.INFO)
     for h in list(log.handlers):
-        if getattr(h, "_geods", False):
+        if isinstance(h, _RunLog):
             log.removeHandler(h)
             h.close()
-    fh = logging.FileHandler(run_dir / LOG)
+    fh = _RunLog(run_dir / LOG)
     fh.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
-    fh._geods = True  # type: ignore[attr-defined]
     log.addHandler(fh)
     log.propagate = False
     return log
@@ -332,11 +336,11 @@ class LoadedRun:
 
     @property
     def K(self):
-        return self.model.stiffness().detach().numpy() if hasattr(self.model, "stiffness") else None
+        return self.model.stiffness().detach().numpy() if isinstance(self.model, ManifoldDS) else None
 
     @property
     def D(self):
-        return self.model.damping().detach().numpy() if hasattr(self.model, "damping") else None
+        return self.model.damping().detach().numpy() if isinstance(self.model, SecondOrderDS) else None
 
     def psi(self, x):
         import numpy as np
@@ -387,7 +391,7 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     model.eval()
     metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).is_file() else {}
     warm = None
-    if state.get("warm_start") is not None and hasattr(model, "embedding"):
+    if state.get("warm_start") is not None and isinstance(model, ManifoldDS):
         import copy
 
         from geods_cli.dynamics.systems import FirstOrderDS

@@ -165,8 +165,8 @@ def stability_check(
         starts = grid_starts(lo, hi, grid, margin)
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, pts.shape[-1])
     if method is None:
-        method = "euler" if getattr(model, "order", 1) == 1 else "semi_implicit"
-    if hasattr(model, "to"):
+        method = "euler" if model.order == 1 else "semi_implicit"
+    if isinstance(model, torch.nn.Module):
         model = model.to(torch.float64).eval()
     system = model
     if fast and method != "exact":  # (the exact flow steps nothing)
@@ -175,7 +175,9 @@ def stability_check(
         system = numpy_twin(model) or model
     steps = int(round(horizon / dt))
     if method == "exact":
-        if not hasattr(model, "flow"):
+        from geods_cli.dynamics.flows import EuclideanizingFlow
+
+        if not isinstance(model, EuclideanizingFlow):
             raise ValueError(f"stability_check: method='exact' needs a model with a closed-form flow "
                              f"(the Euclideanizing Flow), not {type(model).__name__}")
         times = [i * dt for i in range(steps + 1) if i % record_every == 0 or i == steps]

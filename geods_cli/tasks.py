@@ -80,7 +80,10 @@ def _length_scale(cfg: TrainConfig, model, train) -> float:
     (whose ψ can be rescaled back exactly, :meth:`geods_cli.geometry.mlp.PsiMLP.rescale`) only."""
     from geods_cli.data import auto_length_scale
 
-    if not hasattr(getattr(model, "embedding", None), "rescale"):
+    from geods_cli.dynamics.systems import ManifoldDS
+    from geods_cli.geometry.mlp import PsiMLP
+
+    if not (isinstance(model, ManifoldDS) and isinstance(model.embedding, PsiMLP)):
         return 1.0
     return float(cfg.data.length_scale) if cfg.data.length_scale is not None else auto_length_scale(train)
 

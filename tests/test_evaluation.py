@@ -6,10 +6,11 @@ import numpy as np
 import pytest
 import torch
 
+from geods_cli.dynamics.systems import Field
 from geods_cli.evaluation import check_substeps, streamlines
 
 
-class Linear:
+class Linear(Field):  # a hand-made field declares the protocol the integrators take
     """ẋ = −a x (order 1), or ẍ = −a x − 2√a ẋ (order 2, critically damped)."""
 
     def __init__(self, a: float, order: int = 1):

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from geods_cli.dynamics.spd import SPDMatrix
-from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+from geods_cli.dynamics.systems import Field, FirstOrderDS, SecondOrderDS
 from geods_cli.geometry.mlp import PsiMLP
 from geods_cli.stability import grid_starts, stability_check
 
@@ -53,7 +53,7 @@ def test_short_horizon_counts_non_convergence():
     assert res.n_failed > 30
 
 
-class _Spurious:
+class _Spurious(Field):  # a hand-made field declares the protocol the checks take
     """xdot = -(x - c): globally stable at c, not at the attractor 0."""
 
     order = 1
@@ -63,7 +63,7 @@ class _Spurious:
         return -(x - torch.tensor([0.5, 0.0], dtype=x.dtype))
 
 
-class _Blowup:
+class _Blowup(Field):  # a hand-made field declares the protocol the checks take
     order = 1
     attractor = torch.zeros(2, dtype=torch.float64)
 
@@ -87,7 +87,7 @@ def test_spurious_is_stalled_and_nan_is_diverged():
     assert blow.as_metrics()["stability_diverged"] == blow.n_diverged
 
 
-class _Stiff:
+class _Stiff(Field):  # a hand-made field declares the protocol the checks take
     """ẍ = −k x − 2√k ẋ, k = 4e4: semi-implicit Euler at dt = 0.02 is unstable (ω dt = 4 > 2), RK4 is not
     (its stability region reaches |λ dt| ≈ 2.8 on the real axis; λ = −200 gives 4 > 2.8, so take dt = 0.01)."""
 

@@ -25,9 +25,9 @@ import torch
 from torch import Tensor
 
 from geods_cli.config import AttractorPull
-from geods_cli.dynamics.fast import BatchedNumpySystem, batched, batched_manifold
+from geods_cli.dynamics.fast import BatchedNumpySystem, NumpyDS, batched, batched_manifold
 from geods_cli.dynamics.modifiers import Modifier
-from geods_cli.dynamics.systems import DynamicalSystem, FirstOrderDS, ManifoldDS
+from geods_cli.dynamics.systems import DynamicalSystem, ManifoldField, Wrapper
 
 __all__ = [
     "GATE_BAND",
@@ -46,11 +46,6 @@ __all__ = [
     "numpy_twin",
 ]
 
-#: Systems that carry a metric G, a stiffness K and a potential φ: the trained manifold systems and
-#: their batched numpy twin.
-_MANIFOLD = (ManifoldDS, BatchedNumpySystem)
-#: First-order systems with a stiffness K.
-_FIRST_ORDER = (FirstOrderDS, BatchedNumpySystem)
 
 GATE_MODES = ("push", "pull")  # DirectionalParams.gate_mode: what the gate at rest takes away
 PULL_ALLOWANCE = 0.5  # gate_mode="pull": the pull may oppose f1 at rest by up to this share of the push along f1
@@ -62,7 +57,7 @@ GATE_BAND = 0.1  # gate_mode="push": the gate ramps out over |F| in [1, 1 + band
 # --------------------------------------------------------------------------------------------
 
 
-class SpeedFloor(DynamicalSystem):
+class SpeedFloor(Wrapper):
     """ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|): a first-order flow never slower than ρ times
     the flat-space speed |K(x − x*)|.
 
@@ -77,7 +72,7 @@ class SpeedFloor(DynamicalSystem):
 
     Parameters
     ----------
-    base : FirstOrderDS or BatchedNumpySystem
+    base : ManifoldField
         A trained first-order manifold system (K and x*), or its batched numpy twin.
     floor : float
         ρ > 0, the slowest speed allowed as a fraction of |K(x − x*)|.
@@ -92,16 +87,16 @@ class SpeedFloor(DynamicalSystem):
 
     order = 1
 
-    def __init__(self, base: FirstOrderDS | BatchedNumpySystem, floor: float = 0.02, eps: float = 1e-300):
+    def __init__(self, base: ManifoldField, floor: float = 0.02, eps: float = 1e-300):
         if base.order != 1:
             raise ValueError(f"SpeedFloor reparametrises a first-order system; got order {base.order}")
         if not floor > 0:
             raise ValueError(f"the speed floor must be positive, got {floor}")
-        if not isinstance(base, _FIRST_ORDER):
+        if not isinstance(base, ManifoldField):
             raise ValueError(f"SpeedFloor needs a manifold first-order base with a stiffness K (a FirstOrderDS); "
                              f"got a {type(base).__name__}")
-        super().__init__(base.dim, base.attractor)
-        self.base, self.floor, self.eps = base, float(floor), float(eps)
+        super().__init__(base)
+        self.floor, self.eps = float(floor), float(eps)
 
     def scale(self, x: Tensor, f: Tensor) -> Tensor:
         """s(x) of shape (B, 1) given f = base(x)."""
@@ -113,7 +108,7 @@ class SpeedFloor(DynamicalSystem):
         f = self.base(x)
         return self.scale(x, f) * f
 
-    def rebuild(self, base: FirstOrderDS | BatchedNumpySystem) -> "SpeedFloor":
+    def rebuild(self, base: ManifoldField) -> "SpeedFloor":
         """The same floor on another base system."""
         return SpeedFloor(base, self.floor, self.eps)
 
@@ -379,7 +374,7 @@ class DirectionalDissipation(Modifier):
         p = params
         if reference.order != 1:
             raise ValueError("the directional-dissipation reference must be a first-order system")
-        manifold = isinstance(base, _MANIFOLD)
+        manifold = isinstance(base, ManifoldField)
         if (p.in_metric or p.norm == "metric") and not manifold:
             raise ValueError(f"directional dissipation {'inside the metric' if p.in_metric else 'in the metric norm'} "
                              f"needs a manifold base system (a ManifoldDS); {type(base).__name__} is none, use "
@@ -388,7 +383,7 @@ class DirectionalDissipation(Modifier):
             raise ValueError(f"an energy cap or floor needs a manifold base system (metric and potential: a ManifoldDS); "
                              f"{type(base).__name__} is none, use energy_cap=None, energy_floor=None")
         if p.descent_budget is not None:
-            if not (manifold and isinstance(reference, _FIRST_ORDER)):
+            if not (manifold and isinstance(reference, ManifoldField)):
                 raise ValueError(f"a descent budget needs a manifold base (metric: a ManifoldDS) and a reference with a "
                                  f"stiffness K₁ (a FirstOrderDS); {type(base).__name__} / {type(reference).__name__} "
                                  "are not, use descent_budget=None")
@@ -566,7 +561,7 @@ def numpy_twin(system):
 # --------------------------------------------------------------------------------------------
 
 
-class PulledToAttractor(DynamicalSystem):
+class PulledToAttractor(Wrapper):
     """ẋ = f(x) − w exp(−τ|x − x*|²)(x − x*) of a first-order ``base`` (:class:`AttractorPull`).
 
     Raises
@@ -580,8 +575,8 @@ class PulledToAttractor(DynamicalSystem):
     def __init__(self, base: DynamicalSystem, params: AttractorPull):
         if base.order != 1:
             raise ValueError(f"the attractor pull acts on a first-order system; got order {base.order}")
-        super().__init__(base.dim, base.attractor)
-        self.base, self.params = base, params
+        super().__init__(base)
+        self.params = params
 
     def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
         e = x - self.attractor.to(x)
@@ -611,8 +606,8 @@ class NumpySpeedFloor:
     def __init__(self, base, floor: float = 0.02):
         if not floor > 0:
             raise ValueError(f"the speed floor must be positive, got {floor}")
-        if getattr(base, "order", 1) != 1 or not hasattr(base, "K"):
-            raise ValueError("NumpySpeedFloor needs a first-order manifold field with a stiffness K")
+        if not isinstance(base, NumpyDS) or base.order != 1:
+            raise ValueError("NumpySpeedFloor needs a first-order manifold field with a stiffness K (a NumpyDS)")
         self.base, self.floor = base, float(floor)
         self.attractor, self.K = base.attractor, base.K
 

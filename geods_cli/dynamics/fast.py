@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from geods_cli.dynamics.systems import Field, FirstOrderDS, ManifoldField, SecondOrderDS
+
 _ACT = {
     "tanh": lambda z: (lambda y: (y, 1.0 - y * y, -2.0 * y * (1.0 - y * y)))(np.tanh(z)),
     "softplus": lambda z: (np.logaddexp(0.0, z), 1.0 / (1.0 + np.exp(-z)), (lambda s: s * (1 - s))(1.0 / (1.0 + np.exp(-z)))),
@@ -61,14 +63,16 @@ class NumpyDS:
     def from_model(cls, model) -> "NumpyDS":
         from geods_cli.geometry.mlp import PsiMLP
 
-        emb = getattr(model, "embedding", None)
-        if not isinstance(emb, PsiMLP) or emb.n_out != 1:
-            raise TypeError("NumpyDS supports manifold systems with a one-component PsiMLP embedding")
+        if not isinstance(model, (FirstOrderDS, SecondOrderDS)) or not isinstance(model.embedding, PsiMLP) \
+                or model.embedding.n_out != 1:
+            raise TypeError("NumpyDS supports first- and second-order manifold systems with a one-component PsiMLP "
+                            "embedding")
+        emb, second = model.embedding, isinstance(model, SecondOrderDS)
         det = lambda t: t.detach().cpu().double().numpy()  # noqa: E731
-        D = det(model.damping()) if hasattr(model, "damping") else None
         return cls(
             [det(l.weight) for l in emb.layers], [det(l.bias) for l in emb.layers], emb.activation,
-            det(model.stiffness()), D, det(model.attractor), model.order, getattr(model, "damping_mode", "riemannian"),
+            det(model.stiffness()), det(model.damping()) if second else None, det(model.attractor), model.order,
+            model.damping_mode if second else "riemannian",
         )
 
     def jet(self, x: np.ndarray, v: np.ndarray | None = None):
@@ -211,7 +215,7 @@ class NumpyFlow:
         return v / self.scale
 
 
-class BatchedNumpyFlow:
+class BatchedNumpyFlow(Field):
     """A torch-facing wrapper of :meth:`NumpyFlow.batch` for :func:`~geods_cli.dynamics.integrate.rollout`."""
 
     order = 1
@@ -228,7 +232,7 @@ class BatchedNumpyFlow:
         return torch.from_numpy(self.flow.batch(x.detach().cpu().numpy()))
 
 
-class BatchedNumpySystem:
+class BatchedNumpySystem(ManifoldField):
     """A torch-facing wrapper of :meth:`NumpyDS.batch` for :func:`~geods_cli.dynamics.integrate.rollout`:
     (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem."""
 
@@ -251,6 +255,13 @@ class BatchedNumpySystem:
     def energy(self, x, v):
         """V = ½|v|²_G(x) + φ(x) on (B, d) float64 tensors, shape (B,)."""
         return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
+
+    def metric(self, x):
+        """G(x) = I + ∇ψ∇ψᵀ on (B, d) float64 tensors, shape (B, d, d)."""
+        import torch
+
+        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
+        return torch.from_numpy(np.eye(g.shape[-1]) + g[:, :, None] * g[:, None, :])
 
     def solve_metric(self, x, w):
         """G(x)⁻¹w on (B, d) float64 tensors (for directional dissipation inside the metric)."""
@@ -285,8 +296,6 @@ class BatchedNumpySystem:
 def batched_manifold(model) -> BatchedNumpySystem | None:
     """A plain first- or second-order manifold DS (exactly a FirstOrderDS or SecondOrderDS) with a
     one-component PsiMLP as a :class:`BatchedNumpySystem`, else None."""
-    from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
-
     if type(model) not in (FirstOrderDS, SecondOrderDS):
         return None
     try:

@@ -82,6 +82,8 @@ from typing import Any, NamedTuple
 import torch
 from torch import Tensor, nn
 
+from geods_cli.dynamics.systems import Field
+
 __all__ = [
     "RandomFourierFeatures",
     "AffineCoupling",
@@ -412,7 +414,7 @@ def box_normalisation(
     return (lo + hi) / 2, (2.0 * half_width) / extent
 
 
-class EuclideanizingFlow(nn.Module):
+class EuclideanizingFlow(nn.Module, Field):
     r"""First-order DS :math:`\dot x = -J_\Phi(x)^{-1} \nabla_y V(\Phi(x))` (Rana et al. 2020).
 
     :math:`\Phi(x) = \phi((x - \text{offset}) \cdot \text{scale})` is the coupling chain behind a

@@ -74,7 +74,7 @@ def rollout(
     ----------
     system : callable
         f(x) → ẋ (order 1) or f(x, v) → ẍ (order 2), on (B, d) tensors; a
-        :class:`~geods_cli.dynamics.systems.DynamicalSystem` carries its ``order``.
+        :class:`~geods_cli.dynamics.systems.Field` (a DynamicalSystem, a numpy twin) carries its ``order``.
     x0, v0 : Tensor, shape (B, d)
         Initial positions and (order 2) velocities; v0 defaults to zero.
     order : int, optional
@@ -89,7 +89,9 @@ def rollout(
     """
     if method not in METHODS:
         raise ValueError(f"unknown integration method {method!r}; choose one of {METHODS}")
-    order = getattr(system, "order", order)
+    from geods_cli.dynamics.systems import Field
+
+    order = system.order if isinstance(system, Field) else order
     if order not in (1, 2):
         raise ValueError("rollout needs order=1 or order=2 for a plain callable")
     x = x0.clone()

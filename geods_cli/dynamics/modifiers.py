@@ -36,6 +36,7 @@ from geods_cli.dynamics.systems import (
     GeodesicDS,
     ManifoldDS,
     SecondOrderDS,
+    Wrapper,
 )
 from geods_cli.geometry import closed_form as gm
 from geods_cli.geometry.embedding import Embedding, StackEmbedding, SumEmbedding
@@ -138,9 +139,9 @@ def bump(system: DynamicalSystem, data: Tensor, radius: float, neighbours: int =
 
 
 def manifold_of(system: DynamicalSystem) -> ManifoldDS | GeodesicDS:
-    """The innermost system that owns an embedding (unwraps :class:`Modifier` wrappers and the
-    deployed forms, which wrap a ``base`` system too)."""
-    while isinstance(system, Modifier) or isinstance(getattr(system, "base", None), DynamicalSystem):
+    """The innermost system that owns an embedding (unwraps every
+    :class:`~geods_cli.dynamics.systems.Wrapper`: the modifiers and the deployed forms)."""
+    while isinstance(system, Wrapper):
         system = system.base
     if not isinstance(system, (ManifoldDS, GeodesicDS)):
         raise TypeError(f"a {type(system).__name__} has no embedding to modify")
@@ -263,7 +264,7 @@ def hybrid(system: SecondOrderDS, kernels: VelocityGatedKernels | RadialKernels,
 # --------------------------------------------------------------------------------------------
 
 
-class Modifier(DynamicalSystem):
+class Modifier(Wrapper):
     """A second-order system f(x, ẋ) plus an extra term: ``forward = base(x, v) + term(x, v)``."""
 
     order = 2
@@ -271,8 +272,7 @@ class Modifier(DynamicalSystem):
     def __init__(self, base: DynamicalSystem):
         if base.order != 2:
             raise ValueError(f"{type(self).__name__} modifies a second-order system; got order {base.order}")
-        super().__init__(base.dim, base.attractor)
-        self.base = base
+        super().__init__(base)
 
     @abstractmethod
     def term(self, x: Tensor, v: Tensor) -> Tensor:

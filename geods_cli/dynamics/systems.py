@@ -6,6 +6,10 @@
   ẍ = −G⁻¹K(x − x*) − Dẋ − Ξẋ
 * :class:`GeodesicDS`    — geodesic flow  ẍ = −Ξẋ
 
+The protocol is declared, never probed: :class:`Field` (order, dim, attractor, a call),
+:class:`ManifoldField` (a metric, a stiffness, a potential), :class:`Wrapper` (a system around a
+``base``).
+
 Lyapunov function of the second-order system: V = ½ẋᵀGẋ + ½(x − x*)ᵀK(x − x*),
 V̇ = −ẋᵀDẋ ≤ 0 (paper damping). Shapes: x, v (B, d); outputs (B, d).
 """
@@ -24,7 +28,48 @@ from geods_cli.dynamics.spd import SPDMatrix
 DAMPING_MODES = ("riemannian", "euclidean")
 
 
-class DynamicalSystem(nn.Module, ABC):
+class Field(ABC):
+    """The declared protocol of a vector field the integrators and checks take: ``order`` (1: ẋ = f(x);
+    2: ẍ = f(x, ẋ)), ``dim``, ``attractor`` (a (d,) tensor) and a call on (B, d) tensors. Declared by
+    every :class:`DynamicalSystem` and by the batched numpy twins of :mod:`geods_cli.dynamics.fast`."""
+
+    order: int
+    dim: int
+    attractor: Tensor
+
+
+class ManifoldField(Field):
+    """A field on the graph of ψ that carries its metric G(x) = I + ∇ψ∇ψᵀ, its stiffness K
+    (``stiffness()``, a (d, d) tensor) and the potential φ = ½(x − x*)ᵀK(x − x*): what the deployed
+    terms that need G, K or φ take. Declared by :class:`ManifoldDS` and by its batched numpy twin
+    (:class:`~geods_cli.dynamics.fast.BatchedNumpySystem`)."""
+
+    @abstractmethod
+    def metric(self, x: Tensor) -> Tensor:
+        """G(x), shape (B, d, d)."""
+
+    @abstractmethod
+    def solve_metric(self, x: Tensor, w: Tensor) -> Tensor:
+        """G(x)⁻¹w, shape (B, d)."""
+
+    @abstractmethod
+    def metric_norm(self, x: Tensor, v: Tensor) -> Tensor:
+        """|v|_G(x); v (..., B, d) → (..., B, 1)."""
+
+    @abstractmethod
+    def metric_inner(self, x: Tensor, u: Tensor, w: Tensor) -> Tensor:
+        """⟨u, w⟩_G(x); u, w (..., B, d) → (..., B, 1)."""
+
+    @abstractmethod
+    def potential(self, x: Tensor) -> Tensor:
+        """φ(x), shape (B,)."""
+
+    @abstractmethod
+    def energy(self, x: Tensor, v: Tensor) -> Tensor:
+        """V = ½|v|²_G(x) + φ(x), shape (B,)."""
+
+
+class DynamicalSystem(nn.Module, Field):
     """A time-invariant DS of order 1 (``forward(x)``) or 2 (``forward(x, v)``)."""
 
     order: int
@@ -43,7 +88,20 @@ class DynamicalSystem(nn.Module, ABC):
         """Velocity (order 1) or acceleration (order 2), shape (B, d)."""
 
 
-class ManifoldDS(DynamicalSystem):
+class Wrapper(DynamicalSystem):
+    """A system built around another, ``base`` (the additive modifiers, the deployed forms): the
+    same order, dimension and attractor, and :meth:`rebuild` around another base."""
+
+    def __init__(self, base: DynamicalSystem):
+        super().__init__(base.dim, base.attractor)
+        self.base = base
+
+    @abstractmethod
+    def rebuild(self, base: DynamicalSystem) -> "Wrapper":
+        """The same wrapper around another base system."""
+
+
+class ManifoldDS(DynamicalSystem, ManifoldField):
     """Common part of the systems defined on the graph of an :class:`Embedding`."""
 
     def __init__(self, embedding: Embedding, stiffness: SPDMatrix, attractor: Tensor | None = None):

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import asdict
 from pathlib import Path
 from typing import Sequence
 
@@ -56,9 +57,10 @@ def deploy_key(base: dict, reference: dict, spec: DirectionalSpec, eval_substeps
         settings["in_metric"] = True
     if spec.norm != "euclidean":
         settings["norm"] = spec.norm
+    options = asdict(spec)
     for name in ("energy_cap", "energy_floor", "descent_budget"):
-        if getattr(spec, name) is not None:
-            settings[name] = float(getattr(spec, name))
+        if options[name] is not None:
+            settings[name] = float(options[name])
     if int(eval_substeps) != 1:
         settings["eval_substeps"] = int(eval_substeps)
     if spec.speed_scale is not None:
@@ -173,7 +175,7 @@ def _measure(base: dict, reference: dict, spec: DirectionalSpec, label: str, eva
     for name, value in (("energy_cap", p.energy_cap), ("energy_floor", p.energy_floor),
                         ("descent_budget", p.descent_budget), ("speed_scale", p.speed_scale)):
         if value is not None:   # the spec's share of the data's scale, and the absolute value it gave
-            fields.update({f"directional_{name}": float(getattr(spec, name)), f"directional_{name}_value": value})
+            fields.update({f"directional_{name}": float(asdict(spec)[name]), f"directional_{name}_value": value})
     if spec.gate_at_rest is not None:
         fields.update(directional_gate_at_rest=float(spec.gate_at_rest), directional_gate_mode=spec.gate_mode)
     if spec.clamp != DirectionalSpec.clamp or spec.reference_clamp is not None:

@@ -36,7 +36,8 @@ def bench_controllers(names: Sequence[str] = ("operational_space", "qp_ik", "qp_
         ``osqp_median_us`` (OSQP's own update-to-solution time, inside ``solve``),
         ``qp_failures``.
     """
-    from geods_cli.robot.controllers import ControllerSettings, RobotState, make_controller
+    from geods_cli.robot.controllers import (ControllerSettings, QPIDController, QPIKController, RobotState,
+                                             make_controller)
     from geods_cli.robot.model import PandaModel
     from geods_cli.robot.episode import linear_ds
     from geods_cli.robot.settings import SimulateSettings
@@ -78,7 +79,7 @@ def bench_controllers(names: Sequence[str] = ("operational_space", "qp_ik", "qp_
                 step = time.perf_counter() - t0
                 tm = ctrl.timing
                 rec[i] = (tm.ds, tm.dynamics, tm.solve, tm.total, step)
-                qp = getattr(ctrl, "qp", None)
+                qp = ctrl.qp if isinstance(ctrl, (QPIKController, QPIDController)) else None
                 iters[i] = qp.iterations if qp is not None else 0
                 osqp_s[i] = qp.run_time if qp is not None else 0.0
             us = rec[n // 10:] * 1e6  # drop the warm-up

@@ -150,7 +150,9 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
     """Place the sphere on the middle of the first test demonstration (DS coordinates) unless set."""
     from geods_cli.geometry.kernels import sigma_from_radius
 
-    if "center" in getattr(settings.obstacle, "__dataclass_fields__", {}) and tuple(settings.obstacle.center) != (0.2, 0.65, 0.0):
+    from geods_cli.robot.settings import ObstacleSettings
+
+    if tuple(settings.obstacle.center) != ObstacleSettings.center:  # set: kept; the default: on the path
         centre = np.asarray(settings.obstacle.center, float)
     else:
         path = loaded.test.trajectories[0].x

@@ -165,15 +165,14 @@ def test_descent_spd_finds_a_potential_the_demonstrations_descend():
 
 def test_descent_start_sets_k_and_a_critical_d_and_leaves_psi():
     from geods_cli.dynamics.spd import descent_spd, spd_sqrt
-    from geods_cli.tasks import _descent_start
-    from geods_cli.training import TrainData
+    from geods_cli.models import descent_start
 
     x, v, _ = _climbing_demos()
     cfg = typed(ModelConfig, {"kind": "second_order", "psi": {"hidden": [8]}, "stiffness": {"init_mode": "descent"}})
     torch.manual_seed(0)
     model = build_model(cfg, 2, torch.zeros(2)).double()
     psi = [p.detach().clone() for p in model.embedding.parameters()]
-    _descent_start(model, TrainData(x, v, torch.zeros_like(v)), cfg)
+    descent_start(model, x, v, cfg.stiffness, cfg.damping)
     torch.testing.assert_close(model.stiffness(), descent_spd(x, v), atol=1e-10, rtol=0)
     torch.testing.assert_close(model.damping(), 2 * spd_sqrt(model.stiffness().detach()), atol=1e-10, rtol=0)
     for p, q in zip(psi, model.embedding.parameters()):
