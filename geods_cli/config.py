@@ -93,6 +93,11 @@ class ModelConfig:
 
 @dataclass
 class TrainSettings:
+    """How a model is fitted (geods_cli.training.fit). The defaults are ``geods train``'s (``train=fast``,
+    conf/train/fast.yaml, which a test keeps equal to them): the paper's optimiser with the stall rule,
+    the lowest-loss iterate and a second order's warm start. ``train=paper`` is the tables' budget:
+    ``stall_window=None, keep_best=False, warm_start=False``."""
+
     lr: Positive = 1e-2
     weight_decay: NonNegative = 1e-6
     max_epochs: PositiveInt = 5000
@@ -107,17 +112,17 @@ class TrainSettings:
     grad_clip: Optional[Positive] = None
     threads: Optional[NonNegativeInt] = None  # 0 or null: leave torch's thread count
     loss: Literal["mse", "smooth_l1"] = "mse"
-    keep_best: bool = False  # return the lowest-training-loss iterate instead of the last (see training.py)
+    keep_best: bool = True  # return the lowest-training-loss iterate instead of the last (see training.py)
     # stop when the lowest loss improved by less than the fraction stall_improvement over the last
-    # stall_window iterations (null: off; the paper's budget runs to max_epochs or tol)
-    stall_window: Optional[PositiveInt] = None
-    stall_improvement: Annotated[float, Interval(ge=0, lt=1)] = 0.01
+    # stall_window iterations (None: off, the paper's budget runs to max_epochs or tol)
+    stall_window: Optional[PositiveInt] = 100
+    stall_improvement: Annotated[float, Interval(ge=0, lt=1)] = 0.05
     # torch.compile the loss and its backward (inductor, artefacts cached on disk); eager with one
     # warning line where it cannot compile. Results equal eager's within float32 rounding.
     compile: bool = False
     # second order without init_from: first fit the first-order flow on the same psi and K (same settings),
     # then the second order from it (the paper's incremental learning, in one run)
-    warm_start: bool = False
+    warm_start: bool = True
 
 
 @dataclass

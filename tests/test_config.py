@@ -269,3 +269,21 @@ def test_geods_train_refuses_a_bad_option_before_any_run_directory(workdir, over
     assert lines == [f"geods train: error: {message}"], res.stderr
     assert "Traceback" not in res.stdout + res.stderr
     assert not target.exists() and not (workdir / "runs").exists()
+
+
+def test_the_default_training_is_the_dataclass_defaults_and_paper_differs_only_on_purpose():
+    """One source per default: conf/train/fast.yaml (geods train's default) restates TrainSettings'
+    defaults key for key, so training.fit from Python and geods train train by the same rules; the
+    paper preset differs from it in exactly the stall rule, the iterate kept and the warm start."""
+    from dataclasses import asdict
+
+    from omegaconf import OmegaConf
+
+    from geods_cli.compose import compose
+    from geods_cli.config import TrainSettings
+
+    train = lambda *over: OmegaConf.to_container(compose("train", list(over)).train)  # noqa: E731
+    assert train() == asdict(TrainSettings())
+    paper = train("train=paper")
+    assert {k for k in paper if paper[k] != asdict(TrainSettings())[k]} == {"stall_window", "keep_best", "warm_start"}
+    assert (paper["stall_window"], paper["keep_best"], paper["warm_start"]) == (None, False, False)

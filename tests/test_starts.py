@@ -23,13 +23,14 @@ def _cfg(**kw) -> TrainConfig:
 
 def test_auto_picks_the_start_the_other_settings_select_and_explicit_starts_are_checked():
     second, first = ModelConfig(kind="second_order"), ModelConfig(kind="first_order")
-    assert resolve_start(_cfg(model=second)) == "fresh"
+    assert resolve_start(_cfg(model=second)) == "warm_start"      # the default training warm-starts a second order
+    assert resolve_start(_cfg(model=second, train=TrainSettings(warm_start=False))) == "fresh"
     assert resolve_start(_cfg(model=second, train=TrainSettings(warm_start=True))) == "warm_start"
     assert resolve_start(_cfg(model=first, train=TrainSettings(warm_start=True))) == "fresh"  # warm start: 2nd only
     assert resolve_start(_cfg(model=second, init_from="r", train=TrainSettings(warm_start=True))) == "from_run"
     descent = replace(first, stiffness=SPDConfig(init_mode="descent"))
     assert resolve_start(_cfg(model=descent)) == "descent"
-    assert resolve_start(_cfg(model=second, start="warm_start")) == "warm_start"    # on without train.warm_start
+    assert resolve_start(_cfg(model=second, start="warm_start", train=TrainSettings(warm_start=False))) == "warm_start"
     assert resolve_start(_cfg(model=second, start="fresh", train=TrainSettings(warm_start=True))) == "fresh"
     for cfg, match in [(_cfg(start="from_run"), "needs init_from"),
                        (_cfg(start="fresh", init_from="r"), "use start=from_run"),

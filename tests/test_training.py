@@ -103,7 +103,8 @@ def test_train_data_applies_settle_tail_to_the_training_set_only():
 
 
 # A learning rate at which Adam's full-batch loss spikes, so that the last iterate is not the best.
-SPIKY = TrainSettings(max_epochs=80, lr=0.1, checkpoint_every=10, dtype="float64", weight_decay=0.0)
+SPIKY = TrainSettings(max_epochs=80, lr=0.1, checkpoint_every=10, dtype="float64", weight_decay=0.0, keep_best=False,
+                      stall_window=None)  # the full budget, the last iterate: the paper's rules
 
 
 def test_keep_best_returns_the_lowest_loss_iterate_of_the_same_run():
