@@ -87,7 +87,7 @@ class SpeedFloor(Wrapper):
 
     order = 1
 
-    def __init__(self, base: ManifoldField, floor: float = 0.02, eps: float = 1e-300):
+    def __init__(self, base: ManifoldField, floor: float, eps: float = 1e-300):
         if base.order != 1:
             raise ValueError(f"SpeedFloor reparametrises a first-order system; got order {base.order}")
         if not floor > 0:
@@ -603,7 +603,7 @@ class NumpySpeedFloor:
 
     order = 1
 
-    def __init__(self, base, floor: float = 0.02):
+    def __init__(self, base, floor: float):
         if not floor > 0:
             raise ValueError(f"the speed floor must be positive, got {floor}")
         if not isinstance(base, NumpyDS) or base.order != 1:

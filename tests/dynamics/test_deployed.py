@@ -670,7 +670,7 @@ def test_speed_floor_rejects_a_second_order_base_and_a_non_positive_floor():
     k = SPDMatrix(2, "full", torch.eye(2))
     second = SecondOrderDS(psi, k, SPDMatrix(2, "full", torch.eye(2)))
     with pytest.raises(ValueError, match="first-order"):
-        SpeedFloor(second)
+        SpeedFloor(second, 0.02)
     with pytest.raises(ValueError, match="positive"):
         SpeedFloor(FirstOrderDS(psi, k), floor=0.0)
 
@@ -724,6 +724,6 @@ def test_numpy_speed_floor_is_the_torch_speed_floor_at_one_state():
     assert not np.allclose(NumpySpeedFloor(fast, 5.0)(x[0].numpy()), fast(x[0].numpy()))  # the floor acts
     second, _ = _pair(seed=4)
     with pytest.raises(ValueError, match="first-order"):
-        NumpySpeedFloor(NumpyDS.from_model(second))
+        NumpySpeedFloor(NumpyDS.from_model(second), 0.02)
     with pytest.raises(ValueError, match="positive"):
         NumpySpeedFloor(fast, 0.0)
