@@ -143,7 +143,7 @@ def _state_dict(state: TrainState) -> dict:
 def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     """``geods train``: prepare the data, build the model, start it (:func:`geods_cli.models.resolve_start`),
     fit, save. The run's config.yaml records the start and the training settings that ran."""
-    from geods_cli.data import load_dataset, save_dataset
+    from geods_cli.data import load_dataset, save_dataset, start_distances
     from geods_cli.models import build_model, resolve_start
 
     state, resumed = None, {}
@@ -190,6 +190,10 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             _note(f"the demonstrations pause, so they are retimed: the same paths at the speed "
                   f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
                   "d the distance to the end (data.timing=recorded keeps the recorded timing)")
+        reach = start_distances(train, test)
+        _note(f"split: the test demonstrations start up to {100 * reach['test_start_distance']:.0f} % of the data's "
+              f"extent from the nearest training start (the training starts lie {100 * reach['train_start_spacing']:.0f} % "
+              "apart, median); far beyond that the test asks the model to extrapolate")
         if scale != 1.0:
             _note(f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
                   "units); the saved model is in the data's units")
@@ -240,6 +244,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "timing": "retimed" if "timing" in train.meta else "recorded",
         "length_scale": scale,
         "start": kind,
+        **start_distances(train, test),
         "model": cfg.model.kind,
         "order": int(model.order),
         "dim": int(train.dim),

@@ -39,7 +39,8 @@ from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
 from geods_cli.data.preprocess import (
     apply_timing, auto_length_scale, center_on_end, derivatives, end_spread, extent, pause_share, preprocess, record_derived,
-    retime, retime_dataset, savgol_derivatives, settle_dataset, settle_tail, split, stack, subsample_arclength,
+    retime, retime_dataset, savgol_derivatives, settle_dataset, settle_tail, split, stack, start_distances,
+    subsample_arclength,
 )
 from geods_cli.errors import DataError
 
@@ -66,6 +67,7 @@ __all__ = [
     "center_on_end",
     "preprocess",
     "split",
+    "start_distances",
     "settle_tail",
     "settle_dataset",
     "apply_timing",

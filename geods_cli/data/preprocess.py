@@ -38,7 +38,7 @@ import numpy as np
 from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.errors import DataError
 
-__all__ = ["subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
+__all__ = ["start_distances", "subsample_arclength", "center_on_end", "preprocess", "split", "settle_tail", "settle_dataset", "stack",
            "pause_share", "retime", "retime_dataset", "apply_timing", "auto_length_scale", "extent", "end_spread",
            "savgol_derivatives", "derivatives", "record_derived", "N_POINTS", "END_SPREAD_WARNING"]
 
@@ -644,3 +644,20 @@ def stack(ds: Dataset) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     V = np.concatenate([tr.v for tr in ds.trajectories], axis=0)
     A = np.concatenate([tr.a for tr in ds.trajectories], axis=0) if ds.has_acceleration else None
     return X, V, A
+
+
+def start_distances(train: Dataset, test: Dataset) -> dict[str, float]:
+    """How far a split asks the model to extrapolate: ``test_start_distance``, the largest distance
+    from a test demonstration's start to the nearest training start, and ``train_start_spacing``,
+    the median distance from a training start to the nearest other one (0 with one training
+    demonstration), both as shares of the data's extent (the largest side of the bounding box of
+    every position of both sets)."""
+    starts = lambda ds: np.stack([np.asarray(t.x[0], float) for t in ds.trajectories])  # noqa: E731
+    a, b = starts(train), starts(test)
+    pos = np.concatenate([np.asarray(t.x, float) for t in (*train.trajectories, *test.trajectories)])
+    extent = float((pos.max(0) - pos.min(0)).max()) or 1.0
+    near = lambda p, q: np.linalg.norm(p[:, None, :] - q[None, :, :], axis=-1)  # noqa: E731
+    to_train = near(b, a).min(1)
+    own = near(a, a) + np.diag(np.full(len(a), np.inf))
+    spacing = float(np.median(own.min(1))) if len(a) > 1 else 0.0
+    return {"test_start_distance": float(to_train.max()) / extent, "train_start_spacing": spacing / extent}

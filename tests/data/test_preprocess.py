@@ -259,3 +259,25 @@ def test_auto_length_scale_brings_the_extent_into_order_one():
     assert auto_length_scale(box(250.0)) == pytest.approx(0.01)
     assert auto_length_scale(box(0.74)) == auto_length_scale(box(10.0)) == auto_length_scale(box(0.1)) == 1.0
     assert auto_length_scale(box(0.004)) == pytest.approx(100.0)
+
+
+def test_start_distances_measure_how_far_the_test_starts_lie_from_the_training_starts():
+    """Shares of the data's extent: a test start on a training start is 0 away; one at the far
+    corner of a unit box is √2 from the nearest training start, over an extent of 1."""
+    import numpy as np
+
+    from geods_cli.data import Dataset, Trajectory
+    from geods_cli.data.preprocess import start_distances
+
+    def ds(starts):
+        t = np.linspace(0.0, 1.0, 20)
+        trajs = [Trajectory(t, np.outer(1 - t, s), np.tile(-np.asarray(s, float), (20, 1)), name=f"d{i}")
+                 for i, s in enumerate(starts)]
+        return Dataset("s", 2, trajs, np.zeros(2))
+
+    train = ds([[1.0, 0.0], [0.0, 1.0], [0.0, 0.0001]])
+    near = start_distances(train, ds([[1.0, 0.0]]))
+    assert near["test_start_distance"] == 0.0
+    assert near["train_start_spacing"] == pytest.approx(1.0, rel=1e-3)  # median nearest-other distance, extent 1
+    far = start_distances(train, ds([[-1.0, -1.0]]))
+    assert far["test_start_distance"] == pytest.approx(np.sqrt(2.0) / 2.0, rel=1e-3)  # the extent is now 2
