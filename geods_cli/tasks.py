@@ -191,8 +191,8 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
                   f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
                   "d the distance to the end (data.timing=recorded keeps the recorded timing)")
         reach = start_distances(train, test)
-        _note(f"split: the test demonstrations start up to {100 * reach['test_start_distance']:.0f} % of the data's "
-              f"extent from the nearest training start (the training starts lie {100 * reach['train_start_spacing']:.0f} % "
+        _note(f"split: the test demonstrations start up to {100 * reach['test_start_distance']:.2g} % of the data's "
+              f"extent from the nearest training start (the training starts lie {100 * reach['train_start_spacing']:.2g} % "
               "apart, median); far beyond that the test asks the model to extrapolate")
         if scale != 1.0:
             _note(f"training on positions x {scale:g} (an extent of order 1; data.length_scale=1 keeps the data's "
