@@ -203,7 +203,7 @@ def deploy_field(system, spec: DeploySpec, train=None, reference=None, backend: 
         out = DirectionalDissipation(system.to(torch.float64), reference.to(torch.float64), params)
     except ValueError as err:
         raise ConfigError(f"deploy.directional: {err}") from None
-    return Deployed(out, f"directional dissipation (lambda {d.strength:g}){toward}", )
+    return Deployed(out, f"directional dissipation (lambda {d.strength:g}){toward}")
 
 
 def deploy(run, spec: DeploySpec = DeploySpec(), backend: str = "torch", kernels=None) -> Deployed:

@@ -109,9 +109,9 @@ def _start(model, kind: str, data: TrainData, cfg: TrainConfig, scale: float, pr
     warm start's history and first-order model, or (None, None)."""
     from geods_cli.models import descent_start, start_from
 
-    if kind == "from_run":
+    if kind == "from_run":  # (loading the source run builds a model: the seed is set again after it)
         start_from(model, runs.load_run(cfg.init_from).model, cfg.init_from, cfg.model.damping, scale)
-        return None, None
+    torch.manual_seed(cfg.seed)  # the fit (and a warm start's) draws from the run's seed, whatever the start
     if kind == "descent" or (kind == "warm_start" and cfg.model.stiffness.init_mode == "descent"):
         descent_start(model, data.x, data.v, cfg.model.stiffness, cfg.model.damping)
         runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
@@ -167,6 +167,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         train, test = _prepare_data(cfg)
         parts = []
     kind = resolve_start(cfg)
+    reach = start_distances(train, test)  # how far the split asks the model to extrapolate
 
     use_threads(cfg.train)  # what fit will set, so that the numerics recorded are those it trains under
     parts = runs.add_numerics(parts, state.epoch if state else 0)
@@ -190,7 +191,6 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             _note(f"the demonstrations pause, so they are retimed: the same paths at the speed "
                   f"min({cfg.data.retime_gain:g}/s × d, {train.meta['timing']['retime_speed']:.4g} {train.units or 'units'}/s), "
                   "d the distance to the end (data.timing=recorded keeps the recorded timing)")
-        reach = start_distances(train, test)
         _note(f"split: the test demonstrations start up to {100 * reach['test_start_distance']:.2g} % of the data's "
               f"extent from the nearest training start (the training starts lie {100 * reach['train_start_spacing']:.2g} % "
               "apart, median); far beyond that the test asks the model to extrapolate")
@@ -199,11 +199,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
                   "units); the saved model is in the data's units")
     warm = first = None
     if state is None:
-        if kind == "from_run":
-            _start(model, kind, data, cfg, scale, progress)
-        torch.manual_seed(cfg.seed)
-        if kind != "from_run":
-            warm, first = _start(model, kind, data, cfg, scale, progress)
+        warm, first = _start(model, kind, data, cfg, scale, progress)
         runs.log.info("start: %s", kind)
 
     if warm is not None:  # the first-order fit, kept for the second order's deployed form
@@ -244,7 +240,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         "timing": "retimed" if "timing" in train.meta else "recorded",
         "length_scale": scale,
         "start": kind,
-        **start_distances(train, test),
+        **reach,
         "model": cfg.model.kind,
         "order": int(model.order),
         "dim": int(train.dim),

@@ -62,7 +62,9 @@ def test_critical_damping_is_one_rule_that_keeps_an_explicit_or_random_damping()
         else:
             assert torch.equal(model.damping().detach(), before)
     first = build_model(ModelConfig(kind="first_order"), 2)
-    critically_damp(first, SPDConfig(init=None))   # a first order has no D: nothing to do
+    before = {k: v.clone() for k, v in first.state_dict().items()}
+    critically_damp(first, SPDConfig(init=None))   # a first order has no D: left as it is
+    assert all(torch.equal(v, first.state_dict()[k]) for k, v in before.items())
 
 
 def test_a_run_records_the_start_and_the_settings_it_ran(data_root, workdir):

@@ -68,7 +68,7 @@ def deploy_key(base: dict, reference: dict, spec: DirectionalSpec, eval_substeps
     if spec.gate_at_rest is not None:
         settings["gate_at_rest"] = float(spec.gate_at_rest)
         if spec.gate_mode != "push":
-            from geods_cli.dynamics.deployed import PULL_ALLOWANCE
+            from geods_cli.dynamics.directional import PULL_ALLOWANCE
 
             # the allowance is a constant of the term: keyed, so a deployment measured with another is not reused
             settings.update(gate_mode=spec.gate_mode, pull_allowance=PULL_ALLOWANCE)
@@ -172,10 +172,11 @@ def _measure(base: dict, reference: dict, spec: DirectionalSpec, label: str, eva
     fields = {"reference_method": reference["method"], "reference_run": reference["train_run"],
               "directional": float(spec.strength), "directional_in_metric": bool(spec.in_metric),
               "directional_norm": spec.norm}
+    shares = asdict(spec)
     for name, value in (("energy_cap", p.energy_cap), ("energy_floor", p.energy_floor),
                         ("descent_budget", p.descent_budget), ("speed_scale", p.speed_scale)):
         if value is not None:   # the spec's share of the data's scale, and the absolute value it gave
-            fields.update({f"directional_{name}": float(asdict(spec)[name]), f"directional_{name}_value": value})
+            fields.update({f"directional_{name}": float(shares[name]), f"directional_{name}_value": value})
     if spec.gate_at_rest is not None:
         fields.update(directional_gate_at_rest=float(spec.gate_at_rest), directional_gate_mode=spec.gate_mode)
     if spec.clamp != DirectionalSpec.clamp or spec.reference_clamp is not None:

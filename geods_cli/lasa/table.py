@@ -185,7 +185,7 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
 
 def stability_note(exp: ExperimentConfig) -> str:
     """The grid-check settings, for the table's caption (horizon, step, integrator)."""
-    from geods_cli.dynamics.deployed import PULL_ALLOWANCE
+    from geods_cli.dynamics.directional import PULL_ALLOWANCE
 
     st = exp.stability
     if not st.enabled:

@@ -140,7 +140,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
         key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
         key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="push")
-    import geods_cli.dynamics.deployed as deployed
+    import geods_cli.dynamics.directional as deployed
 
     pull_key = key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull")
     deployed.PULL_ALLOWANCE, kept = 0.9, deployed.PULL_ALLOWANCE
