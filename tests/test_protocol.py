@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1] / "geods_cli"
 EXEMPT = {
     ("tables/__init__.py", "import_module(f'geods_cli.tables.{_LAZY[name]}')"): "a lazy module attribute",
     ("robot/__init__.py", "importlib.import_module(f'geods_cli.robot.{mod}')"): "a lazy module attribute",
-    ("robot/controllers.py", "osqp"): "a library's version check (osqp 1.0 renamed its settings)",
+    ("robot/controllers/qp.py", "osqp"): "a library's version check (osqp 1.0 renamed its settings)",
     ("obstacles/task.py", "cfg"): "reflection on a dataclass's fields",
     ("config.py", "obj"): "reflection on a dataclass's fields (the config converter)",
     ("config.py", "meta"): "the range metadata of an annotation (annotated_types)",

@@ -9,7 +9,7 @@ from typing import Literal
 import numpy as np
 
 from geods_cli.config import NonNegative, NonNegativeInt, Positive, PositiveInt
-from geods_cli.robot.controllers import ControllerSettings
+from geods_cli.robot.controllers.settings import ControllerSettings
 from geods_cli.robot.demos import ATTRACTOR
 from geods_cli.robot.world import WorldSettings
 
@@ -90,7 +90,7 @@ class SimulateSettings:
     approach : {"joint", "linear"}
         How the flange is brought to the demonstration's start. ``"joint"`` (default): a
         minimum-jerk joint trajectory to an inverse-kinematics configuration of the start,
-        tracked by a computed-torque joint PD (:class:`~geods_cli.robot.episode.ApproachPlan`).
+        tracked by a computed-torque joint PD (:class:`~geods_cli.robot.approach.ApproachPlan`).
         ``"linear"`` (the authors'): the task-space controller follows a linear DS toward the
         start.
     approach_joint_speed : float

@@ -5,7 +5,7 @@ with a push, an unpushed one first as the reference), scores each
 (:func:`~geods_cli.robot.scoring.episode_metrics`) and returns everything as a
 :class:`Simulation`; :func:`geods_cli.robot.report.write_simulation` writes it into a folder.
 Before the first episode every approach is planned
-(:func:`~geods_cli.robot.episode.plan_approaches`), so a demonstration whose start the arm cannot
+(:func:`~geods_cli.robot.workspace.plan_approaches`), so a demonstration whose start the arm cannot
 reach is refused with one line and nothing is simulated.
 
 Reactivity scenarios
@@ -28,12 +28,14 @@ from typing import Sequence
 import numpy as np
 
 from geods_cli.errors import DataError
+from geods_cli.robot.approach import ApproachPlan
 from geods_cli.robot.controllers import AccelerationField, VelocityField, make_controller
 from geods_cli.robot.demos import Demo
-from geods_cli.robot.episode import ApproachPlan, Episode, plan_approaches, run_episode
+from geods_cli.robot.episode import Episode, run_episode
 from geods_cli.robot.model import PandaModel
 from geods_cli.robot.scoring import aggregate_metrics, episode_metrics
 from geods_cli.robot.settings import SimulateSettings
+from geods_cli.robot.workspace import plan_approaches
 from geods_cli.robot.world import PandaWorld
 
 __all__ = ["Simulation", "simulate"]
@@ -102,7 +104,7 @@ def simulate(ds_first: VelocityField | None, ds_second: AccelerationField | None
     ConfigError
         If the controller's order has no DS (e.g. ``qp_id`` without ``ds_second``), or if the
         start of any demonstration is out of the arm's reach
-        (:func:`~geods_cli.robot.episode.plan_approaches`, one line naming it): every
+        (:func:`~geods_cli.robot.workspace.plan_approaches`, one line naming it): every
         approach is planned before the first episode, so nothing is simulated then.
     """
     settings = settings if settings is not None else SimulateSettings()

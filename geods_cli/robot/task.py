@@ -87,7 +87,7 @@ def _settings(cfg: SimulateConfig):
     """The simulation settings: the protocol's (``geods``: tuned for this arm, ``paper``: the
     authors'), the ``sim.*`` overrides on top, validated like every config
     (:func:`geods_cli.config.typed`, keys named ``sim.<field>``), and the scenario switched on."""
-    from geods_cli.robot.controllers import ControllerSettings
+    from geods_cli.robot.controllers.settings import ControllerSettings
     from geods_cli.robot.settings import SimulateSettings
 
     if cfg.protocol == "paper":
@@ -164,7 +164,7 @@ def _obstacle_on_path(loaded, settings, d: ObstacleDeformation):
 
 def run_simulate_task(cfg: SimulateConfig) -> Path:
     from geods_cli.deployment import deploy
-    from geods_cli.robot.episode import plan_approaches
+    from geods_cli.robot.workspace import plan_approaches
     from geods_cli.robot.model import PandaModel
     from geods_cli.robot.report import write_simulation
     from geods_cli.robot.simulate import simulate

@@ -22,7 +22,7 @@ def _rotation_error(R, R_ref) -> float:
 def _check_goal(model, plan, p):
     """The plan's goal configuration puts the flange at p with the tool pointing down, inside
     the joint limits less the margin."""
-    from geods_cli.robot.episode import JOINT_MARGIN, ORIENTATION_TOLERANCE, REACH_TOLERANCE
+    from geods_cli.robot.approach import JOINT_MARGIN, ORIENTATION_TOLERANCE, REACH_TOLERANCE
     from geods_cli.robot.model import HOME_CONFIGURATION
 
     pc, Rc = model.fk(plan.q_goal)
@@ -38,7 +38,7 @@ def _check_goal(model, plan, p):
 def test_goal_configurations_reach_every_shipped_start(model, franka_demos):
     """From home, every shipped demonstration's raised start gets an oriented goal configuration;
     the planned duration follows the joint speed cap."""
-    from geods_cli.robot.episode import plan_approaches
+    from geods_cli.robot.workspace import plan_approaches
     from geods_cli.robot.model import HOME_CONFIGURATION
     from geods_cli.robot.settings import SimulateSettings
 
@@ -59,7 +59,7 @@ def test_goal_configurations_reach_every_shipped_start(model, franka_demos):
 @pytest.mark.parametrize("point", REACHABLE)
 def test_goal_configurations_reach_synthetic_starts(point, model, short_settings):
     from geods_cli.robot.demos import straight_demo
-    from geods_cli.robot.episode import plan_approach
+    from geods_cli.robot.approach import plan_approach
 
     settings = short_settings("qp_ik")
     demo = straight_demo(start=point, end=settings.attractor, n=50, name="point")
@@ -71,7 +71,7 @@ def test_goal_configurations_reach_synthetic_starts(point, model, short_settings
 def test_goal_falls_back_to_position_only_where_the_tool_cannot_point_down(model):
     """Straight above the base the flange cannot point down: the goal is a position-only IK
     solution, still within the reach tolerance."""
-    from geods_cli.robot.episode import REACH_TOLERANCE, goal_configuration
+    from geods_cli.robot.approach import REACH_TOLERANCE, goal_configuration
     from geods_cli.robot.model import HOME_CONFIGURATION
 
     p = np.array([0.1, 0.0, 0.95])
@@ -84,7 +84,7 @@ def test_goal_falls_back_to_position_only_where_the_tool_cannot_point_down(model
 def test_minimum_jerk_reference(model):
     """q_ref runs from q_start to q_goal at rest at both ends, its velocity is the derivative of
     its position and peaks at the joint speed cap."""
-    from geods_cli.robot.episode import ApproachPlan
+    from geods_cli.robot.approach import ApproachPlan
     from geods_cli.robot.model import HOME_CONFIGURATION
 
     q0 = HOME_CONFIGURATION.copy()
@@ -111,7 +111,7 @@ def test_minimum_jerk_reference(model):
 def test_start_demo_without_joints_starts_at_the_goal(model, short_demo, short_settings):
     from dataclasses import replace
 
-    from geods_cli.robot.episode import plan_approach
+    from geods_cli.robot.approach import plan_approach
 
     plan = plan_approach(model, short_demo, short_settings("qp_ik", start="demo"))
     np.testing.assert_array_equal(plan.q_start, plan.q_goal)

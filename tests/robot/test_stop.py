@@ -63,7 +63,7 @@ def test_metrics_record_the_stop_cause_per_episode_and_in_summary(model, short_s
 
 def _plan(model, path, settings):
     from geods_cli.robot.demos import Demo
-    from geods_cli.robot.episode import plan_approaches
+    from geods_cli.robot.workspace import plan_approaches
 
     path = np.asarray(path, float)
     return plan_approaches(model, [Demo(path, None, "mine")], settings)
@@ -100,7 +100,7 @@ def test_an_attractor_reachable_only_with_a_tilted_tool_is_refused(model, short_
     """x* 0.81 m out, low: the flange gets there only with the tool tilted, but the controller
     holds the tool axis it had at the hand-over (down) and would stop short of x*."""
     from geods_cli.errors import ConfigError
-    from geods_cli.robot.episode import REACH_TOLERANCE, goal_configuration
+    from geods_cli.robot.approach import REACH_TOLERANCE, goal_configuration
     from geods_cli.robot.model import HOME_CONFIGURATION
 
     x_star = np.array([0.403, -0.695, 0.103])
