@@ -6,7 +6,7 @@ obstacles, simulate, the LASA table's deployed columns).
 scale; it is the ``deploy`` config group (``conf/deploy/``: ``default``, and ``robot``, the
 authors' absolute robot values). :func:`deploy` builds the deployed form of a trained run,
 :func:`deploy_field` that of any field with its reference (an obstacle-deformed one, say), in
-torch (batches, float64) or numpy (one state at a time, a control loop):
+torch (batches, float64) or numpy (one state or a batch: a control loop), by the same code:
 
 * first order: the speed floor (:class:`~geods_cli.dynamics.deployed.SpeedFloor`): the trained
   paths, never slower than ρ|K(x − x*)|; then, where ``pull.weight`` > 0, the attractor pull
@@ -34,9 +34,8 @@ import torch
 
 from geods_cli.config import DeploySpec, DirectionalSpec
 from geods_cli.data import stack
-from geods_cli.dynamics.deployed import (DirectionalDissipation, DirectionalParams, NumpyDirectional,
-                                         NumpyPull, NumpySpeedFloor, PulledToAttractor, SpeedFloor)
-from geods_cli.dynamics.systems import FirstOrderDS, ManifoldDS
+from geods_cli.dynamics.deployed import DirectionalDissipation, DirectionalParams, PulledToAttractor, SpeedFloor
+from geods_cli.dynamics.systems import ManifoldField
 from geods_cli.errors import ConfigError
 
 __all__ = ["BACKENDS", "DeploySpec", "Deployed", "DirectionalSpec", "Reference", "data_energy", "data_potential",
@@ -71,6 +70,8 @@ class Deployed:
 def _data_max(quantity, model, data) -> float:
     """The largest value of ``quantity(model, x, ẋ)`` over the samples of the demonstrations ``data``."""
     x, v, _ = stack(data)
+    if not isinstance(model, torch.nn.Module):  # a numpy field (NumpyDS)
+        return float(np.max(quantity(model, np.asarray(x, dtype=np.float64), np.asarray(v, dtype=np.float64))))
     with torch.no_grad():
         return float(quantity(model.to(torch.float64), torch.as_tensor(x), torch.as_tensor(v)).max())
 
@@ -152,7 +153,8 @@ def _describe_first(spec: DeploySpec) -> str:
 def deploy_field(system, spec: DeploySpec, train=None, reference=None, backend: str = "torch",
                  source: str = "") -> Deployed:
     """The deployed form of ``system`` (a trained or query-time-modified field; torch, or for
-    ``backend="numpy"`` a :class:`~geods_cli.dynamics.fast.NumpyDS`) under ``spec``.
+    ``backend="numpy"`` a :class:`~geods_cli.dynamics.fast.NumpyDS`) under ``spec``; the terms are
+    the same code in both backends (:mod:`geods_cli.dynamics.arrays`).
 
     A first order gets the speed floor (and the pull); a second order, when ``reference`` (its
     first-order model, in the same backend) is given and λ_dir > 0, directional dissipation toward
@@ -162,8 +164,7 @@ def deploy_field(system, spec: DeploySpec, train=None, reference=None, backend: 
     Raises
     ------
     ConfigError
-        One line naming the setting, where the term refuses the system or the numpy backend has no
-        face for an option.
+        One line naming the setting, where the term refuses the system.
     """
     if backend not in BACKENDS:
         raise ConfigError(f"deploy backend must be one of {BACKENDS}, got {backend!r}")
@@ -171,14 +172,10 @@ def deploy_field(system, spec: DeploySpec, train=None, reference=None, backend: 
         return Deployed(system, "none (deploy.form=none)")
     order = int(system.order)
     if order == 1:
-        if backend == "numpy":
-            out = NumpySpeedFloor(system, spec.speed_floor)
-            out = NumpyPull(out, spec.pull) if spec.pull.weight > 0 else out
-        else:
-            if not isinstance(system, FirstOrderDS):
-                return Deployed(system, f"none (a {type(system).__name__} has no speed floor)")
-            out = SpeedFloor(system, spec.speed_floor)
-            out = PulledToAttractor(out, spec.pull) if spec.pull.weight > 0 else out
+        if not isinstance(system, ManifoldField):
+            return Deployed(system, f"none (a {type(system).__name__} has no speed floor)")
+        out = SpeedFloor(system, spec.speed_floor)
+        out = PulledToAttractor(out, spec.pull) if spec.pull.weight > 0 else out
         return Deployed(out, _describe_first(spec))
     d = spec.directional
     if reference is None:
@@ -187,23 +184,17 @@ def deploy_field(system, spec: DeploySpec, train=None, reference=None, backend: 
     if not d.strength > 0:
         return Deployed(system, "none (deploy.directional.strength=0)")
     toward = f" toward {source}" if source else ""
-    if backend == "numpy":
-        if not d.printed:
-            raise ConfigError("deploy: the single-state numpy form has the printed directional term only (no in_metric, "
-                              "metric norm, energy cap or floor, descent budget, speed scale or gate); use deploy=robot "
-                              "or set those options to null")
-        params = directional_params(d, None, None, None)
-        return Deployed(NumpyDirectional(system, reference, params), f"directional dissipation (lambda {d.strength:g}, "
-                                                                     f"printed){toward}")
-    if not isinstance(system, ManifoldDS) and not d.printed:
+    if not isinstance(system, ManifoldField) and not d.printed:
         return Deployed(system, f"none (a {type(system).__name__} is no manifold system; the deployed directional "
                                 "term's options need its metric and energy)")
+    if backend == "torch":
+        system, reference = system.to(torch.float64), reference.to(torch.float64)
     try:
         params = directional_params(d, system, reference, train)
-        out = DirectionalDissipation(system.to(torch.float64), reference.to(torch.float64), params)
+        out = DirectionalDissipation(system, reference, params)
     except ValueError as err:
         raise ConfigError(f"deploy.directional: {err}") from None
-    return Deployed(out, f"directional dissipation (lambda {d.strength:g}){toward}")
+    return Deployed(out, f"directional dissipation (lambda {d.strength:g}{', printed' if d.printed else ''}){toward}")
 
 
 def deploy(run, spec: DeploySpec = DeploySpec(), backend: str = "torch", kernels=None) -> Deployed:

@@ -99,11 +99,15 @@ def test_a_second_order_is_steered_toward_its_first_order_model_with_data_relati
     assert not off.deployed and isinstance(off.system, SecondOrderDS)
 
 
-def test_the_numpy_backend_is_the_torch_form_at_one_state():
-    """The robot preset through the numpy backend (one state, a control loop) equals the torch form."""
+@pytest.mark.parametrize("spec", [ROBOT_DEPLOY, DeploySpec()], ids=["robot", "default"])
+def test_the_numpy_backend_is_the_torch_form_at_one_state(spec):
+    """The robot preset and the default spec (its smoothing, gate and data-relative settings)
+    through the numpy backend (one state, a control loop) equal the torch form."""
     for order in (1, 2):
         run = _run(order)
-        torch_form, numpy_form = deploy(run, ROBOT_DEPLOY).system, deploy(run, ROBOT_DEPLOY, backend="numpy").system
+        torch_out, numpy_out = deploy(run, spec), deploy(run, spec, backend="numpy")
+        assert torch_out.form == numpy_out.form and numpy_out.deployed
+        torch_form, numpy_form = torch_out.system, numpy_out.system
         rng = np.random.default_rng(order)
         for _ in range(20):
             x, v = rng.normal(size=2), rng.normal(size=2) * 0.3
@@ -116,8 +120,6 @@ def test_the_numpy_backend_is_the_torch_form_at_one_state():
 
 def test_refusals_are_one_line_config_errors():
     run = _run(2)
-    with pytest.raises(ConfigError, match="printed directional term only"):
-        deploy(run, DeploySpec(), backend="numpy")       # the default spec's options have no numpy face
     with pytest.raises(ConfigError, match="backend must be one of"):
         deploy_field(run.model, DeploySpec(), backend="jax")
     with pytest.raises(ConfigError, match="does not exist"):

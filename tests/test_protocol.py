@@ -47,12 +47,13 @@ def test_the_numpy_twin_declares_the_manifold_protocol():
     """The batched numpy twin is a ManifoldField like the torch systems, so the deployed terms take
     either by declaration (no tuple of look-alike classes)."""
     from geods_cli.dynamics import FirstOrderDS, SPDMatrix
-    from geods_cli.dynamics.fast import BatchedNumpyFlow, BatchedNumpySystem, batched, batched_manifold
+    from geods_cli.dynamics.fast import NumpyDS, TorchFacing, TorchFacingManifold, batched, batched_manifold
     from geods_cli.dynamics.flows import EuclideanizingFlow
     from geods_cli.dynamics.systems import Field, ManifoldField
     from geods_cli.geometry import PsiMLP
 
     twin = batched_manifold(FirstOrderDS(PsiMLP(2, (4,)), SPDMatrix(2)))
-    assert isinstance(twin, BatchedNumpySystem) and isinstance(twin, ManifoldField) and isinstance(twin, Field)
+    assert isinstance(twin, TorchFacingManifold) and isinstance(twin, ManifoldField) and isinstance(twin, Field)
+    assert isinstance(twin.field, NumpyDS) and isinstance(twin.field, ManifoldField)
     flow = batched(EuclideanizingFlow(2, n_layers=2, n_features=8))
-    assert isinstance(flow, BatchedNumpyFlow) and isinstance(flow, Field) and not isinstance(flow, ManifoldField)
+    assert isinstance(flow, TorchFacing) and isinstance(flow, Field) and not isinstance(flow, ManifoldField)

@@ -12,21 +12,20 @@ without retraining (docs/design.md §2.6–2.7).
 Each form has one implementation; the directional term lives in :mod:`geods_cli.dynamics.directional`
 and is re-exported here with the others. The torch systems take (B, d) tensors. Built around the numpy
 closed forms of their trained fields (:func:`numpy_twin`) they are the grid check's fast path:
-the same term, the same parameters, numpy fields. The robot's control loop queries one state at
-a time in numpy: :class:`NumpySpeedFloor`, :class:`NumpyDirectional` (the printed form) and
-:class:`NumpyPull` take the same parameters as the torch forms.
+the same term, the same parameters, numpy fields. Each term is written once for torch tensors and
+numpy arrays (:mod:`geods_cli.dynamics.arrays`): around a :class:`~geods_cli.dynamics.fast.NumpyDS`
+it is the robot's control loop's form, at one state (1-D arrays) or a batch.
 """
 
 from __future__ import annotations
 
-import numpy as np
-import torch
 from torch import Tensor
 
 from geods_cli.config import AttractorPull
 from geods_cli.dynamics.directional import (GATE_BAND, GATE_MODES, PULL_ALLOWANCE, DirectionalDissipation,
-                                            DirectionalParams, NumpyDirectional, check_energy_levels, check_gate)
-from geods_cli.dynamics.fast import NumpyDS, batched, batched_manifold
+                                            DirectionalParams, check_energy_levels, check_gate)
+from geods_cli.dynamics import arrays as ar
+from geods_cli.dynamics.fast import batched, batched_manifold
 from geods_cli.dynamics.systems import DynamicalSystem, ManifoldField, Wrapper
 
 __all__ = [
@@ -36,9 +35,6 @@ __all__ = [
     "AttractorPull",
     "DirectionalDissipation",
     "DirectionalParams",
-    "NumpyDirectional",
-    "NumpyPull",
-    "NumpySpeedFloor",
     "PulledToAttractor",
     "SpeedFloor",
     "check_energy_levels",
@@ -93,11 +89,11 @@ class SpeedFloor(Wrapper):
         super().__init__(base)
         self.floor, self.eps = float(floor), float(eps)
 
-    def scale(self, x: Tensor, f: Tensor) -> Tensor:
-        """s(x) of shape (B, 1) given f = base(x)."""
-        flat = ((x - self.attractor) @ self.base.stiffness().t()).norm(dim=-1, keepdim=True)
-        tiny = max(self.eps, torch.finfo(f.dtype).tiny)  # (1e-300 underflows in float32: 0/0 at x*)
-        return (self.floor * flat / f.norm(dim=-1, keepdim=True).clamp_min(tiny)).clamp_min(1.0)
+    def scale(self, x, f):
+        """s(x) of shape (..., 1) given f = base(x) (tensors or arrays)."""
+        flat = ar.norm((x - ar.like(self.base.attractor, x)) @ ar.like(self.base.stiffness(), x).T)
+        tiny = max(self.eps, ar.tiny(f))  # (1e-300 underflows in float32: 0/0 at x*)
+        return ar.clamp_min(self.floor * flat / ar.clamp_min(ar.norm(f), tiny), 1.0)
 
     def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
         f = self.base(x)
@@ -150,62 +146,11 @@ class PulledToAttractor(Wrapper):
         super().__init__(base)
         self.params = params
 
-    def forward(self, x: Tensor, v: Tensor | None = None) -> Tensor:
-        e = x - self.attractor.to(x)
-        fade = torch.exp(-self.params.tau * (e * e).sum(-1, keepdim=True))
+    def forward(self, x, v=None):
+        e = x - ar.like(self.base.attractor, x)
+        fade = ar.exp(-self.params.tau * ar.dot(e, e))
         return self.base(x) - self.params.weight * fade * e
 
     def rebuild(self, base: DynamicalSystem) -> "PulledToAttractor":
         """The same pull on another base system."""
         return PulledToAttractor(base, self.params)
-
-
-class NumpySpeedFloor:
-    """:class:`SpeedFloor` on a first-order manifold field at one state, in numpy (a control loop):
-    ẋ = s(x) f(x), s = max(1, ρ|K(x − x*)|/|f(x)|).
-
-    Parameters
-    ----------
-    base : callable
-        ``base(x)`` on 1-D arrays of length d, with ``K`` (d, d) and ``attractor`` (d,) arrays
-        (e.g. a first-order :class:`~geods_cli.dynamics.fast.NumpyDS`).
-    floor : float
-        ρ > 0.
-    """
-
-    order = 1
-
-    def __init__(self, base, floor: float):
-        if not floor > 0:
-            raise ValueError(f"the speed floor must be positive, got {floor}")
-        if not isinstance(base, NumpyDS) or base.order != 1:
-            raise ValueError("NumpySpeedFloor needs a first-order manifold field with a stiffness K (a NumpyDS)")
-        self.base, self.floor = base, float(floor)
-        self.attractor, self.K = base.attractor, base.K
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        x = np.asarray(x, float)
-        f = self.base(x)
-        flat = float(np.linalg.norm(self.K @ (x - self.attractor)))
-        return max(1.0, self.floor * flat / max(float(np.linalg.norm(f)), 1e-300)) * f
-
-
-class NumpyPull:
-    """:class:`AttractorPull` on a first-order field at one state, in numpy (a control loop).
-
-    Parameters
-    ----------
-    base : callable
-        ``base(x)`` on 1-D arrays of length d, with an ``attractor`` array (e.g.
-        :class:`~geods_cli.dynamics.fast.NumpyDS`).
-    params : AttractorPull
-    """
-
-    order = 1
-
-    def __init__(self, base, params: AttractorPull):
-        self.base, self.weight, self.tau = base, float(params.weight), float(params.tau)
-
-    def __call__(self, x: np.ndarray) -> np.ndarray:
-        e = np.asarray(x, float) - self.base.attractor
-        return self.base(x) - self.weight * np.exp(-self.tau * float(e @ e)) * e

@@ -1,9 +1,9 @@
 """Directional dissipation of a second-order system toward a first-order field (docs/design.md
 §2.6–2.7): ẍ = f(x, ẋ) − λ_dir (ẋ/|ẋ| − f₁(x)/|f₁(x)|) (or G⁻¹ of it), with its options (smoothed
-unit vector, gate at rest, energy cap and floor, descent budget; :class:`DirectionalParams`), in
-torch (:class:`DirectionalDissipation`) and, printed form only, at one state in numpy
-(:class:`NumpyDirectional`). :mod:`geods_cli.dynamics.deployed` re-exports them with the other
-deployed forms.
+unit vector, gate at rest, energy cap and floor, descent budget; :class:`DirectionalParams`), written
+once for torch tensors and numpy arrays (:mod:`geods_cli.dynamics.arrays`): around a torch model, or
+around :class:`~geods_cli.dynamics.fast.NumpyDS` fields at one state or a batch (the robot's control
+loop). :mod:`geods_cli.dynamics.deployed` re-exports it with the other deployed forms.
 """
 
 from __future__ import annotations
@@ -14,11 +14,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from geods_cli.dynamics import arrays as ar
 from geods_cli.dynamics.modifiers import Modifier
 from geods_cli.dynamics.systems import DynamicalSystem, ManifoldField
 
 __all__ = ["GATE_BAND", "GATE_MODES", "PULL_ALLOWANCE", "DirectionalDissipation", "DirectionalParams",
-           "NumpyDirectional", "check_energy_levels", "check_gate"]
+           "check_energy_levels", "check_gate"]
 
 GATE_MODES = ("push", "pull")  # DirectionalParams.gate_mode: what the gate at rest takes away
 PULL_ALLOWANCE = 0.5  # gate_mode="pull": the pull may oppose f1 at rest by up to this share of the push along f1
@@ -71,8 +72,8 @@ def _optional(value) -> float | None:
 
 @dataclass(frozen=True)
 class DirectionalParams:
-    """The parameters of directional dissipation, shared by :class:`DirectionalDissipation` and
-    :class:`NumpyDirectional`. Checked on construction (ValueError naming the setting).
+    """The parameters of :class:`DirectionalDissipation`. Checked on construction (ValueError naming
+    the setting).
 
     Attributes
     ----------
@@ -177,8 +178,8 @@ class DirectionalParams:
         return self.energy_cap is not None or self.energy_floor is not None or self.descent_budget is not None
 
 
-def _unit(u: Tensor, eps: float) -> Tensor:
-    return u / u.norm(dim=-1, keepdim=True).clamp_min(eps)
+def _unit(u, eps: float):
+    return u / ar.clamp_min(ar.norm(u), eps)
 
 
 class DirectionalDissipation(Modifier):
@@ -299,7 +300,7 @@ class DirectionalDissipation(Modifier):
                 raise ValueError(f"a descent budget needs a manifold base (metric: a ManifoldDS) and a reference with a "
                                  f"stiffness K₁ (a FirstOrderDS); {type(base).__name__} / {type(reference).__name__} "
                                  "are not, use descent_budget=None")
-            if not torch.allclose(base.attractor.to(torch.float64), reference.attractor.to(torch.float64)):
+            if not np.allclose(ar.like(base.attractor, np.zeros(0)), ar.like(reference.attractor, np.zeros(0))):
                 raise ValueError("a descent budget needs the base and the reference to share their attractor x*; "
                                  "train both on the same demonstrations")
         if p.gate_at_rest is not None and p.gate_mode == "push" and not manifold:
@@ -312,41 +313,41 @@ class DirectionalDissipation(Modifier):
         below the floor; then, with a descent budget κ, less what its power ⟨ẋ, w⟩_G has beyond
         κ × the reference's descent rate −K₁(x − x*)·ẋ."""
         p = self.params
-        sq, power = self.base.metric_inner(x, torch.stack([v, v]), torch.stack([v, w]))  # |ẋ|²_G, ⟨ẋ, w⟩_G: one ∇ψ
-        nv = sq.clamp_min(0.0).sqrt()
-        speed2 = sq.clamp_min(p.eps ** 2)
+        sq, power = self.base.metric_inner(x, ar.stack([v, v]), ar.stack([v, w]))  # |ẋ|²_G, ⟨ẋ, w⟩_G: one ∇ψ
+        nv = ar.sqrt(ar.clamp_min(sq, 0.0))
+        speed2 = ar.clamp_min(sq, p.eps ** 2)
         if p.energy_cap is not None or p.energy_floor is not None:
-            cut = self._ramp(x, nv) * power.clamp_min(0.0)
+            cut = self._ramp(x, nv) * ar.clamp_min(power, 0.0)
             w, power = w - cut / speed2 * v, power - cut
         if p.descent_budget is not None:
-            grad1 = (x - self.reference.attractor.to(x)) @ self.reference.stiffness().to(x)   # ∇φ₁ (K₁ symmetric)
-            allowed = -p.descent_budget * (grad1 * v).sum(-1, keepdim=True)               # κ × (−φ̇₁)
-            w = w - (power - allowed).clamp_min(0.0) / speed2 * v
+            grad1 = (x - ar.like(self.reference.attractor, x)) @ ar.like(self.reference.stiffness(), x)  # ∇φ₁ (K₁ sym.)
+            allowed = -p.descent_budget * ar.dot(grad1, v)                                          # κ × (−φ̇₁)
+            w = w - ar.clamp_min(power - allowed, 0.0) / speed2 * v
         return w
 
     def _ramp(self, x: Tensor, nv: Tensor) -> Tensor:
         """The cap's and floor's weight in [0, 1] on the energy-raising part of the term."""
         p = self.params
-        energy = 0.5 * nv ** 2 + self.base.potential(x).unsqueeze(-1)   # base.energy, from the norm at hand
-        ramp = torch.zeros_like(energy)
+        energy = 0.5 * nv ** 2 + self.base.potential(x)[..., None]   # base.energy, from the norm at hand
+        ramp = ar.zeros_like(energy)
         if p.energy_cap is not None:
             low = p.energy_cap * (1.0 - p.cap_band)
-            ramp = ((energy - low) / (p.energy_cap - low)).clamp(0.0, 1.0)
+            ramp = ar.clip((energy - low) / (p.energy_cap - low), 0.0, 1.0)
         if p.energy_floor is not None:
             high = p.energy_floor * (1.0 + p.cap_band)
-            ramp = torch.maximum(ramp, ((high - energy) / (high - p.energy_floor)).clamp(0.0, 1.0))
+            ramp = ar.maximum(ramp, ar.clip((high - energy) / (high - p.energy_floor), 0.0, 1.0))
         return ramp
 
     def _speed(self, nv: Tensor) -> Tensor:
         """The length that divides ẋ: max(|ẋ|, eps), or sqrt(|ẋ|² + ε²) with a speed scale."""
         p = self.params
-        return nv.clamp_min(p.eps) if p.speed_scale is None else torch.sqrt(nv * nv + p.speed_scale ** 2)
+        return ar.clamp_min(nv, p.eps) if p.speed_scale is None else ar.sqrt(nv * nv + p.speed_scale ** 2)
 
     def _rest_force(self, x: Tensor, push: Tensor) -> Tensor:
         """The force at rest besides the friction, F: f(x, 0) + λ push (inside G⁻¹: G f(x, 0) + λ push)."""
-        rest = self.base(x, torch.zeros_like(x))
+        rest = self.base(x, ar.zeros_like(x))
         if self.params.in_metric:
-            rest = (self.base.metric(x) @ rest.unsqueeze(-1)).squeeze(-1)
+            rest = (self.base.metric(x) @ rest[..., None])[..., 0]
         return rest + self.params.strength * push
 
     def _rest_weight(self, nv: Tensor) -> Tensor:
@@ -358,32 +359,32 @@ class DirectionalDissipation(Modifier):
         """``push`` less its uphill part along n = K(x − x*) where a state at rest could balance it
         (|F| ≤ λ_dir, ramped out by (1 + GATE_BAND) λ_dir), weighted by ε_g²/(|ẋ|² + ε_g²)."""
         p = self.params
-        n = (x - self.base.attractor.to(x)) @ self.base.stiffness().to(x)      # K symmetric: ∇φ
-        uphill = ((push * n).sum(-1, keepdim=True) / (n * n).sum(-1, keepdim=True).clamp_min(p.eps ** 2))
-        near = ((1.0 + GATE_BAND) - self._rest_force(x, push).norm(dim=-1, keepdim=True) / p.strength) / GATE_BAND
-        weight = near.clamp(0.0, 1.0) * self._rest_weight(nv)
-        return push - weight * uphill.clamp_min(0.0) * n
+        n = (x - ar.like(self.base.attractor, x)) @ ar.like(self.base.stiffness(), x)      # K symmetric: ∇φ
+        uphill = ar.dot(push, n) / ar.clamp_min(ar.dot(n, n), p.eps ** 2)
+        near = ((1.0 + GATE_BAND) - ar.norm(self._rest_force(x, push)) / p.strength) / GATE_BAND
+        weight = ar.clip(near, 0.0, 1.0) * self._rest_weight(nv)
+        return push - weight * ar.clamp_min(uphill, 0.0) * n
 
     def _yield(self, x: Tensor, nv: Tensor, f1: Tensor, push: Tensor) -> Tensor:
         """``gate_mode="pull"``: the acceleration that caps the opposition of the base's rest force
         f(x, 0) to f₁ at ``PULL_ALLOWANCE`` × the push's own acceleration along f₁ at rest,
         weighted like the push gate (:meth:`_rest_weight`)."""
         p = self.params
-        rest = self.base(x, torch.zeros_like(x))
+        rest = self.base(x, ar.zeros_like(x))
         unit = _unit(f1, p.unit_eps)
         drive = p.strength * (self.base.solve_metric(x, push) if p.in_metric else push)  # the push at rest
-        allowed = PULL_ALLOWANCE * (drive * unit).sum(-1, keepdim=True)
-        excess = ((rest * unit).sum(-1, keepdim=True) + allowed).clamp_max(0.0)
+        allowed = PULL_ALLOWANCE * ar.dot(drive, unit)
+        excess = ar.clamp_max(ar.dot(rest, unit) + allowed, 0.0)
         return -self._rest_weight(nv) * excess * unit
 
     def term(self, x: Tensor, v: Tensor) -> Tensor:
         p = self.params
         f1 = self.reference(x)
         if p.norm == "metric":
-            nv, nf = self.base.metric_norm(x, torch.stack([v, f1]))  # one ∇ψ for both
-            push = f1 / nf.clamp_min(p.unit_eps)
+            nv, nf = self.base.metric_norm(x, ar.stack([v, f1]))  # one ∇ψ for both
+            push = f1 / ar.clamp_min(nf, p.unit_eps)
         else:
-            nv, push = v.norm(dim=-1, keepdim=True), _unit(f1, p.unit_eps)
+            nv, push = ar.norm(v), _unit(f1, p.unit_eps)
         if p.gate_at_rest is not None and p.gate_mode == "push":
             push = self._gated(x, nv, push)
         u = v / self._speed(nv) - push
@@ -403,46 +404,16 @@ class DirectionalDissipation(Modifier):
         p = self.params
         with torch.no_grad():
             if p.speed_scale is not None:
-                return torch.zeros(x.shape[0], dtype=torch.bool)
-            rest = self.base(x, torch.zeros_like(x))
+                return ar.zeros_like(x[..., 0]) != 0
+            rest = self.base(x, ar.zeros_like(x))
             f1 = self.reference(x)
             lam = p.strength
             if p.norm == "metric":
-                force = rest + lam * f1 / self.base.metric_norm(x, f1).clamp_min(p.unit_eps)
+                force = rest + lam * f1 / ar.clamp_min(self.base.metric_norm(x, f1), p.unit_eps)
                 return self.base.metric_norm(x, force)[..., 0] <= lam
             if p.in_metric:
-                rest = (self.base.metric(x) @ rest.unsqueeze(-1)).squeeze(-1)
-            return (rest + lam * _unit(f1, p.unit_eps)).norm(dim=-1) <= lam
+                rest = (self.base.metric(x) @ rest[..., None])[..., 0]
+            return ar.norm(rest + lam * _unit(f1, p.unit_eps))[..., 0] <= lam
 
     def rebuild(self, base: DynamicalSystem) -> "DirectionalDissipation":
         return DirectionalDissipation(base, self.reference, self.params)
-
-
-class NumpyDirectional:
-    """:class:`DirectionalDissipation` in its printed form at one state, in numpy (a control loop):
-    ``base(x, v) − λ_dir (v/max(|v|, eps) − f₁/max(|f₁|, unit_eps))``.
-
-    Parameters
-    ----------
-    base, reference : callables
-        The second-order field ``base(x, v)`` and the first-order reference ``reference(x)`` on 1-D
-        arrays of length d (e.g. :class:`~geods_cli.dynamics.fast.NumpyDS`).
-    params : DirectionalParams
-        With no option set (:attr:`DirectionalParams.printed`); ValueError otherwise.
-    """
-
-    order = 2
-
-    def __init__(self, base, reference, params: DirectionalParams):
-        if not params.printed:
-            raise ValueError("the single-state numpy directional dissipation has the printed form only (no in_metric, "
-                             "metric norm, speed scale, gate or power limit)")
-        self.base, self.reference, self.params = base, reference, params
-
-    def __call__(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
-        p = self.params
-        a = self.base(x, v)
-        f = self.reference(x)
-        nf = float(np.sqrt(f @ f))
-        nv = float(np.sqrt(v @ v))
-        return a - p.strength * (v / max(nv, p.eps) - f / max(nf, p.unit_eps))

@@ -8,9 +8,12 @@ A control tick queries the DS at one state; torch's per-call overhead dominates 
     ẋ = −G⁻¹K(x − x*),    ẍ = −G⁻¹(K(x − x*) + Dẋ + g (ẋᵀHẋ))   (n = 1, Sherman–Morrison)
 
 :meth:`NumpyDS.batch` evaluates them for a (B, d) batch (∇ψ by one reverse sweep, ẋᵀHẋ by the
-forward directional pass; a single state is a batch of one), and :func:`batched` wraps it for
-:func:`~geods_cli.dynamics.integrate.rollout` (the grid stability check of the tables; the
-deployed forms around it: :func:`geods_cli.dynamics.deployed.numpy_twin`).
+forward directional pass; a single state is a batch of one). :class:`NumpyDS` also carries the
+metric, stiffness and potential (the manifold protocol on arrays), so the deployed terms, written
+once for both backends (:mod:`geods_cli.dynamics.arrays`), take it as their base. :func:`batched`
+turns it to face torch (:class:`TorchFacing`) for :func:`~geods_cli.dynamics.integrate.rollout`
+(the grid stability check of the tables; the deployed forms around it:
+:func:`geods_cli.dynamics.deployed.numpy_twin`).
 
 Manifold systems: only :class:`~geods_cli.geometry.mlp.PsiMLP` embeddings with one graph component
 are supported. :class:`NumpyFlow` does the same for the Euclideanizing Flows baseline;
@@ -32,11 +35,13 @@ _ACT = {
 }
 
 
-class NumpyDS:
-    """A first- or second-order manifold DS evaluated at one state at a time.
+class NumpyDS(ManifoldField):
+    """A first- or second-order manifold DS in numpy, at one state (1-D arrays of length d) or a
+    batch ((B, d) arrays) alike, with its metric, stiffness and potential (the
+    :class:`~geods_cli.dynamics.systems.ManifoldField` protocol on arrays), so that the deployed
+    terms of :mod:`geods_cli.dynamics.deployed` take it as their base.
 
-    Build with :meth:`from_model`; call ``ds(x)`` (order 1) or ``ds(x, v)`` (order 2) with 1-D
-    arrays of length d.
+    Build with :meth:`from_model`; call ``ds(x)`` (order 1) or ``ds(x, v)`` (order 2).
     """
 
     def __init__(self, weights, biases, activation, K, D, attractor, order, damping_mode="riemannian", kernels=None):
@@ -82,9 +87,53 @@ class NumpyDS:
         return psi[0], g[0], (None if hvv is None else hvv[0])
 
     def __call__(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
-        """ẋ (order 1) or ẍ (order 2) at one state (1-D arrays of length d)."""
-        x = np.asarray(x, dtype=np.float64)[None]
-        return self.batch(x, None if v is None else np.asarray(v, dtype=np.float64)[None])[0]
+        """ẋ (order 1) or ẍ (order 2) at one state (1-D arrays of length d) or a batch ((B, d))."""
+        x = np.asarray(x, dtype=np.float64)
+        v = None if v is None else np.asarray(v, dtype=np.float64)
+        if x.ndim == 1:
+            return self.batch(x[None], None if v is None else v[None])[0]
+        return self.batch(x, v)
+
+    # ------------------------------------------------------------------ the manifold protocol
+
+    def stiffness(self) -> np.ndarray:
+        """K, (d, d)."""
+        return self.K
+
+    def _grad(self, x: np.ndarray) -> np.ndarray:
+        """∇ψ at x, (d,) for a state or (B, d) for a batch."""
+        x = np.asarray(x, dtype=np.float64)
+        g = self.jet_batch(np.atleast_2d(x))[1]
+        return g[0] if x.ndim == 1 else g
+
+    def metric(self, x: np.ndarray) -> np.ndarray:
+        """G(x) = I + ∇ψ∇ψᵀ, (..., d, d)."""
+        g = self._grad(x)
+        return np.eye(g.shape[-1]) + g[..., :, None] * g[..., None, :]
+
+    def solve_metric(self, x: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """G(x)⁻¹w = w − ∇ψ (∇ψ·w)/(1 + |∇ψ|²) (Sherman–Morrison)."""
+        g = self._grad(x)
+        return w - g * ((g * w).sum(-1, keepdims=True) / (1.0 + (g * g).sum(-1, keepdims=True)))
+
+    def metric_norm(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """|v|_G(x) = sqrt(|v|² + (∇ψ·v)²); v (..., d) → (..., 1)."""
+        g = self._grad(x)
+        return np.sqrt((v * v).sum(-1) + (g * v).sum(-1) ** 2)[..., None]
+
+    def metric_inner(self, x: np.ndarray, u: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """⟨u, w⟩_G(x) = u·w + (∇ψ·u)(∇ψ·w); u, w (..., d) → (..., 1)."""
+        g = self._grad(x)
+        return ((u * w).sum(-1) + (g * u).sum(-1) * (g * w).sum(-1))[..., None]
+
+    def potential(self, x: np.ndarray) -> np.ndarray:
+        """φ = ½(x − x*)ᵀK(x − x*), shape x.shape[:-1]."""
+        e = np.asarray(x, dtype=np.float64) - self.attractor
+        return 0.5 * ((e @ self.K) * e).sum(-1)
+
+    def energy(self, x: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """V = ½|v|²_G(x) + φ(x), shape x.shape[:-1]."""
+        return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
 
     # ------------------------------------------------------------------ batches of states
 
@@ -137,7 +186,7 @@ class NumpyDS:
         return out
 
 
-class NumpyFlow:
+class NumpyFlow(Field):
     r"""A Euclideanizing Flow (:class:`~geods_cli.dynamics.flows.EuclideanizingFlow`) evaluated in
     numpy on (B, d) batches: the same closed forms (coupling chain forward with each layer's
     :math:`C` and :math:`e^{s}`, then the inverse-Jacobian solves in reverse order), with
@@ -187,6 +236,11 @@ class NumpyFlow:
             y[:, l["b"]] = y[:, l["b"]] * np.exp(s) + out[:, l["n_b"]:]
         return y
 
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        """ẋ at one state (d,) or a batch (B, d)."""
+        x = np.asarray(x, dtype=np.float64)
+        return self.batch(x[None])[0] if x.ndim == 1 else self.batch(x)
+
     def batch(self, x: np.ndarray) -> np.ndarray:
         """ẋ = −J_Φ(x)⁻¹ ∇V(Φ(x)) (or Rana's normalised field) at a batch x (B, d)."""
         import torch
@@ -215,102 +269,75 @@ class NumpyFlow:
         return v / self.scale
 
 
-class BatchedNumpyFlow(Field):
-    """A torch-facing wrapper of :meth:`NumpyFlow.batch` for :func:`~geods_cli.dynamics.integrate.rollout`."""
+class TorchFacing(Field):
+    """A numpy field (:class:`NumpyFlow`, or :class:`NumpyDS` through :class:`TorchFacingManifold`)
+    on (B, d) float64 tensors, for :func:`~geods_cli.dynamics.integrate.rollout` and the torch
+    faces of the deployed terms: each call converts its tensors to arrays and back, nothing else."""
 
-    order = 1
-
-    def __init__(self, flow: NumpyFlow):
+    def __init__(self, field):
         import torch
 
-        self.flow, self.dim = flow, flow.dim
-        self.attractor = torch.as_tensor(flow.attractor, dtype=torch.float64)
+        self.field, self.order, self.dim = field, field.order, field.dim
+        self.attractor = torch.as_tensor(field.attractor, dtype=torch.float64)
 
-    def __call__(self, x):
+    @staticmethod
+    def _out(a):
         import torch
 
-        return torch.from_numpy(self.flow.batch(x.detach().cpu().numpy()))
+        return torch.from_numpy(np.asarray(a, dtype=np.float64))
 
-
-class BatchedNumpySystem(ManifoldField):
-    """A torch-facing wrapper of :meth:`NumpyDS.batch` for :func:`~geods_cli.dynamics.integrate.rollout`:
-    (B, d) float64 tensors in and out, ``order``/``attractor``/``dim`` like a DynamicalSystem."""
-
-    def __init__(self, ds: NumpyDS):
-        import torch
-
-        self.ds, self.order, self.dim = ds, ds.order, ds.dim
-        self.attractor = torch.as_tensor(ds.attractor, dtype=torch.float64)
-        self._K = torch.as_tensor(ds.K, dtype=torch.float64)
-
-    def stiffness(self):
-        """K as a (d, d) float64 tensor (for :class:`~geods_cli.dynamics.deployed.SpeedFloor`)."""
-        return self._K
-
-    def potential(self, x):
-        """φ = ½(x − x*)ᵀK(x − x*) on (B, d) float64 tensors, shape (B,)."""
-        e = x - self.attractor
-        return 0.5 * ((e @ self._K) * e).sum(-1)
-
-    def energy(self, x, v):
-        """V = ½|v|²_G(x) + φ(x) on (B, d) float64 tensors, shape (B,)."""
-        return 0.5 * self.metric_norm(x, v)[..., 0] ** 2 + self.potential(x)
-
-    def metric(self, x):
-        """G(x) = I + ∇ψ∇ψᵀ on (B, d) float64 tensors, shape (B, d, d)."""
-        import torch
-
-        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
-        return torch.from_numpy(np.eye(g.shape[-1]) + g[:, :, None] * g[:, None, :])
-
-    def solve_metric(self, x, w):
-        """G(x)⁻¹w on (B, d) float64 tensors (for directional dissipation inside the metric)."""
-        import torch
-
-        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
-        w = w.detach().cpu().numpy()
-        return torch.from_numpy(w - g * ((g * w).sum(-1) / (1.0 + (g * g).sum(-1)))[:, None])
-
-    def metric_norm(self, x, v):
-        """|v|_G(x) = sqrt(|v|² + (∇ψ·v)²) on float64 tensors; v (..., B, d) → (..., B, 1)."""
-        import torch
-
-        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
-        v = v.detach().cpu().numpy()
-        return torch.from_numpy(np.sqrt((v * v).sum(-1) + (g * v).sum(-1) ** 2)[..., None])
-
-    def metric_inner(self, x, u, w):
-        """⟨u, w⟩_G(x) = u·w + (∇ψ·u)(∇ψ·w) on float64 tensors; u, w (..., B, d) → (..., B, 1)."""
-        import torch
-
-        _, g, _ = self.ds.jet_batch(x.detach().cpu().numpy())
-        u, w = u.detach().cpu().numpy(), w.detach().cpu().numpy()
-        return torch.from_numpy(((u * w).sum(-1) + (g * u).sum(-1) * (g * w).sum(-1))[..., None])
+    @staticmethod
+    def _in(t):
+        return None if t is None else t.detach().cpu().numpy()
 
     def __call__(self, x, v=None):
-        import torch
-
-        return torch.from_numpy(self.ds.batch(x.detach().cpu().numpy(), None if v is None else v.detach().cpu().numpy()))
+        return self._out(self.field(self._in(x)) if v is None else self.field(self._in(x), self._in(v)))
 
 
-def batched_manifold(model) -> BatchedNumpySystem | None:
+class TorchFacingManifold(TorchFacing, ManifoldField):
+    """:class:`TorchFacing` of a :class:`NumpyDS`, with its metric, stiffness and potential."""
+
+    def stiffness(self):
+        """K as a (d, d) float64 tensor."""
+        return self._out(self.field.K)
+
+    def metric(self, x):
+        return self._out(self.field.metric(self._in(x)))
+
+    def solve_metric(self, x, w):
+        return self._out(self.field.solve_metric(self._in(x), self._in(w)))
+
+    def metric_norm(self, x, v):
+        return self._out(self.field.metric_norm(self._in(x), self._in(v)))
+
+    def metric_inner(self, x, u, w):
+        return self._out(self.field.metric_inner(self._in(x), self._in(u), self._in(w)))
+
+    def potential(self, x):
+        return self._out(self.field.potential(self._in(x)))
+
+    def energy(self, x, v):
+        return self._out(self.field.energy(self._in(x), self._in(v)))
+
+
+def batched_manifold(model) -> TorchFacingManifold | None:
     """A plain first- or second-order manifold DS (exactly a FirstOrderDS or SecondOrderDS) with a
-    one-component PsiMLP as a :class:`BatchedNumpySystem`, else None."""
+    one-component PsiMLP as its :class:`NumpyDS` facing torch, else None."""
     if type(model) not in (FirstOrderDS, SecondOrderDS):
         return None
     try:
-        return BatchedNumpySystem(NumpyDS.from_model(model))
+        return TorchFacingManifold(NumpyDS.from_model(model))
     except TypeError:
         return None
 
 
 def batched(model):
     """The numpy batch path of a trained ``model`` when it has one, else None: a Euclideanizing Flow
-    becomes a :class:`BatchedNumpyFlow`, a plain manifold DS a :class:`BatchedNumpySystem`
-    (:func:`batched_manifold`). The deployed forms of these have theirs too
+    becomes its :class:`NumpyFlow`, a plain manifold DS its :class:`NumpyDS` (:func:`batched_manifold`),
+    each facing torch (:class:`TorchFacing`). The deployed forms of these have theirs too
     (:func:`geods_cli.dynamics.deployed.numpy_twin`)."""
     from geods_cli.dynamics.flows import EuclideanizingFlow
 
     if type(model) is EuclideanizingFlow:
-        return BatchedNumpyFlow(NumpyFlow.from_model(model))
+        return TorchFacing(NumpyFlow.from_model(model))
     return batched_manifold(model)

@@ -30,8 +30,9 @@ DAMPING_MODES = ("riemannian", "euclidean")
 
 class Field(ABC):
     """The declared protocol of a vector field the integrators and checks take: ``order`` (1: ẋ = f(x);
-    2: ẍ = f(x, ẋ)), ``dim``, ``attractor`` (a (d,) tensor) and a call on (B, d) tensors. Declared by
-    every :class:`DynamicalSystem` and by the batched numpy twins of :mod:`geods_cli.dynamics.fast`."""
+    2: ẍ = f(x, ẋ)), ``dim``, ``attractor`` (a (d,) tensor, or array for a numpy field) and a call on
+    (B, d) tensors (arrays). Declared by every :class:`DynamicalSystem` and by the numpy fields of
+    :mod:`geods_cli.dynamics.fast`."""
 
     order: int
     dim: int
@@ -41,8 +42,9 @@ class Field(ABC):
 class ManifoldField(Field):
     """A field on the graph of ψ that carries its metric G(x) = I + ∇ψ∇ψᵀ, its stiffness K
     (``stiffness()``, a (d, d) tensor) and the potential φ = ½(x − x*)ᵀK(x − x*): what the deployed
-    terms that need G, K or φ take. Declared by :class:`ManifoldDS` and by its batched numpy twin
-    (:class:`~geods_cli.dynamics.fast.BatchedNumpySystem`)."""
+    terms that need G, K or φ take. Declared by :class:`ManifoldDS`, by its numpy closed forms
+    (:class:`~geods_cli.dynamics.fast.NumpyDS`, on arrays) and by those facing torch
+    (:class:`~geods_cli.dynamics.fast.TorchFacingManifold`)."""
 
     @abstractmethod
     def metric(self, x: Tensor) -> Tensor:

@@ -3,7 +3,7 @@
 Directional dissipation, as printed (added to ẍ), inside the metric (added to the force under
 G⁻¹) and with metric unit vectors (ẋ/|ẋ|_G − f₁/|f₁|_G added to ẍ): the oracle of each term, and
 what each does to the energy V = ½ẋᵀGẋ + φ. The speed floor: the first-order flow reparametrised
-in time, never slower than ρ|K(x − x*)|. The single-state numpy twins of the robot's control loop.
+in time, never slower than ρ|K(x − x*)|. Each term is one code for torch models and their numpy closed forms (the robot's control loop).
 """
 
 import copy
@@ -15,8 +15,7 @@ import torch
 
 from geods_cli.dynamics import FirstOrderDS, SecondOrderDS, SPDMatrix
 from geods_cli.dynamics.deployed import (PULL_ALLOWANCE, AttractorPull, DirectionalDissipation, DirectionalParams,
-                                         NumpyDirectional, NumpyPull, NumpySpeedFloor, SpeedFloor,
-                                         numpy_twin)
+                                         PulledToAttractor, SpeedFloor, numpy_twin)
 from geods_cli.dynamics.fast import NumpyDS, batched
 from geods_cli.dynamics.integrate import rollout
 from geods_cli.dynamics.modifiers import ExponentialDissipation
@@ -680,50 +679,74 @@ def test_speed_floor_rejects_a_second_order_base_and_a_non_positive_floor():
 # --------------------------------------------------------------------------------------------
 
 
-def test_numpy_directional_is_the_printed_term_at_one_state():
-    """NumpyDirectional on NumpyDS fields equals the torch term with the same parameters (the
-    robot's: a speed clamp eps and |f₁| clamped at reference_eps), and refuses the other forms."""
+def _states(n: int, seed: int):
+    g = torch.Generator().manual_seed(seed)
+    x = torch.randn(n, 2, dtype=torch.float64, generator=g)
+    v = torch.randn(n, 2, dtype=torch.float64, generator=g) * torch.logspace(-3, 0, n, dtype=torch.float64)[:, None]
+    return x, v
+
+
+@pytest.mark.parametrize("params", [
+    DirectionalParams(15.0, eps=0.05, reference_eps=1e-12),                       # the robot's printed term
+    DirectionalParams(20.0, speed_scale=0.1, gate_at_rest=1.0, gate_mode="pull"),  # the default deployment's
+    DirectionalParams(20.0, speed_scale=0.1, gate_at_rest=1.0, gate_mode="push", in_metric=True),
+    DirectionalParams(20.0, norm="metric", energy_cap=2.0, energy_floor=0.2, descent_budget=0.5),
+], ids=["printed", "pull-gate", "push-gate-in-metric", "metric-cap-floor-budget"])
+def test_directional_term_is_one_code_for_torch_and_numpy(params):
+    """DirectionalDissipation around NumpyDS fields (numpy arrays, the robot's control loop) equals
+    the same term around the torch models, at one state and for a batch, for every option."""
     second, first = _pair(seed=4)
-    params = DirectionalParams(15.0, eps=0.05, reference_eps=1e-12)
     torch_dd = DirectionalDissipation(second, first, params)
-    twin = NumpyDirectional(NumpyDS.from_model(second), NumpyDS.from_model(first), params)
-    assert twin.order == 2
-    x = torch.randn(20, 2, dtype=torch.float64)
-    v = torch.randn(20, 2, dtype=torch.float64) * torch.logspace(-3, 0, 20, dtype=torch.float64)[:, None]
+    numpy_dd = DirectionalDissipation(NumpyDS.from_model(second), NumpyDS.from_model(first), params)
+    assert numpy_dd.order == 2
+    x, v = _states(20, 0)
     with torch.no_grad():
         ref = torch_dd(x, v).numpy()
-    got = np.stack([twin(xi, vi) for xi, vi in zip(x.numpy(), v.numpy())])
-    np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-10)
-    with pytest.raises(ValueError, match="printed form only"):
-        NumpyDirectional(NumpyDS.from_model(second), NumpyDS.from_model(first), DirectionalParams(speed_scale=0.1))
+        held = torch_dd.stuck_at_rest(x).numpy()
+    batch = numpy_dd(x.numpy(), v.numpy())
+    assert isinstance(batch, np.ndarray)
+    np.testing.assert_allclose(batch, ref, rtol=1e-10, atol=1e-10)
+    single = np.stack([numpy_dd(xi, vi) for xi, vi in zip(x.numpy(), v.numpy())])
+    np.testing.assert_allclose(single, ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_array_equal(numpy_dd.stuck_at_rest(x.numpy()), held)
+    assert not np.allclose(batch, NumpyDS.from_model(second)(x.numpy(), v.numpy()))  # the term acts
 
 
-def test_numpy_pull_adds_the_fading_linear_pull():
+def test_attractor_pull_is_one_code_for_torch_and_numpy():
+    """PulledToAttractor adds the fading linear pull, the same around a NumpyDS (arrays) as around
+    the torch model, and nothing at x*."""
     first = _random_first(5)
     fast = NumpyDS.from_model(first)
-    pulled = NumpyPull(fast, AttractorPull(weight=2.0, tau=3.0))
+    params = AttractorPull(weight=2.0, tau=3.0)
+    pulled = PulledToAttractor(fast, params)
     assert pulled.order == 1
     x = np.array([0.4, -0.7])
     e = x - fast.attractor
-    np.testing.assert_array_equal(pulled(x), fast(x) - 2.0 * np.exp(-3.0 * float(e @ e)) * e)
+    np.testing.assert_allclose(pulled(x), fast(x) - 2.0 * np.exp(-3.0 * float(e @ e)) * e, rtol=1e-14)
     np.testing.assert_array_equal(pulled(fast.attractor), fast(fast.attractor))
+    xs, _ = _states(30, 1)
+    with torch.no_grad():
+        ref = PulledToAttractor(first, params)(xs).numpy()
+    np.testing.assert_allclose(pulled(xs.numpy()), ref, rtol=1e-10, atol=1e-14)
 
 
-def test_numpy_speed_floor_is_the_torch_speed_floor_at_one_state():
-    """NumpySpeedFloor on a NumpyDS field equals SpeedFloor on the torch model, where the floor acts
+def test_speed_floor_is_one_code_for_torch_and_numpy():
+    """SpeedFloor on a NumpyDS field (arrays, one state or a batch) equals SpeedFloor on the torch
+    model, where the floor acts
     and where it does not (a large and a small ρ), and refuses a second order or a bad floor."""
     first = _random_first(6)
     x = torch.randn(30, 2, dtype=torch.float64) * torch.logspace(-3, 1, 30, dtype=torch.float64)[:, None]
     for rho in (0.02, 5.0):
         with torch.no_grad():
             ref = SpeedFloor(first, rho)(x).numpy()
-        twin = NumpySpeedFloor(NumpyDS.from_model(first), rho)
+        twin = SpeedFloor(NumpyDS.from_model(first), rho)
         got = np.stack([twin(xi) for xi in x.numpy()])
         np.testing.assert_allclose(got, ref, rtol=1e-10, atol=1e-14)
+        np.testing.assert_allclose(twin(x.numpy()), ref, rtol=1e-10, atol=1e-14)
     fast = NumpyDS.from_model(first)
-    assert not np.allclose(NumpySpeedFloor(fast, 5.0)(x[0].numpy()), fast(x[0].numpy()))  # the floor acts
+    assert not np.allclose(SpeedFloor(fast, 5.0)(x[0].numpy()), fast(x[0].numpy()))  # the floor acts
     second, _ = _pair(seed=4)
     with pytest.raises(ValueError, match="first-order"):
-        NumpySpeedFloor(NumpyDS.from_model(second), 0.02)
+        SpeedFloor(NumpyDS.from_model(second), 0.02)
     with pytest.raises(ValueError, match="positive"):
-        NumpySpeedFloor(fast, 0.0)
+        SpeedFloor(fast, 0.0)

@@ -95,7 +95,7 @@ def test_numpy_flow_equals_torch_and_rolls_out_identically(variant, d):
     """The numpy Euclideanizing Flow (the grid check's fast path) against the torch model: field
     values to 1e-10 away from identity (random output layers, a normalisation, an attractor off the
     origin), and the same Euler rollout."""
-    from geods_cli.dynamics.fast import BatchedNumpyFlow, NumpyFlow, batched
+    from geods_cli.dynamics.fast import NumpyFlow, TorchFacing, batched
     from geods_cli.dynamics.flows import EuclideanizingFlow
     from geods_cli.dynamics.integrate import rollout
 
@@ -110,7 +110,7 @@ def test_numpy_flow_equals_torch_and_rolls_out_identically(variant, d):
             flow.log_speed.fill_(0.4)
     flow.set_normalisation(torch.linspace(-0.2, 0.1, d, dtype=torch.float64), 0.7)
     fast = batched(flow)
-    assert isinstance(fast, BatchedNumpyFlow)
+    assert isinstance(fast, TorchFacing) and isinstance(fast.field, NumpyFlow)
     x = torch.randn(64, d, dtype=torch.float64)
     with torch.no_grad():
         ref = flow(x)
