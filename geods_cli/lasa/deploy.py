@@ -48,33 +48,15 @@ _METRIC_PREFIXES = ("rmse_", "cs_", "dtwd_", "stability_", "final_distance", "te
 
 
 def deploy_key(base: dict, reference: dict, spec: DirectionalSpec, eval_substeps: int = 1) -> str:
-    """8 hex digits naming one deployment ``spec`` of ``base`` steered by ``reference`` (and, with
-    ``eval_substeps`` > 1, its evaluation in that many integrator steps per sample). An option at
-    its printed-form value is left out of the hash, so a deployment keeps its key as options are
-    added."""
-    settings = {"base": base.get("key"), "reference": reference.get("key"), "directional": float(spec.strength)}
-    if spec.in_metric:
-        settings["in_metric"] = True
-    if spec.norm != "euclidean":
-        settings["norm"] = spec.norm
-    options = asdict(spec)
-    for name in ("energy_cap", "energy_floor", "descent_budget"):
-        if options[name] is not None:
-            settings[name] = float(options[name])
-    if int(eval_substeps) != 1:
-        settings["eval_substeps"] = int(eval_substeps)
-    if spec.speed_scale is not None:
-        settings["speed_scale"] = float(spec.speed_scale)
-    if spec.gate_at_rest is not None:
-        settings["gate_at_rest"] = float(spec.gate_at_rest)
-        if spec.gate_mode != "push":
-            from geods_cli.dynamics.directional import PULL_ALLOWANCE
+    """8 hex digits naming one deployment ``spec`` of ``base`` steered by ``reference`` and its
+    evaluation in ``eval_substeps`` integrator steps per sample: every option of the spec, the
+    term's constant :data:`~geods_cli.dynamics.directional.PULL_ALLOWANCE` and the two jobs' keys
+    (versioned: :mod:`geods_cli.tables.jobspec`)."""
+    from geods_cli.dynamics.directional import PULL_ALLOWANCE
 
-            # the allowance is a constant of the term: keyed, so a deployment measured with another is not reused
-            settings.update(gate_mode=spec.gate_mode, pull_allowance=PULL_ALLOWANCE)
-    if spec.clamp != DirectionalSpec.clamp or spec.reference_clamp is not None:
-        settings.update(clamp=float(spec.clamp), reference_clamp=spec.reference_clamp)
-    blob = json.dumps(settings, sort_keys=True).encode()
+    settings = {"base": base.get("key"), "reference": reference.get("key"), "spec": asdict(spec),
+                "pull_allowance": PULL_ALLOWANCE, "eval_substeps": int(eval_substeps)}
+    blob = json.dumps(settings, sort_keys=True, default=str).encode()
     return hashlib.sha1(blob).hexdigest()[:8]
 
 
@@ -125,7 +107,8 @@ def _measured(base: dict, loaded, model, label: str, folder: Path, fields: dict,
     system whose grid check (which the evaluation's sub-steps do not change) is reused."""
     from geods_cli.dynamics.deployed import DirectionalDissipation
     from geods_cli.evaluation import evaluate
-    from geods_cli.tables.jobs import STABILITY, _stability, record_spec
+    from geods_cli.tables.jobs import _stability
+    from geods_cli.tables.jobspec import STABILITY, record_spec
 
     spec = record_spec(base)
     folder.mkdir(parents=True, exist_ok=True)

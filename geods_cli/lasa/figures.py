@@ -13,7 +13,7 @@ import numpy as np
 
 from geods_cli.report import fmt
 from geods_cli.tables.builders import METHOD_LABEL
-from geods_cli.tables.jobs import stability_file
+from geods_cli.tables.jobspec import stability_file
 
 __all__ = ["overview", "streamlines", "write_figures"]
 

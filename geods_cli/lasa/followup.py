@@ -58,7 +58,7 @@ import numpy as np
 
 from geods_cli import runs
 from geods_cli.lasa.posthoc import measure_all
-from geods_cli.tables.jobs import record_spec, stability_file
+from geods_cli.tables.jobspec import record_spec, stability_file
 
 __all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS", "EXACT_FIELDS"]
 

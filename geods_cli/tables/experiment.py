@@ -15,7 +15,7 @@ from pathlib import Path
 from geods_cli.compose import compose_typed
 from geods_cli.config import TrainConfig
 from geods_cli.errors import ConfigError, GeodsError
-from geods_cli.tables.jobs import job_dir, make_spec
+from geods_cli.tables.jobspec import job_dir, make_spec
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["expand_rows", "compose_train", "experiment_jobs", "ensure_datasets", "table_methods"]

@@ -14,10 +14,11 @@ measure). Its directory is deterministic::
         metrics.json      the job's record, written last (atomically): present = finished
         error.txt         the last exception, when the job failed for another reason
 
-``key`` hashes everything that determines the result (the train config, the evaluation and
-recovery settings), so a changed hyperparameter or profile never reuses a stale run, while an
-interrupted reproduction reuses every finished job and resumes an interrupted training from its
-checkpoint (``geods train resume=``). Only this module knows the layout.
+The spec and its versioned ``key`` are :mod:`geods_cli.tables.jobspec`'s: the key hashes everything
+that determines the result, so a changed hyperparameter, profile or code version never reuses a
+stale run, while an interrupted reproduction reuses every finished job and resumes an interrupted
+training from its checkpoint (``geods train resume=``). Only this module knows the folder's layout;
+the atomic writes are :mod:`geods_cli.tables.atomic`'s.
 
 A process killed at any moment (``kill -9``) leaves nothing a rerun trusts but should not: every
 file the rerun decides "finished" from is written whole or not at all (a temporary file moved into
@@ -35,7 +36,6 @@ held, it skips the job (:class:`JobLocked`) and comes back to it after its other
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 import os
@@ -49,11 +49,13 @@ import numpy as np
 import torch
 
 from geods_cli import runs
-from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, to_dict, typed
+from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, typed
 from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
+from geods_cli.tables.atomic import fsync, sync_tree, write_atomic
 from geods_cli.tables.builders import regressed
+from geods_cli.tables.jobspec import (FORMAT, SPEC, STABILITY, job_dir, job_key, make_spec, record_spec,
+                                      regression_factor, stability_file)
 from geods_cli.tables.lock import Lock
-from geods_cli.tables.schema import REGRESSION_FACTOR
 
 __all__ = [
     "RECORD",
@@ -72,106 +74,10 @@ __all__ = [
 ]
 
 RECORD = runs.METRICS
-SPEC = "job.json"
 ERROR = "error.txt"
 LOCK = "lock"
 EVAL = "eval"
-FORMAT = 1
 FINAL_STATUSES = ("done", "diverged")
-
-# Keys of the train config that do not change the result (and so do not enter the job key).
-_VOLATILE_TRAIN = ("run_dir", "name", "resume")
-_VOLATILE_SETTINGS = ("threads", "checkpoint_every", "compile")  # equal results within float32 rounding
-
-
-def make_spec(
-    experiment: str, row: str, method: str, rep: int, train: TrainConfig, *,
-    evaluate: bool = True, eval_dt: float = 0.01, eval_horizon: float = 20.0, test_mse: bool = False,
-    stability: dict | None = None, recovery: dict | None = None, info: dict | None = None,
-) -> dict:
-    """The JSON spec of one job (see the module docstring)."""
-    spec = {
-        "format": FORMAT,
-        "experiment": experiment, "row": row, "method": method, "rep": int(rep),
-        "train": to_dict(train),
-        "evaluate": bool(evaluate), "eval": {"dt": float(eval_dt), "horizon": float(eval_horizon)},
-        "test_mse": bool(test_mse),
-        "stability": stability if stability and stability.get("enabled") else None,
-        "recovery": recovery or {"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": None,
-                                 "regression_factor": None},
-        "info": info or {},
-    }
-    spec["key"] = job_key(spec)
-    return spec
-
-
-def regression_factor(spec: dict) -> float | None:
-    """The spec's ``recovery.regression_factor`` (the default where an older spec lacks it; None: off)."""
-    return spec["recovery"].get("regression_factor", REGRESSION_FACTOR)
-
-
-def job_key(spec: dict) -> str:
-    """8 hex digits of the SHA-1 of what determines the job's result."""
-    train = json.loads(json.dumps(spec["train"]))
-    for k in _VOLATILE_TRAIN:
-        train.pop(k, None)
-    for k in _VOLATILE_SETTINGS:
-        train.get("train", {}).pop(k, None)
-    if not train.get("data", {}).get("settle_tail"):  # off (the default): keys of older jobs unchanged
-        train.get("data", {}).pop("settle_tail", None)
-    data = train.get("data", {})
-    if "length_scale" in data and data["length_scale"] is None:  # auto (the default; 1 on the tables' sets): keys unchanged
-        data.pop("length_scale")
-    data.pop("end_spread_warning", None)  # a warning's threshold: it changes no result
-    if train.get("start") == "auto":  # the start its other settings select (the default): keys unchanged
-        train.pop("start")
-    if data.get("timing") == "auto" and data.get("retime_gain") == 1.0 and data.get("retime_speed") is None:
-        for k in ("timing", "retime_gain", "retime_speed"):  # the default (the tables' sets never pause): keys unchanged
-            data.pop(k)
-    if not train.get("train", {}).get("keep_best", True):  # the last iterate (the default): keys unchanged
-        train["train"].pop("keep_best")
-    if not train.get("train", {}).get("warm_start", True):  # no first-order warm start (the default): keys unchanged
-        train["train"].pop("warm_start")
-    if train.get("train", {}).get("stall_window", 0) is None:  # no stall rule (the paper's budget): keys unchanged
-        train["train"].pop("stall_window")
-        train["train"].pop("stall_improvement", None)
-    if train.get("data", {}).get("split_index") is None:  # the seeded split (the default): keys unchanged
-        train.get("data", {}).pop("split_index", None)
-    for part in ("stiffness", "damping"):  # the fixed start (the default): keys of older jobs unchanged
-        spd = train.get("model", {}).get(part, {})
-        if spd.get("init_mode") == "fixed":
-            spd.pop("init_mode")
-    recovery = dict(spec["recovery"])
-    if recovery.get("regression_factor", REGRESSION_FACTOR) == REGRESSION_FACTOR:  # the default: keys unchanged
-        recovery.pop("regression_factor", None)  # (a cached record that regressed is retried: is_complete)
-    stability = spec["stability"]
-    if stability and stability.get("method") is None:  # the default integrator: keys of older jobs unchanged
-        stability = {k: v for k, v in stability.items() if k != "method"}
-    relevant = {
-        "format": spec.get("format", FORMAT), "train": train, "evaluate": spec["evaluate"], "eval": spec["eval"],
-        "test_mse": spec["test_mse"], "stability": stability, "recovery": recovery,
-    }
-    blob = json.dumps(relevant, sort_keys=True, default=str).encode()
-    return hashlib.sha1(blob).hexdigest()[:8]
-
-
-def job_dir(jobs_root: Path, spec: dict) -> Path:
-    """``<jobs_root>/<experiment>/<row>/<method>/rep<k>-<key>``."""
-    safe = lambda s: runs._slug(str(s)) or "_"  # noqa: E731
-    return Path(jobs_root) / safe(spec["experiment"]) / safe(spec["row"]) / safe(spec["method"]) / f"rep{spec['rep']}-{spec['key']}"
-
-
-def record_spec(record: dict) -> dict:
-    """The spec (``job.json``) of the job a finished record came from; a deployed record (see
-    :mod:`geods_cli.lasa.deploy`) gives its base job's."""
-    return json.loads((Path(record["train_run"]).parent / SPEC).read_text())
-
-
-def stability_file(record: dict) -> Path:
-    """Where a finished record's grid rollouts are: its own ``stability_npz`` (deployed records)
-    or the job folder's ``stability.npz``."""
-    return Path(record.get("stability_npz") or Path(record["train_run"]).parent / STABILITY)
-
 
 def read_record(folder: Path) -> dict | None:
     """The job's record, or None when the job has not finished (or its record is unreadable)."""
@@ -222,38 +128,6 @@ def wait_until_free(folder: Path) -> None:
 
 class JobLocked(Exception):
     """The job is being run by another process (it holds the job folder's lock)."""
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _write_atomic(path: Path, write) -> None:
-    """``write(binary file)`` into a temporary file beside ``path``, flushed to disk, then moved onto
-    ``path``: a reader (or a process killed half-way) sees the old file or the new one, never a part."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as fh:
-            write(fh)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def _sync_tree(folder: Path) -> None:
-    """Flush every file and folder under ``folder`` to disk: what a record vouches for is on disk
-    before the record is (a power cut then never leaves a record pointing at lost data)."""
-    for root, _, files in os.walk(folder):
-        for name in files:
-            _fsync(Path(root) / name)
-        _fsync(Path(root))
 
 
 # --------------------------------------------------------------------------- training attempts
@@ -357,7 +231,7 @@ def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
     if soft and math.isfinite(first) and float(loss) > soft * first:
         return f"final loss {float(loss):.3g} above {soft:g} x the initial loss {first:.3g}"
     ratio = loss_regression(folder, loss)
-    if regressed({"loss_regression": ratio}, recovery.get("regression_factor", REGRESSION_FACTOR)):
+    if regressed({"loss_regression": ratio}, regression_factor({"recovery": recovery})):
         return f"final loss {float(loss):.3g} is {ratio:.3g} x the lowest of the run (blew up and stayed up)"
     return ""
 
@@ -427,7 +301,6 @@ def test_mse(loaded) -> float:
     return float(torch.nn.functional.mse_loss(pred, ref))
 
 
-STABILITY = "stability.npz"
 
 
 def _stability(loaded, settings: dict, folder: Path) -> dict:
@@ -442,7 +315,7 @@ def _stability(loaded, settings: dict, folder: Path) -> dict:
         method=settings.get("method"),
     )
     keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
-    _write_atomic(folder / STABILITY, lambda fh: np.savez_compressed(
+    write_atomic(folder / STABILITY, lambda fh: np.savez_compressed(
         fh, paths=res.paths[keep].astype(np.float32), failed=res.failed, starts=res.starts, threshold=res.threshold))
     return res.as_metrics()
 
@@ -478,7 +351,7 @@ def run_job(spec: dict, folder: Path) -> dict:
             raise  # stopped (Ctrl-C), not failed: the rerun continues it
         except Exception as err:
             text = f"{type(err).__name__}: {err}\n\n{traceback.format_exc()}"
-            _write_atomic(folder / ERROR, lambda fh: fh.write(text.encode()))
+            write_atomic(folder / ERROR, lambda fh: fh.write(text.encode()))
             raise
 
 
@@ -487,7 +360,7 @@ def _run_locked(spec: dict, folder: Path) -> dict:
     old = read_record(folder)
     if old is not None and old.get("key") == spec["key"] and old.get("status") in FINAL_STATUSES:
         _drop_measurements(folder)  # a finished record redone (its model regressed): its measurements go with it
-    _write_atomic(folder / SPEC, lambda fh: fh.write(json.dumps(spec, indent=2, sort_keys=True).encode()))
+    write_atomic(folder / SPEC, lambda fh: fh.write(json.dumps(spec, indent=2, sort_keys=True).encode()))
     (folder / ERROR).unlink(missing_ok=True)
     cfg = typed(TrainConfig, {k: v for k, v in spec["train"].items()})
     recovery = spec["recovery"]
@@ -545,10 +418,10 @@ def _run_locked(spec: dict, folder: Path) -> dict:
 
 def _write_record(folder: Path, record: dict) -> None:
     """The job's record, last: what it vouches for flushed to disk first, then the record (atomic)."""
-    _sync_tree(folder)
+    sync_tree(folder)
     runs.write_metrics(folder, record)
-    _fsync(folder / RECORD)
-    _fsync(folder)
+    fsync(folder / RECORD)
+    fsync(folder)
 
 
 def run_job_safe(spec: dict, folder: Path) -> dict:

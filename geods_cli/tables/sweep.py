@@ -28,9 +28,8 @@ from typing import Sequence
 
 from geods_cli.compose import CONF_DIR
 from geods_cli.errors import ConfigError
-from geods_cli.tables.jobs import (
-    ERROR, is_complete, read_record, regression_factor, run_job_safe, wait_until_free, with_loss_regression,
-)
+from geods_cli.tables.jobs import ERROR, is_complete, read_record, run_job_safe, wait_until_free, with_loss_regression
+from geods_cli.tables.jobspec import regression_factor
 from geods_cli.tables.schema import SweepConfig
 
 __all__ = ["write_plan", "launch", "pending"]

@@ -8,7 +8,7 @@ import torch
 from geods_cli.config import ConfigError, ModelConfig, SPDConfig, TrainConfig, typed
 from geods_cli.dynamics.spd import SPDMatrix, random_spd
 from geods_cli.models import build_model
-from geods_cli.tables.jobs import job_key
+from geods_cli.tables.jobspec import job_key
 
 F64 = torch.float64
 
@@ -100,15 +100,11 @@ def test_bad_spd_settings_are_refused(override, match):
         typed(TrainConfig, cfg)
 
 
-def test_job_key_of_the_fixed_start_is_the_key_without_the_field():
+def test_job_key_tells_a_random_start_from_the_fixed_one():
     from geods_cli.config import to_dict
 
     spec = {"train": to_dict(typed(TrainConfig, {})), "stability": None, "evaluate": True,
             "eval": {"dt": 0.01, "horizon": 20.0}, "test_mse": False, "recovery": {}}
-    older = json_copy(spec)
-    for part in ("stiffness", "damping"):
-        del older["train"]["model"][part]["init_mode"]
-    assert job_key(spec) == job_key(older)
     randomised = json_copy(spec)
     randomised["train"]["model"]["stiffness"]["init_mode"] = "random"
     assert job_key(randomised) != job_key(spec)

@@ -5,7 +5,8 @@ from __future__ import annotations
 import pytest
 
 from geods_cli.tables.experiment import compose_train
-from geods_cli.tables.jobs import job_dir, make_spec, run_job
+from geods_cli.tables.jobs import run_job
+from geods_cli.tables.jobspec import job_dir, make_spec
 
 TINY = ["data.n_points=60", "model.psi.hidden=[8,8]", "train.max_epochs=25", "train.checkpoint_every=25"]
 

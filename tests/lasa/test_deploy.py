@@ -79,7 +79,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     assert inside["directional_in_metric"] is True and deployed_model(inside).params.in_metric
     assert not deployed_model(rec).params.in_metric
     assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
-    # so are metric unit vectors; the printed form's key (and cache) is the one it always had
+    # so are metric unit vectors: each option its own key
     normed = records(pair, directional=20.0,
                               norm="metric", n_jobs=1)[0]
     assert normed["directional_norm"] == "metric" and deployed_model(normed).params.norm == "metric"

@@ -15,7 +15,8 @@ from geods_cli.errors import ConfigError
 from geods_cli.lasa.deploy import deployed_records
 from geods_cli.lasa.followup import followup_key, followup_records
 from geods_cli.tables.experiment import compose_train
-from geods_cli.tables.jobs import job_dir, make_spec, run_job
+from geods_cli.tables.jobs import run_job
+from geods_cli.tables.jobspec import job_dir, make_spec
 from geods_cli.tables.schema import (DeployConfig, ExactConfig, ExperimentConfig, FollowupConfig, RefineConfig,
                                      StabilityConfig, check_experiment)
 from geods_cli.stability import stability_check

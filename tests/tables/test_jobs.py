@@ -10,7 +10,8 @@ from pathlib import Path
 import pytest
 
 from geods_cli.tables.experiment import compose_train, expand_rows, experiment_jobs
-from geods_cli.tables.jobs import is_complete, job_dir, job_key, make_spec, read_record, run_job, run_job_safe
+from geods_cli.tables.jobs import is_complete, read_record, run_job, run_job_safe
+from geods_cli.tables.jobspec import FORMAT, job_dir, job_key, make_spec
 from geods_cli.tables.sweep import launch, pending
 from geods_cli.tables.schema import ExperimentConfig, GridConfig, SweepConfig
 
@@ -39,37 +40,21 @@ def test_key_ignores_volatile_settings_and_tracks_results(tiny_cfg):
     assert _spec(tiny_cfg, info={"shape": "x"})["key"] == a["key"]  # info is bookkeeping only
 
 
-def test_key_of_settle_tail_off_equals_the_key_without_the_field(tiny_cfg):
-    """data.settle_tail (added later) off keeps every older job's key; on, it is a new job."""
+def test_the_key_is_versioned_and_hashes_every_setting_defaults_included(tiny_cfg):
+    """A changed option at any depth, a new option (present at its default) and a new format each
+    give a new key: a job folder is reused only by the code that would have written it."""
     a = _spec(tiny_cfg)
-    legacy = json.loads(json.dumps(a))
-    del legacy["train"]["data"]["settle_tail"]
-    assert job_key(legacy) == a["key"]
-    on = _spec(replace(tiny_cfg, data=replace(tiny_cfg.data, settle_tail=0.05)))
-    assert on["key"] != a["key"]
-
-
-def test_key_of_keep_best_off_equals_the_key_without_the_field(tiny_cfg):
-    """train.keep_best (added later) off keeps every older job's key; on, it is a new job."""
-    a = _spec(tiny_cfg)
-    legacy = json.loads(json.dumps(a))
-    del legacy["train"]["train"]["keep_best"]
-    assert job_key(legacy) == a["key"]
-    on = _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, keep_best=True)))
-    assert on["key"] != a["key"]
-
-
-def test_key_of_the_default_regression_factor_equals_the_key_without_the_field(tiny_cfg):
-    """recovery.regression_factor (added later) at its default keeps every older job's key (its cached
-    records that regressed are retried instead, below); another factor or off is a new job."""
-    from geods_cli.tables.schema import REGRESSION_FACTOR
-
-    a = make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False,
-                  recovery={**RECOVERY, "regression_factor": REGRESSION_FACTOR})
-    assert a["key"] == _spec(tiny_cfg)["key"]  # RECOVERY has no regression_factor: an older spec
-    keys = {make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False,
-                      recovery={**RECOVERY, "regression_factor": f})["key"] for f in (None, 100.0)}
-    assert len(keys | {a["key"]}) == 3
+    assert a["format"] == FORMAT
+    changed = [
+        _spec(replace(tiny_cfg, data=replace(tiny_cfg.data, settle_tail=0.05))),
+        _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, keep_best=not tiny_cfg.train.keep_best))),
+        make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False, recovery={**RECOVERY, "regression_factor": 100.0}),
+    ]
+    assert len({a["key"], *(c["key"] for c in changed)}) == 4
+    older = json.loads(json.dumps(a))
+    del older["train"]["data"]["settle_tail"]  # a spec written before the option existed
+    assert job_key(older) != a["key"]
+    assert job_key({**a, "format": FORMAT - 1}) != a["key"]
 
 
 def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, tiny_cfg, workdir):
@@ -226,10 +211,6 @@ def test_exhaustive_splits_set_the_split_index(tmp_path, data_root):
     assert [s["train"]["data"]["split_index"] for s, _ in exh] == [0, 1, 2]
     assert [s["train"]["seed"] for s, _ in exh] == [10, 11, 12]
     assert len({d for _, d in rand + exh}) == 6
-    spec = dict(rand[0][0])
-    without = {**spec, "train": {**spec["train"], "data": {k: v for k, v in spec["train"]["data"].items()
-                                                          if k != "split_index"}}}
-    assert job_key(without) == spec["key"]  # jobs of the seeded split keep the keys they had before the option
     with pytest.raises(ConfigError, match=r"ev.splits = 'all' is not one of random, exhaustive"):
         check_experiment(ExperimentConfig(**kw, splits="all"), "ev")
 

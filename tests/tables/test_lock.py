@@ -15,9 +15,8 @@ from pathlib import Path
 import pytest
 
 from geods_cli.tables.experiment import compose_train
-from geods_cli.tables.jobs import (
-    JobLocked, finished_training, is_complete, job_dir, make_spec, read_record, run_job, run_job_safe,
-)
+from geods_cli.tables.jobs import JobLocked, finished_training, is_complete, read_record, run_job, run_job_safe
+from geods_cli.tables.jobspec import job_dir, make_spec
 from geods_cli.tables.lock import Lock
 from geods_cli.tables.schema import SweepConfig
 from geods_cli.tables.sweep import launch
