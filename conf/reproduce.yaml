@@ -9,7 +9,7 @@ defaults:
   - protocols@ablation: ablation          # second order, layers x width, K and D spherical and fixed
   - protocols@lasa: lasa                  # used by tables=[lasa] (geods lasa)
   - protocols@training: training          # side-by-side seconds/epoch of the training table
-  - profile: full                          # full | quick (switches every experiment above to its _quick twin)
+  - profile: full                          # full | quick (profile/quick.yaml: one overlay, tiny budgets for every experiment)
   - hydra: geods
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none

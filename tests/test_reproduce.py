@@ -73,7 +73,7 @@ def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
     assert len(list((tmp_path / "jobs").rglob("deployed-*/metrics.json"))) == 4  # 2 shapes x 2 deployments
     # same paths, never slower: the speed floor fails on no more starts than the trained first order
     assert m["lasa_first_order_sf_unstable_starts"] <= m["lasa_first_order_unstable_starts"]
-    # the follow-up (lasa_quick: every method, 60 s): a count per method, never above the 20-s one
+    # the follow-up (the quick profile: every method, 60 s): a count per method, never above the 20-s one
     for k in methods:
         assert 0 <= m[f"lasa_{k}_unstable_starts_at_60s"] <= m[f"lasa_{k}_unstable_starts"]
     assert all(r["stability_followup_horizon"] == "60.0" for r in stab)
