@@ -38,9 +38,11 @@ from geods_cli.data.franka import (
 from geods_cli.data.importers import import_csv, read_demonstration
 from geods_cli.data.lasa import LASA_PREFIX, lasa_dataset, lasa_names
 from geods_cli.data.preprocess import (
-    apply_timing, auto_length_scale, center_on_end, derivatives, end_spread, extent, pause_share, preprocess, record_derived,
-    retime, retime_dataset, savgol_derivatives, settle_dataset, settle_tail, split, stack, start_distances,
-    subsample_arclength,
+    auto_length_scale, center_on_end, end_spread, extent, preprocess, split, stack, start_distances, subsample_arclength,
+)
+from geods_cli.data.timing import (
+    apply_timing, derivatives, pause_share, record_derived, retime, retime_dataset, savgol_derivatives, settle_dataset,
+    settle_tail,
 )
 from geods_cli.errors import DataError
 

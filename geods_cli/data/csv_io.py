@@ -2,7 +2,7 @@
 
 A file without velocity or acceleration columns (positions only, as motion capture or a
 teleoperation log records them; or positions and velocities) is read with the missing ones
-derived from its positions (:func:`geods_cli.data.preprocess.derivatives`, Savitzky–Golay), marked
+derived from its positions (:func:`geods_cli.data.timing.derivatives`, Savitzky–Golay), marked
 in ``Trajectory.derived``; files are written with ``v`` (and ``a``) always. Comma separated, floats written as Python's shortest round-trip representation (a write/read
 round trip is exact); a file name ending in ``.gz`` is read and written gzip-compressed. Every
 problem in a file is raised as :class:`~geods_cli.errors.DataError` with one line that names the
@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from geods_cli.data.dataset import MIN_SAMPLES, Trajectory
-from geods_cli.data.preprocess import derivatives
+from geods_cli.data.timing import derivatives
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -272,7 +272,7 @@ def trajectory_from_columns(
 ) -> Trajectory:
     """Build a Trajectory from canonical columns (``x``, then ``recorded`` = 0, 1 or 2 derivative
     blocks ``v``, ``a``), with file-and-line error messages; the derivatives the columns lack are
-    derived from the positions (:func:`geods_cli.data.preprocess.derivatives`)."""
+    derived from the positions (:func:`geods_cli.data.timing.derivatives`)."""
     if t is None:
         t, data = data[:, 0], data[:, 1:]
     n = data.shape[0]

@@ -41,7 +41,7 @@ class Trajectory:
         Label of the demonstration (the CSV file stem when loaded from a folder).
     derived : tuple of str
         Which of ``"v"``, ``"a"`` were derived from the positions, not recorded (a reader fills the
-        columns a file lacks: :func:`geods_cli.data.preprocess.derivatives`); empty otherwise.
+        columns a file lacks: :func:`geods_cli.data.timing.derivatives`); empty otherwise.
 
     Raises
     ------

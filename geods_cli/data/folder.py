@@ -22,7 +22,7 @@ import yaml
 
 from geods_cli.data.csv_io import csv_header, read_trajectory_csv, write_trajectory_csv
 from geods_cli.data.dataset import Dataset
-from geods_cli.data.preprocess import record_derived
+from geods_cli.data.timing import record_derived
 from geods_cli.errors import DataError
 
 __all__ = ["FORMAT", "KEPT_FILES", "save_dataset", "load_dataset"]
@@ -181,7 +181,7 @@ def load_dataset(folder: Path) -> Dataset:
     -------
     Dataset
         Velocities or accelerations its CSV files lack derived from their positions
-        (:func:`geods_cli.data.preprocess.record_derived` says so).
+        (:func:`geods_cli.data.timing.record_derived` says so).
 
     Raises
     ------

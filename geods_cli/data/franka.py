@@ -11,7 +11,7 @@ twist, measured joint torques and gravity torques).
 The shipped dataset ``datasets/franka_demos/`` keeps, per demonstration, ``t``, the recorded
 positions ``x, y, z`` (rounded to 1e-6 m, the resolution of the recording), and velocities and
 accelerations estimated from those positions by Savitzky–Golay differentiation
-(:func:`geods_cli.data.preprocess.derivatives`, window 21 samples =
+(:func:`geods_cli.data.timing.derivatives`, window 21 samples =
 0.21 s, polynomial order 3, first and second derivative, ``mode="interp"`` at the ends), both
 rounded to 1e-6. The filter derivative is used for the velocity rather than the recorded twist
 ``vx, vy, vz`` because it is consistent with the positions the DS is trained on (the twist is
@@ -33,7 +33,7 @@ import numpy as np
 from geods_cli.data.csv_io import read_numeric_rows
 from geods_cli.data.dataset import Dataset, Trajectory
 from geods_cli.data.folder import load_dataset, save_dataset
-from geods_cli.data.preprocess import SAVGOL_ORDER, SAVGOL_WINDOW, derivatives
+from geods_cli.data.timing import SAVGOL_ORDER, SAVGOL_WINDOW, derivatives
 from geods_cli.errors import DataError
 
 __all__ = [
@@ -169,10 +169,10 @@ def franka_trajectory(
     velocity : {"savgol", "twist"}
         Savitzky–Golay derivative of the positions, or the recorded twist ``vx, vy, vz``. (The
         recordings' human timing, with its pauses, is replaced at training time:
-        :func:`geods_cli.data.preprocess.apply_timing`.)
+        :func:`geods_cli.data.timing.apply_timing`.)
     window, polyorder : int
         Savitzky–Golay window (samples, odd) and polynomial order
-        (:func:`geods_cli.data.preprocess.derivatives`).
+        (:func:`geods_cli.data.timing.derivatives`).
     decimals : int or None
         Round every value to this many decimals (None keeps full precision).
 

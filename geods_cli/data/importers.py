@@ -13,8 +13,8 @@ Two layouts are read, one demonstration per file, plain or gzip-compressed (``.g
     without) is ambiguous and needs ``dim``, as do positions only (``n = d``).
 
 Velocities and accelerations a file lacks are derived from its positions
-(:func:`geods_cli.data.preprocess.derivatives`, Savitzky–Golay); the dataset says so in one line
-and in ``meta["derived"]`` (:func:`geods_cli.data.preprocess.record_derived`).
+(:func:`geods_cli.data.timing.derivatives`, Savitzky–Golay); the dataset says so in one line
+and in ``meta["derived"]`` (:func:`geods_cli.data.timing.record_derived`).
 
 Lines starting with ``#`` are comments. Every problem is a
 :class:`~geods_cli.errors.DataError` naming the file, line or column and the fix.
@@ -40,7 +40,7 @@ from geods_cli.data.csv_io import (
 )
 from geods_cli.data.dataset import MIN_SAMPLES, Dataset, Trajectory
 from geods_cli.data.folder import load_dataset
-from geods_cli.data.preprocess import record_derived
+from geods_cli.data.timing import record_derived
 from geods_cli.errors import DataError
 
 __all__ = ["import_csv", "read_demonstration", "expand_sources", "DATA_SUFFIXES"]

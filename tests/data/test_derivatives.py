@@ -1,5 +1,5 @@
 """Recordings without velocities or accelerations: both derived from the positions by the one
-Savitzky–Golay differentiation (geods_cli.data.preprocess.derivatives), stated and recorded."""
+Savitzky–Golay differentiation (geods_cli.data.timing.derivatives), stated and recorded."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import yaml
 from scipy.signal import savgol_coeffs
 
 from geods_cli.data import derivatives, import_csv, load_dataset
-from geods_cli.data.preprocess import SAVGOL_ORDER, SAVGOL_WINDOW
+from geods_cli.data.timing import SAVGOL_ORDER, SAVGOL_WINDOW
 from geods_cli.errors import DataError
 
 HZ = 100.0
