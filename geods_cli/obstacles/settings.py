@@ -139,9 +139,9 @@ class HybridSettings:
     :class:`~geods_cli.dynamics.modifiers.HybridDS`.
     """
 
-    tau: Positive = 50.0
-    level: NonNegative = 0.1
-    cos_ref: Cosine | None = None
+    tau: Positive = 1000.0
+    level: NonNegative = 0.005
+    cos_ref: Cosine | None = 0.5
 
 
 @dataclass(frozen=True)

@@ -208,3 +208,27 @@ def test_the_deployed_second_order_goes_round_the_ball_where_the_plain_one_enter
          for d in ("default", "none")}
     assert m["default"]["penetrated"] == 0.0 and m["default"]["reached"] == 1.0, m["default"]
     assert m["none"]["penetrated"] > 0.0 or m["none"]["reached"] < 1.0, m["none"]
+
+
+def test_the_yaml_restates_the_dataclass_defaults():
+    """Every value conf/obstacles.yaml restates is the settings dataclass's default, so `geods
+    obstacles` and ObstacleSettings() from Python run by the same rules (one set of defaults)."""
+    import yaml
+
+    from geods_cli.obstacles.settings import ObstacleSettings, settings_to_dict
+
+    restated = yaml.safe_load((Path(__file__).parents[2] / "conf" / "obstacles.yaml").read_text())
+    defaults = settings_to_dict(ObstacleSettings())
+    drift = []
+
+    def walk(given, default, where=""):
+        for key, value in given.items():
+            if key not in default:
+                continue  # command keys (run_dir, suite, ...) and Hydra's defaults list
+            if isinstance(value, dict) and isinstance(default[key], dict):
+                walk(value, default[key], f"{where}{key}.")
+            elif value != default[key]:
+                drift.append(f"{where}{key}: yaml {value!r}, dataclass {default[key]!r}")
+
+    walk(restated, defaults)
+    assert not drift, "; ".join(drift)
