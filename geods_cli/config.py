@@ -50,7 +50,7 @@ MISSING = "???"
 
 # ------------------------------------------------------------------------------ geods generate / train / evaluate
 
-ModelKind = Literal["first_order", "second_order", "euclideanizing_flow"]
+ModelKind = Literal["first_order", "second_order", "euclideanizing_flow", "latent_first_order", "latent_second_order"]
 SPDStructure = Literal["spherical", "diagonal", "full", "eigen"]
 SPD_STRUCTURES = typing.get_args(SPDStructure)
 
@@ -79,7 +79,8 @@ class ModelConfig:
     stiffness: SPDConfig = field(default_factory=SPDConfig)
     damping: SPDConfig = field(default_factory=lambda: SPDConfig(init=None))
     damping_mode: Literal["riemannian", "euclidean"] = "riemannian"
-    # Euclideanizing-flow baseline (model=euclideanizing_flow); ignored by the manifold models
+    # Euclideanizing-flow baseline (model=euclideanizing_flow) and the coupling layers of the latent models
+    # (model=latent_first_order, latent_second_order); ignored by the manifold models
     variant: Literal["paper", "rana"] = "paper"
     n_layers: PositiveInt = 10
     n_features: PositiveInt = 200

@@ -176,10 +176,24 @@ def _flow(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSyste
     )
 
 
+def _latent(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSystem:
+    """The manifold DS in the coordinates of a coupling chain (geods_cli.dynamics.latent)."""
+    from geods_cli.dynamics.latent import LatentCoordinates, LatentFirstOrderDS, LatentSecondOrderDS
+
+    coords = LatentCoordinates(dim, cfg.n_layers, cfg.n_features, cfg.lengthscale)
+    stiffness = _spd(dim, cfg.stiffness, 1.0)
+    if cfg.kind == "latent_first_order":
+        return LatentFirstOrderDS(coords, _psi(cfg, dim), stiffness, attractor)
+    damping = _spd(dim, cfg.damping, critical_damping(stiffness, torch.get_default_dtype()), "damping")
+    return LatentSecondOrderDS(coords, _psi(cfg, dim), stiffness, damping, attractor, damping_mode=cfg.damping_mode)
+
+
 REGISTRY: dict[str, Callable[[ModelConfig, int, torch.Tensor], DynamicalSystem]] = {
     "first_order": _first,
     "second_order": _second,
     "euclideanizing_flow": _flow,
+    "latent_first_order": _latent,
+    "latent_second_order": _latent,
 }
 
 
