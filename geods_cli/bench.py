@@ -355,6 +355,45 @@ def bench_ef_epoch(threads: int = 2, steps: int = 10, epochs: int = 30) -> list[
     return rows
 
 
+def bench_grid_check(shape: str = "lasa/Angle", threads: int = 1) -> list[tuple[str, float, float, int, int]]:
+    """Seconds of the grid stability check (10 x 10 starts, 300 s, the evaluation's dt 0.01) of one
+    LASA shape, trained here (``train=fast``, seed 0): the fixed-step rollout of every start to the
+    horizon (``method="fixed", early_exit=False``, the check as it was) and the default check
+    (adaptive steps, arrived starts out of the batch), for the first order, its deployed form (speed
+    floor) and the deployed second order (directional dissipation); with both failure counts."""
+    import tempfile
+    from pathlib import Path
+
+    from geods_cli import runs
+    from geods_cli.config import DeploySpec
+    from geods_cli.deployment import deploy
+    from geods_cli.stability import stability_check
+    from geods_cli.tables.experiment import compose_train
+    from geods_cli.tasks import run_train
+
+    out = []
+    with tempfile.TemporaryDirectory() as root:
+        loaded = {}
+        for model in ("first_order", "second_order"):
+            cfg = compose_train([f"dataset={shape}", f"model={model}", "train=fast", f"train.threads={threads}",
+                                 "seed=0", f"run_dir={Path(root) / model}"], f"bench, {model}")
+            loaded[model] = runs.load_run(run_train(cfg, progress=False))
+        systems = [("first order", loaded["first_order"], loaded["first_order"].model),
+                   ("first order, deployed", loaded["first_order"], deploy(loaded["first_order"], DeploySpec()).system),
+                   ("second order, deployed", loaded["second_order"], deploy(loaded["second_order"], DeploySpec()).system)]
+        for name, run, system in systems:
+            pts = np.concatenate([t.x for t in (*run.train.trajectories, *run.test.trajectories)])
+            kw = dict(grid=10, margin=0.3, tol=0.01, horizon=300.0, dt=0.01)
+            t = time.perf_counter()
+            old = stability_check(system, pts, method="fixed", early_exit=False, **kw)
+            t_old = time.perf_counter() - t
+            t = time.perf_counter()
+            new = stability_check(system, pts, **kw)
+            t_new = time.perf_counter() - t
+            out.append((name, t_old, t_new, old.n_failed, new.n_failed))
+    return out
+
+
 def _write_csv(rows: list[tuple], path) -> None:
     import csv
     from pathlib import Path
@@ -377,6 +416,7 @@ def main(argv=None) -> None:
     p.add_argument("--no-export", action="store_true", help="skip the exported-policy latencies")
     p.add_argument("--no-compile", action="store_true", help="skip the compiled training step")
     p.add_argument("--no-whole", action="store_true", help="skip the whole trainings (EF takes minutes)")
+    p.add_argument("--no-grid-check", action="store_true", help="skip the grid stability check (trains a LASA shape)")
     p.add_argument("--csv", default=None, help="where the numbers go as CSV (default runs/bench/<timestamp>.csv)")
     args = p.parse_args(argv)
     if args.threads:
@@ -427,6 +467,13 @@ def main(argv=None) -> None:
           f"{c_numpy / c_torch:.1f}x (an EF grid step takes 2 x 10 layers of these)")
     rows += [("cos", "float64 (100, 200)", "torch", c_torch, "ns/element"),
              ("cos", "float64 (100, 200)", "numpy", c_numpy, "ns/element")]
+    if not args.no_grid_check:
+        print(f"{'grid check, lasa/Angle, 100 starts, 300 s':38s} {'fixed step s':>15s} {'default s':>10s} {'ratio':>7s} "
+              f"{'failed (fixed/default)':>23s}")
+        for name, t_old, t_new, f_old, f_new in bench_grid_check(threads=torch.get_num_threads()):
+            print(f"{name:38s} {t_old:15.2f} {t_new:10.2f} {t_old / t_new:6.1f}x {f'{f_old} / {f_new}':>23s}")
+            rows += [("grid check", name, "fixed step, every start to the horizon", t_old, "s"),
+                     ("grid check", name, "adaptive, arrived starts out", t_new, "s")]
     if not args.no_export:
         print(f"{'single-state policy query':38s} {'path':>18s} {'p50 us':>9s} {'p99 us':>9s}")
         for what, path, lat in bench_policy():

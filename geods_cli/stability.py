@@ -10,7 +10,17 @@ farther than one extent from the attractor: an integration blow-up or a true div
 rest (*stalled*: still on their way, or caught by a spurious attractor), so a table can tell slow
 convergence from instability.
 
-Integrator. ``method=None`` keeps the evaluation's integrators (explicit Euler for order 1,
+Speed. By default the starts are integrated in numpy with an error-controlled Dormand–Prince
+5(4) pair, each with its own step, and a start leaves the batch once it has provably arrived: its
+Lyapunov function (φ for the first order and its deployed forms, the energy V for the second
+order, V + κφ₁ under directional dissipation with a descent budget κ) is at or below the level
+whose sublevel set lies within 0.95 × the threshold of x*; the exact flow never leaves that set
+(:func:`arrival_certificate`). Paths are recorded up to the arrival. On LASA this is 10-50× faster
+than the fixed-step rollout to the horizon (``make bench``), and its verdicts are the continuous
+system's: they match a fine RK4 reference (``tests/test_grid_check_speed.py``) where the fixed step
+can be off for starts that arrive near the horizon.
+
+Fixed-step integrators. ``method="fixed"`` keeps the evaluation's integrators (explicit Euler for order 1,
 semi-implicit Euler for order 2); ``"rk4"`` integrates with classical Runge–Kutta; ``"exact"`` takes the
 states from the model's exact solution (``model.flow(x0, times)``, the Euclideanizing Flow's:
 its latent flow in closed form mapped back through Φ⁻¹), so what fails there is the system's own
@@ -31,9 +41,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from geods_cli.dynamics.integrate import rollout
+from geods_cli.dynamics.integrate import adaptive_rollout, fixed_rollout, rollout
 
-__all__ = ["StabilityResult", "grid_starts", "stability_check"]
+__all__ = ["Certificate", "StabilityResult", "arrival_certificate", "grid_starts", "stability_check"]
+
+ARRIVAL_RADIUS = 0.95  # an arrival: inside the sublevel set within 0.95 x the threshold of x* (room for the step's error)
+FIXED = ("euler", "semi_implicit", "rk4")  # the fixed-step schemes (method="fixed": the evaluation's)
 
 
 @dataclass(frozen=True)
@@ -107,6 +120,121 @@ def grid_starts(lo: np.ndarray, hi: np.ndarray, n: int, margin: float = 0.3) -> 
     return np.stack([m.ravel() for m in mesh], -1)
 
 
+@dataclass(frozen=True)
+class Certificate:
+    """A function L(x, v) (numpy, (n, d) → (n,); v None for order 1) that does not increase along the
+    system's exact paths, and a level c with {L ≤ c} inside the ball |x − x*| ≤ ``radius``: a start
+    whose L falls to c stays in that ball for ever."""
+
+    function: object
+    level: float
+    radius: float
+    what: str
+
+
+def _numpy(fn):
+    """A torch function of (B, d) tensors as a numpy one."""
+
+    def call(*arrays):
+        with torch.no_grad():
+            out = fn(*(None if a is None else torch.from_numpy(np.ascontiguousarray(a)) for a in arrays))
+        return np.asarray(out.detach().cpu().numpy(), dtype=np.float64)
+
+    return call
+
+
+def _lowest_stiffness(system) -> float:
+    K = system.stiffness().detach().cpu().double().numpy()
+    return float(np.linalg.eigvalsh(0.5 * (K + K.T)).min())
+
+
+def _potential_certificate(model):
+    """(what, L, λ) for the first-order forms whose strict Lyapunov function is the potential
+    φ = ½(x − x*)ᵀK(x − x*) (λ: the smallest eigenvalue of K, φ ≥ ½λ|x − x*|²), or None."""
+    from geods_cli.dynamics.deployed import PulledToAttractor, SpeedFloor
+    from geods_cli.dynamics.systems import FirstOrderDS
+
+    if type(model) is FirstOrderDS:
+        # φ̇ = −(Kx̃)ᵀG⁻¹(Kx̃) ≤ 0
+        return "potential", _numpy(lambda x, v: model.potential(x)), _lowest_stiffness(model)
+    if type(model) is SpeedFloor:  # a positive factor on the field: the same orbits, φ̇ = s ∇φᵀf ≤ 0
+        return _potential_certificate(model.base)
+    if type(model) is PulledToAttractor and float(model.params.weight) >= 0:
+        # adds −w e^{−τ|x̃|²} x̃ to ẋ: φ̇ gains −w e^{−τ|x̃|²} x̃ᵀKx̃ ≤ 0 (same x* as its base)
+        return _potential_certificate(model.base)
+    return None
+
+
+def arrival_certificate(model, radius: float) -> Certificate | None:
+    """The sublevel set that proves an arrival permanent for ``model``'s exact flow, or None.
+
+    * First order ẋ = −G⁻¹K(x − x*) (:class:`~geods_cli.dynamics.systems.FirstOrderDS`), under a
+      speed floor and/or an attractor pull (w ≥ 0): L = φ = ½(x − x*)ᵀK(x − x*), never rising; φ ≥
+      ½λ_min(K)|x − x*|², so {φ ≤ ½λ_min(K) r²} lies in the ball of radius r.
+    * Second order with Theorem-1 damping (``damping_mode="riemannian"``): L = V = ½|ẋ|²_G + φ,
+      V̇ = −ẋᵀDẋ ≤ 0, V ≥ φ: the same level.
+    * Its directional dissipation with a descent budget κ (toward a first-order reference with
+      stiffness K₁ and the same x*): L = W = V + κφ₁, which the budget keeps from rising
+      (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`); W ≥ ½(λ_min(K) + κλ_min(K₁))|x − x*|².
+
+    Other systems (the Euclideanizing Flow, the ``euclidean`` damping, a directional term without
+    budget, hand-made fields) have none here: their starts run to the horizon.
+    """
+    from geods_cli.dynamics.deployed import DirectionalDissipation
+    from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
+
+    r2 = float(radius) ** 2
+    first = _potential_certificate(model)
+    if first is not None:
+        what, fn, lam = first
+        return Certificate(fn, 0.5 * lam * r2, float(radius), what)
+    if type(model) is SecondOrderDS and model.damping_mode == "riemannian":
+        return Certificate(_numpy(model.energy), 0.5 * _lowest_stiffness(model) * r2, float(radius), "energy V")
+    if type(model) is DirectionalDissipation:
+        base, ref, kappa = model.base, model.reference, model.params.descent_budget
+        if (kappa is not None and type(base) is SecondOrderDS and base.damping_mode == "riemannian"
+                and type(ref) is FirstOrderDS and float(kappa) > 0):
+            k = float(kappa)
+            fn = _numpy(lambda x, v: base.energy(x, v) + k * ref.potential(x))
+            level = 0.5 * (_lowest_stiffness(base) + k * _lowest_stiffness(ref)) * r2
+            return Certificate(fn, level, float(radius), "V + kappa phi1")
+    return None
+
+
+def _numpy_field(system, order: int):
+    """``system`` (a torch-facing field: a DynamicalSystem or a numpy twin) as a function of (n, d)
+    float64 arrays; a twin that wraps :class:`~geods_cli.dynamics.fast.NumpyDS` or
+    :class:`~geods_cli.dynamics.fast.NumpyFlow` is called directly."""
+    inner = getattr(system, "ds", None) or getattr(system, "flow", None)
+    if inner is not None and callable(getattr(inner, "batch", None)) and not isinstance(system, torch.nn.Module):
+        return inner.batch
+    call = _numpy(system)
+    return (lambda x: call(x)) if order == 1 else (lambda x, v: call(x, v))
+
+
+def _finish_fixed(field, order, out, left, dt, horizon, record_every, arrived):
+    """The starts ``left`` of an adaptive rollout ``out`` rolled on from where they stopped with the
+    evaluation's fixed-step scheme, recorded on the same times; returns (out, paths, final)."""
+    from dataclasses import replace
+
+    t0 = float(out.stop_time[left].min())
+    k0 = int(np.floor(t0 / dt))
+    rest = fixed_rollout(field, out.final_x[left], None if order == 1 else out.final_v[left], order=order, dt=dt,
+                         steps=int(round(horizon / dt)) - k0, method="euler" if order == 1 else "semi_implicit",
+                         record_every=1, arrived=arrived)
+    paths = out.x.copy()
+    rec_t = k0 * dt + rest.t  # the fixed steps' times (the starts resume at t0 ≈ k0 dt)
+    for j, col in enumerate(np.flatnonzero(left)):
+        later = out.t > out.stop_time[col]
+        idx = np.clip(np.searchsorted(rec_t, out.t[later] - 1e-9), 0, len(rec_t) - 1)
+        paths[later, col] = rest.x[idx, j]
+    final = out.final_x.copy()
+    final[left] = rest.final_x
+    arrived_all = out.arrived.copy()
+    arrived_all[left] = rest.arrived
+    return replace(out, arrived=arrived_all), paths, final
+
+
 def stability_check(
     model,
     points: np.ndarray,
@@ -121,6 +249,8 @@ def stability_check(
     method: str | None = None,
     fast: bool = True,
     starts: np.ndarray | None = None,
+    early_exit: bool = True,
+    accuracy: float = 1e-4,
 ) -> StabilityResult:
     """Count grid starts that do not reach the attractor.
 
@@ -132,13 +262,20 @@ def stability_check(
         The data (e.g. all demonstration positions): its bounding box and extent.
     attractor : ndarray (d,), optional
         Defaults to ``model.attractor``.
-    grid, margin, tol, horizon, dt
-        See the module docstring; explicit Euler (order 1) / semi-implicit Euler (order 2).
+    grid, margin, tol, horizon
+        See the module docstring.
+    dt : float
+        The step of the fixed-step methods; the recorded paths are ``record_every × dt`` apart
+        (and the adaptive integrator's first step is dt).
     record_every : int
-        Stride of the recorded paths (figures).
-    method : {None, "euler", "semi_implicit", "rk4", "exact"}
-        Integrator; None: explicit Euler (order 1) / semi-implicit Euler (order 2); ``"exact"``:
-        the model's closed-form solution at the same record times (a model with ``flow``).
+        Stride of the recorded paths (figures, settling times).
+    method : {None, "adaptive", "fixed", "euler", "semi_implicit", "rk4", "exact"}
+        None / ``"adaptive"``: Dormand–Prince 5(4) with a step per start under a local error
+        tolerance (``accuracy`` × the threshold on every component of the state, plus 1e-8 of its
+        size): the continuous system's verdicts, not a step's. ``"fixed"``: the evaluation's
+        integrators at ``dt`` (explicit Euler for order 1, semi-implicit Euler for order 2), as
+        the check ran before; ``"euler"``, ``"semi_implicit"``, ``"rk4"`` name the scheme;
+        ``"exact"``: the model's closed-form solution at the record times (a model with ``flow``).
     fast : bool
         Evaluate the field with the batched numpy closed forms
         (:func:`geods_cli.dynamics.deployed.numpy_twin`) when the model has them (plain manifold
@@ -150,6 +287,17 @@ def stability_check(
         Roll out from these starts instead of the grid (e.g. a grid's failed starts again, to a
         longer horizon: :mod:`geods_cli.lasa.followup`); the threshold still comes from
         ``points``.
+    early_exit : bool
+        Take a start out of the rollout once it has provably arrived: its Lyapunov function has
+        fallen to the level whose sublevel set lies within 0.95 × the threshold of x*
+        (:func:`arrival_certificate`; the exact flow cannot leave that set, so the verdict at the
+        horizon is already known: reached). Its ``final`` state is then the state at arrival
+        (closer than 0.95 × the threshold), its path is recorded up to there and NaN after. Systems with
+        no certificate run to the horizon. False with a fixed-step method: the torch rollout of
+        :func:`~geods_cli.dynamics.integrate.rollout`, every start to the horizon (the check as it
+        was, kept for comparison: ``make bench``).
+    accuracy : float
+        The adaptive integrator's absolute tolerance as a share of the threshold.
 
     Returns
     -------
@@ -158,14 +306,19 @@ def stability_check(
     pts = np.asarray(points, dtype=np.float64).reshape(-1, np.asarray(points).shape[-1])
     lo, hi = pts.min(0), pts.max(0)
     extent = float((hi - lo).max())
+    threshold = tol * extent
     if attractor is None:
         attractor = np.asarray(torch.as_tensor(model.attractor, dtype=torch.float64))
     att = np.asarray(attractor, dtype=np.float64).reshape(-1)
     if starts is None:
         starts = grid_starts(lo, hi, grid, margin)
     starts = np.asarray(starts, dtype=np.float64).reshape(-1, pts.shape[-1])
-    if method is None:
+    method = "adaptive" if method is None else method
+    if method == "fixed":
         method = "euler" if model.order == 1 else "semi_implicit"
+    if method not in (*FIXED, "adaptive", "exact"):
+        raise ValueError(f"stability_check: unknown method {method!r}; choose adaptive, fixed, {', '.join(FIXED)} "
+                         f"or exact")
     if isinstance(model, torch.nn.Module):
         model = model.to(torch.float64).eval()
     system = model
@@ -174,6 +327,18 @@ def stability_check(
 
         system = numpy_twin(model) or model
     steps = int(round(horizon / dt))
+    arrived = None
+    if early_exit and method != "exact":
+        cert = arrival_certificate(model, ARRIVAL_RADIUS * threshold)
+        if cert is not None:
+            inner = cert.radius ** 2
+
+            def arrived(x, v):
+                hit = ((x - att) ** 2).sum(-1) <= inner
+                if hit.any():
+                    hit[hit] = cert.function(x[hit], None if v is None else v[hit]) <= cert.level
+                return hit
+
     if method == "exact":
         from geods_cli.dynamics.flows import EuclideanizingFlow
 
@@ -183,18 +348,36 @@ def stability_check(
         times = [i * dt for i in range(steps + 1) if i % record_every == 0 or i == steps]
         with np.errstate(all="ignore"):
             paths = model.flow(torch.as_tensor(starts), times).numpy()
-    else:
+        final = paths[-1]
+    elif method in FIXED and not early_exit:
         with np.errstate(all="ignore"):
             out = rollout(system, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
         paths = out.x.numpy()
-    final = paths[-1]
+        final = paths[-1]
+    elif method in FIXED:
+        out = fixed_rollout(_numpy_field(system, model.order), starts, order=model.order, dt=dt, steps=steps,
+                            method=method, record_every=record_every, arrived=arrived)
+        paths, final = out.x, out.final_x
+    else:
+        record = np.asarray([i * dt for i in range(steps + 1) if i % record_every == 0 or i == steps])
+        record[-1] = float(horizon)
+        field = _numpy_field(system, model.order)
+        out = adaptive_rollout(field, starts, order=model.order, horizon=horizon, record=record,
+                               atol=accuracy * threshold, h0=dt, arrived=arrived, max_steps=max(1000, steps // 2))
+        paths, final = out.x, out.final_x
+        left = (out.stop_time < horizon) & ~out.arrived & ~out.blew_up
+        if left.any():  # out of steps (a field too rough for the error control): the rest at the fixed step
+            out, paths, final = _finish_fixed(field, model.order, out, left, dt, horizon, record_every, arrived)
     dist = np.linalg.norm(final - att, axis=-1)
     dist = np.where(np.isfinite(dist), dist, np.inf)
-    threshold = tol * extent
     failed = ~(dist <= threshold)
     diverged = ~(dist <= extent)
     d_path = np.linalg.norm(paths - att, axis=-1)
-    outside = ~(d_path <= threshold)  # (T, S), NaN counts as outside
+    recorded = np.ones(paths.shape[:2], bool)
+    if method != "exact" and (method not in FIXED or early_exit):  # NaN past an arrival or a stop
+        stopped = ~np.isfinite(paths).all(-1)
+        recorded = ~(np.cumsum(stopped, axis=0) > 0) | ~(out.arrived | out.blew_up)[None]
+    outside = ~(d_path <= threshold) & recorded  # (T, S), NaN counts as outside
     last_out = np.where(outside.any(0), len(paths) - 1 - np.argmax(outside[::-1], axis=0), -1)
     settle = (last_out + 1) * record_every * dt
     settle = np.where(failed, np.inf, settle)

@@ -35,7 +35,11 @@ def test_flat_first_order_all_starts_converge():
     res = stability_check(ds, DATA, grid=6, horizon=15.0, dt=0.01)
     assert res.n_starts == 36 and res.n_failed == 0
     assert res.threshold == pytest.approx(0.04)
-    assert res.max_final_distance < 1e-4  # e^-15 times at most ~4.5
+    assert res.max_final_distance <= 0.95 * 0.04  # taken out on arrival, within 0.95 x the threshold
+    full = stability_check(ds, DATA, grid=6, horizon=15.0, dt=0.01, early_exit=False)
+    assert full.max_final_distance < 1e-4  # e^-15 times at most ~4.5
+    old = stability_check(ds, DATA, grid=6, horizon=15.0, dt=0.01, method="fixed", early_exit=False)
+    assert old.max_final_distance < 1e-4
 
 
 def test_flat_second_order_critically_damped_converges():
@@ -99,15 +103,25 @@ class _Stiff(Field):  # a hand-made field declares the protocol the checks take
 
 
 def test_rk4_option_integrates_a_stiff_system_semi_implicit_euler_cannot():
-    euler = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.02)
-    assert euler.n_diverged == euler.n_failed == 9  # no lattice point sits on the attractor
+    for exit_early in (False, True):
+        euler = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.02, method="fixed", early_exit=exit_early)
+        assert euler.n_diverged == euler.n_failed == 9  # no lattice point sits on the attractor
     rk4 = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.01, method="rk4")
     assert rk4.n_failed == 0
+    adaptive = stability_check(_Stiff(), DATA, grid=3, horizon=2.0, dt=0.02)  # the error control shrinks the step
+    assert adaptive.n_failed == 0
 
 
-def test_settle_time_of_a_flat_gradient_flow():
+@pytest.mark.parametrize("method", ["adaptive", "fixed"])
+def test_settle_time_of_a_flat_gradient_flow(method):
     ds = FirstOrderDS(_flat_psi(), SPDMatrix(2, "spherical", 1.0, False), torch.zeros(2)).double()
-    res = stability_check(ds, DATA, grid=4, horizon=15.0, dt=0.01, record_every=1)
+    res = stability_check(ds, DATA, grid=4, horizon=15.0, dt=0.01, record_every=1, method=method)
     expected = np.log(np.maximum(np.linalg.norm(res.starts, axis=1), 1e-12) / 0.04).clip(min=0)  # |x| = |x0| e^-t
     np.testing.assert_allclose(res.settle_time, expected, atol=0.03)
     assert res.as_metrics()["stability_max_settle_time"] == pytest.approx(expected.max(), abs=0.03)
+
+
+def test_unknown_method_is_refused():
+    ds = FirstOrderDS(_flat_psi(), SPDMatrix(2, "spherical", 1.0, False), torch.zeros(2)).double()
+    with pytest.raises(ValueError, match="unknown method"):
+        stability_check(ds, DATA, grid=2, horizon=1.0, method="leapfrog")
