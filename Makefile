@@ -10,7 +10,7 @@ TEST_JOBS ?= 2
 DOCS    ?= $(if $(filter full,$(PROFILE)),docs/results,)
 export MPLBACKEND := Agg
 
-.PHONY: install run test test-slow bench obstacles reproduce-robot reproduce-tables benchmark-lasa clean-runs help
+.PHONY: install run test test-slow bench obstacles lasa-defaults reproduce-robot reproduce-tables benchmark-lasa clean-runs help
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
@@ -18,8 +18,9 @@ help:
 	@echo "make test-slow         the long tests (training to convergence, quick protocol)"
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
+	@echo "make lasa-defaults     LASA with the default options: train + evaluate each shape, grid check"
 	@echo "make reproduce-robot   train the Franka models, simulate the three controllers, robot table"
-	@echo "make reproduce-tables  the paper's tables (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
+	@echo "make reproduce-tables  the paper's tables and the obstacle table (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
 	@echo "make benchmark-lasa    LASA: 30 shapes x EF/1st/2nd x 3 seeds + grid stability (PROFILE=quick: 2 shapes)"
 
 install: $(STAMP)
@@ -44,8 +45,10 @@ bench: install
 	$(BIN)/python -m geods_cli.bench
 
 obstacles: install
-	@R=$$($(BIN)/geods train dataset=arm2_demo1 model=first_order name=obstacles | tail -n 1) && \
-	  $(BIN)/geods obstacles suite=all arm2_run=$$R $(if $(DOCS),docs_dir=$(DOCS))
+	$(BIN)/geods reproduce profile=$(PROFILE) tables=[obstacles] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
+
+lasa-defaults: install
+	$(BIN)/geods reproduce profile=$(PROFILE) tables=[lasa_defaults] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 
 reproduce-robot: install
 	$(BIN)/python -m geods_cli.tables.robot --scenarios nominal push obstacle $(if $(DOCS),--docs $(DOCS))

@@ -9,13 +9,22 @@ defaults:
   - protocols@ablation: ablation          # second order, layers x width, K and D spherical and fixed
   - protocols@lasa: lasa                  # used by tables=[lasa] (geods lasa)
   - protocols@training: training          # side-by-side seconds/epoch of the training table
-  - profile: full                          # full | quick (profile/quick.yaml: one overlay, tiny budgets for every experiment)
   - hydra: geods
+  - _self_
+  - profile: full                          # full | quick (profile/quick.yaml: one overlay over all of the above)
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
-  - _self_
 
-tables: [evaluation, training, ablation]   # any of evaluation, training, ablation, lasa
+tables: [evaluation, training, ablation, obstacles]   # any of evaluation, training, ablation, obstacles, lasa, lasa_defaults
+obstacles:                 # the obstacle scenarios (geods obstacles suite=all) over flat fields and a learned arm2 field
+  arm2_run: null           # a first-order arm2_demo1 train run; null: train one (geods train dataset=arm2_demo1 model=first_order)
+  train: []                # overrides of that training
+  overrides: []            # geods obstacles overrides over every entry's presets, e.g. [rollout.duration=10]
+lasa_defaults:             # LASA with the default options: geods train dataset=lasa/<Shape> model=first_order + geods evaluate
+  seed: 0
+  shapes: []               # empty: all 30
+  train: []                # overrides of every training (none: the defaults the page is about)
+  evaluate: []             # overrides of every evaluation
 sweep:
   launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | submitit_local | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)

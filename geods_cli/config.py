@@ -137,7 +137,7 @@ class DataConfig:
     dt: Optional[Positive] = None
     settle_tail: Annotated[float, Interval(ge=0, lt=1)] = 0.0  # share of the path length retimed to rest (0: off)
     end_spread_warning: NonNegative = 0.1  # warn when the end points lie farther apart than this share of the data's extent
-    timing: Literal["auto", "recorded", "retimed"] = "auto"  # auto: retime demonstrations that pause (preprocess.apply_timing)
+    timing: Literal["auto", "recorded", "retimed"] = "auto"  # auto: retime demonstrations that pause (data.timing.apply_timing)
     retime_gain: Positive = 1.0  # alpha (1/s) of the retimed speed min(alpha d, retime_speed)
     retime_speed: Optional[Positive] = None  # sigma_max; None: 0.9 x the median of the demonstrations' peak speeds
     length_scale: Optional[Positive] = None  # training units = length_scale x data units; None: auto (preprocess.auto_length_scale)
@@ -206,7 +206,7 @@ class DirectionalSpec:
 
     @property
     def printed(self) -> bool:
-        """The paper's printed term with no option (what the single-state numpy form computes)."""
+        """The paper's printed term, with no option set."""
         return (not self.in_metric and self.norm == "euclidean" and self.energy_cap is None
                 and self.energy_floor is None and self.descent_budget is None and self.speed_scale is None
                 and self.gate_at_rest is None)

@@ -151,6 +151,10 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     write_jobs_csv(records, out / "jobs.csv")
     if cfg.docs_dir:
         _results_pages(tables, cfg, machine, out)
+    if "obstacles" in wanted:
+        summary["obstacles_run"] = str(_obstacles_table(cfg, out))
+    if "lasa_defaults" in wanted:
+        summary.update(_lasa_defaults_table(cfg, out, machine))
     for r in records:
         if r.get("status") in ("done", "diverged") and r.get("diverged"):
             summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
@@ -242,6 +246,46 @@ def _figures(tables, out: Path) -> None:
 
 
 PAGE_TITLES = {"evaluation": "Evaluation", "training": "Training", "ablation": "Ablation", "lasa": "LASA"}
+
+
+def _obstacles_table(cfg: ReproduceConfig, out: Path) -> Path:
+    """The obstacle suite (``geods obstacles suite=all``) over a learned arm2_demo1 first order
+    (``obstacles.arm2_run``, or one trained now), its scenario table copied into ``out``; with
+    ``docs_dir`` its results page. Returns the obstacles run directory."""
+    from geods_cli.compose import compose, compose_typed
+    from geods_cli.config import TrainConfig
+    from geods_cli.obstacles.task import results_page, run_obstacles_task
+    from geods_cli.results_page import command_line
+    from geods_cli.tasks import run_train
+
+    o = cfg.obstacles
+    arm2 = o.arm2_run or str(run_train(compose_typed(
+        TrainConfig, "train", ["dataset=arm2_demo1", "model=first_order", "name=obstacles", *o.train])))
+    run_dir = run_obstacles_task(compose("obstacles", [*o.overrides, "suite=all", f"arm2_run={arm2}"]))
+    for name in ("scenarios.md", "scenarios.csv", "scenarios.tex"):
+        if (run_dir / name).is_file():
+            (out / f"obstacles_{name}").write_text((run_dir / name).read_text())
+    if cfg.docs_dir:
+        runs.log.info("wrote %s", results_page(run_dir, Path(cfg.docs_dir), command_line("geods reproduce (from Python)")))
+    return run_dir
+
+
+def _lasa_defaults_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict:
+    """Every LASA shape trained and evaluated with the default options
+    (:func:`geods_cli.lasa.defaults.run_defaults`), the table in ``out/lasa_defaults/``; with
+    ``docs_dir`` its results page. Returns the summary's counts."""
+    from geods_cli.lasa.defaults import run_defaults
+    from geods_cli.results_page import command_line, machine_line, write_results_page
+
+    folder, rows = run_defaults(cfg.lasa_defaults, out / "lasa_defaults")
+    if cfg.docs_dir:
+        page = write_results_page(Path(cfg.docs_dir), "lasa_defaults", "LASA with default options",
+                                  command_line("geods reproduce (from Python)"), machine_line(machine),
+                                  [(f"First order, seed {cfg.lasa_defaults.seed}, default options",
+                                    (folder / "lasa_defaults.md").read_text(encoding="utf-8"))], run_dir=folder)
+        runs.log.info("wrote %s", page)
+    return {"lasa_defaults_shapes": len(rows),
+            "lasa_defaults_all_reached_deployed": sum(r["check_reached_deployed"] == 1.0 for r in rows)}
 
 
 def _results_pages(tables, cfg: ReproduceConfig, machine: dict, out: Path) -> None:

@@ -40,6 +40,8 @@ def test_reproduce_quick_profile_end_to_end(tmp_path, workdir):
     m = json.loads((out / "metrics.json").read_text())
     assert m["jobs"] == 2 * 4 * 2 + 4 and m["jobs_failed"] == 0 and m["profile"] == "quick"
     assert m["ef_time_ratio_first_order"] > 0
+    # the obstacle suite (a default table): its scenario table, over a tiny learned arm2 field
+    assert "arm2_direct" in (out / "obstacles_scenarios.md").read_text() and Path(m["obstacles_run"]).is_dir()
     # a second reproduction reuses every job: same numbers, no new training
     trains = sorted((tmp_path / "jobs").rglob("train/metrics.json"))
     out2 = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables2'}", "tables=[evaluation]",
@@ -77,3 +79,18 @@ def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
     for k in methods:
         assert 0 <= m[f"lasa_{k}_unstable_starts_at_60s"] <= m[f"lasa_{k}_unstable_starts"]
     assert all(r["stability_followup_horizon"] == "60.0" for r in stab)
+
+
+@pytest.mark.slow
+def test_lasa_defaults_and_obstacles_tables_write_their_pages(tmp_path, workdir):
+    """tables=[lasa_defaults, obstacles]: the two command tables run through geods reproduce, each
+    page written by it, naming it."""
+    out = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables'}", "tables=[lasa_defaults,obstacles]",
+               f"docs_dir={tmp_path / 'docs'}")
+    rows = list(csv.DictReader((out / "lasa_defaults" / "lasa_defaults.csv").open()))
+    assert [r["shape"] for r in rows] == ["Angle"]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["lasa_defaults_shapes"] == 1 and m["jobs"] == 0
+    for page, title in (("lasa_defaults", "# LASA with default options results"), ("obstacles", "# Obstacles results")):
+        text = (tmp_path / "docs" / f"{page}.md").read_text()
+        assert text.startswith("<!-- written by: geods reproduce") and title in text

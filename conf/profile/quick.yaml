@@ -70,3 +70,12 @@ lasa:
     methods: []
   refine:
     dt: 0.005
+
+obstacles:
+  train: [train=quick, train.max_epochs=40, data.n_points=100]
+  overrides: [rollout.duration=5.0, starts.count=4, plots.enabled=false]
+
+lasa_defaults:
+  shapes: [Angle]
+  train: [train.max_epochs=40, data.n_points=100]
+  evaluate: [eval.check_horizon=20.0, eval.check_grid=4]

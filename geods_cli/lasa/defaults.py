@@ -1,25 +1,23 @@
 """What a user gets on LASA with the default options: ``geods train dataset=lasa/<Shape>
 model=first_order`` then ``geods evaluate``, for every shape, one seed.
 
-``python -m geods_cli.lasa.defaults [--seed 0] [--shapes Angle ...] [--docs docs/results]``
+``geods reproduce tables=[lasa_defaults] [lasa_defaults.seed=0] [lasa_defaults.shapes=[Angle,...]]
+[docs_dir=docs/results]``
 
 For each shape it trains with the command's defaults (``train=fast``) and evaluates with the
 defaults, so the grid-start check runs (10×10 starts over the data box enlarged 30 %, 300 s;
 :func:`geods_cli.tasks.grid_check`) for the trained flow and its deployed form (the speed floor).
-It writes ``lasa_defaults.{md,tex,csv}`` under ``runs/tables/lasa_defaults_<timestamp>/`` (its
-last line on stdout): per shape, DTWD (the authors' convention), the shares of grid starts that
-reach x* (plain, deployed), the diverged starts and the training time; ``--docs DIR`` also
-rewrites the results page ``DIR/lasa_defaults.md``. Runs land under ``runs/`` like any other.
+It writes ``lasa_defaults.{md,tex,csv}`` in the reproduction's folder: per shape, DTWD (the
+authors' convention), the shares of grid starts that reach x* (plain, deployed), the diverged starts
+and the training time; ``docs_dir=DIR`` also rewrites the results page ``DIR/lasa_defaults.md``.
+Runs land under ``runs/`` like any other.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
-import shlex
 import sys
-from datetime import datetime
 from pathlib import Path
 from typing import Sequence
 
@@ -28,14 +26,17 @@ COLUMNS = ("shape", "dtwd", "check_reached", "check_reached_deployed", "check_di
 """One row per shape, in this order (``lasa_defaults.csv``)."""
 
 
-def check_shape(shape: str, seed: int) -> dict:
-    """Train and evaluate one LASA shape with the default options; returns its :data:`COLUMNS`."""
+def check_shape(shape: str, seed: int, train_overrides: Sequence[str] = (), evaluate_overrides: Sequence[str] = ()) -> dict:
+    """Train and evaluate one LASA shape with the default options (plus the overrides, none for the
+    results page); returns its :data:`COLUMNS`."""
     from geods_cli.compose import compose_typed
     from geods_cli.config import EvaluateConfig, TrainConfig
     from geods_cli.tasks import run_evaluate, run_train
 
-    train = run_train(compose_typed(TrainConfig, "train", [f"dataset=lasa/{shape}", "model=first_order", f"seed={seed}"]))
-    ev = run_evaluate(compose_typed(EvaluateConfig, "evaluate", [f"run={train}", "eval.figures=false"]))
+    train = run_train(compose_typed(TrainConfig, "train", [f"dataset=lasa/{shape}", "model=first_order", f"seed={seed}",
+                                                           *train_overrides]))
+    ev = run_evaluate(compose_typed(EvaluateConfig, "evaluate", [f"run={train}", "eval.figures=false",
+                                                                 *evaluate_overrides]))
     tm = json.loads((train / "metrics.json").read_text())
     em = json.loads((ev / "metrics.json").read_text())
     return {"shape": shape, "dtwd": em["dtwd"], "check_reached": em["check_reached"],
@@ -69,53 +70,21 @@ def write_table(rows: Sequence[dict], out: Path) -> Path:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m geods_cli.lasa.defaults`` (see the module docstring)."""
-    import os
-
-    os.environ.setdefault("MPLBACKEND", "Agg")
+def run_defaults(cfg, out: Path) -> tuple[Path, list[dict]]:
+    """Every shape of ``cfg`` (a :class:`~geods_cli.tables.schema.LasaDefaultsConfig`) trained and
+    evaluated with the default options, one line each on stderr; the table in ``out``
+    (:func:`write_table`). An interrupt keeps the shapes done so far in the table, then re-raises."""
     from geods_cli.data.lasa import lasa_shapes
-    from geods_cli.errors import GeodsError
 
-    p = argparse.ArgumentParser(prog="python -m geods_cli.lasa.defaults", description=__doc__.split("\n\n")[0])
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--shapes", nargs="+", help="LASA shapes (default: all 30)")
-    p.add_argument("--out", help="output folder (default runs/tables/lasa_defaults_<timestamp>)")
-    p.add_argument("--docs", metavar="DIR", help="also rewrite the results page DIR/lasa_defaults.md")
-    args = p.parse_args(argv)
-    shapes = args.shapes or lasa_shapes()
-    unknown = sorted(set(shapes) - set(lasa_shapes()))
-    if unknown:
-        print(f"lasa defaults: error: unknown shape(s) {', '.join(unknown)}; choose from {', '.join(lasa_shapes())}",
-              file=sys.stderr)
-        return 2
-    out = Path(args.out) if args.out else Path("runs") / "tables" / f"lasa_defaults_{datetime.now():%Y-%m-%d_%H-%M-%S}"
-    rows = []
+    shapes = list(cfg.shapes) or lasa_shapes()
+    rows: list[dict] = []
     try:
         for i, shape in enumerate(shapes, 1):
-            rows.append(check_shape(shape, args.seed))
+            rows.append(check_shape(shape, cfg.seed, cfg.train, cfg.evaluate))
             r = rows[-1]
-            print(f"[{i}/{len(shapes)}] {shape}: DTWD {r['dtwd']:.3g}, reached {r['check_reached']:.0%} trained, "
-                  f"{r['check_reached_deployed']:.0%} deployed", file=sys.stderr)
-    except GeodsError as err:
-        print(f"lasa defaults: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"lasa defaults: interrupted after {len(rows)} shapes", file=sys.stderr)
-        if not rows:
-            return 130
-    folder = write_table(rows, out)
-    if args.docs and len(rows) == len(shapes):
-        from geods_cli.results_page import this_machine, write_results_page
-
-        command = "python -m geods_cli.lasa.defaults " + " ".join(shlex.quote(a) for a in (argv or sys.argv[1:]))
-        write_results_page(Path(args.docs), "lasa_defaults", "LASA with default options", command.strip(),
-                           this_machine(), [(f"First order, seed {args.seed}, default options",
-                                             (folder / "lasa_defaults.md").read_text(encoding="utf-8"))],
-                           run_dir=folder)
-    print(folder)
-    return 0 if len(rows) == len(shapes) else 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+            print(f"[lasa defaults {i}/{len(shapes)}] {shape}: DTWD {r['dtwd']:.3g}, reached {r['check_reached']:.0%} "
+                  f"trained, {r['check_reached_deployed']:.0%} deployed", file=sys.stderr, flush=True)
+    finally:
+        if rows:
+            write_table(rows, out)
+    return out, rows

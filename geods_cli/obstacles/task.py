@@ -113,15 +113,17 @@ def run_obstacles_task(cfg) -> Path:
         base = {k: v for k, v in changed(scenario, preset()).items() if k not in ("name", "motion", "obstacle", "field")}
         metrics = run_all_scenarios(run_dir, arm2_run=command["arm2_run"], names=names, base=base)
         if command["docs_dir"]:
-            _results_page(run_dir, Path(command["docs_dir"]))
+            from geods_cli.results_page import command_line
+
+            results_page(run_dir, Path(command["docs_dir"]), command_line("geods obstacles suite=all"))
     runs.write_metrics(run_dir, metrics)
     return run_dir
 
 
-def _results_page(run_dir: Path, docs_dir: Path) -> Path:
-    """``<docs_dir>/obstacles.md`` from the suite's ``scenarios.md`` (the figures stay in the run directory)."""
-    from geods_cli.results_page import command_line, this_machine, write_results_page
+def results_page(run_dir: Path, docs_dir: Path, command: str) -> Path:
+    """``<docs_dir>/obstacles.md`` from the suite's ``scenarios.md``, naming the ``command`` that
+    wrote it (the figures stay in the run directory)."""
+    from geods_cli.results_page import this_machine, write_results_page
 
-    command = command_line("geods obstacles suite=all")
     return write_results_page(docs_dir, "obstacles", "Obstacles", command, this_machine(),
                               [("Scenarios", (run_dir / "scenarios.md").read_text())], run_dir=run_dir)

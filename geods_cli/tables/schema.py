@@ -24,7 +24,7 @@ LAUNCHERS_BUILTIN = ("inline",)
 REGRESSION_FACTOR = 10.0
 """A model whose training loss ends above this × the lowest its run reached blew up below the divergence checks."""
 
-Table = Literal["evaluation", "training", "ablation", "lasa"]
+Table = Literal["evaluation", "training", "ablation", "lasa", "obstacles", "lasa_defaults"]
 SplitMode = Literal["random", "exhaustive"]
 
 
@@ -189,6 +189,29 @@ class TimingConfig:
 
 
 @dataclass
+class ObstaclesTableConfig:
+    """The obstacle scenarios of ``geods obstacles suite=all``, over the flat fields and a learned
+    two-link-arm field: the first-order run ``arm2_run``, or one trained first with ``geods train
+    dataset=arm2_demo1 model=first_order`` plus ``train``."""
+
+    arm2_run: Optional[str] = None
+    train: list[str] = field(default_factory=list)      # overrides of that training
+    overrides: list[str] = field(default_factory=list)  # geods obstacles overrides, over every entry's presets
+
+
+@dataclass
+class LasaDefaultsConfig:
+    """What a user gets on LASA with the default options: ``geods train dataset=lasa/<Shape>
+    model=first_order`` then ``geods evaluate`` (its grid check of the trained and deployed flow),
+    every shape of ``shapes`` (empty: all 30), one seed."""
+
+    seed: NonNegativeInt = 0
+    shapes: list[str] = field(default_factory=list)
+    train: list[str] = field(default_factory=list)     # overrides of every training (none: the defaults)
+    evaluate: list[str] = field(default_factory=list)  # overrides of every evaluation
+
+
+@dataclass
 class SweepConfig:
     """How the jobs run: a Hydra launcher (``joblib`` on the cores of one machine, ``basic``
     sequential, ``slurm`` = conf/hydra/launcher/slurm.yaml) or ``inline`` (no Hydra)."""
@@ -212,6 +235,8 @@ class ReproduceConfig:
     ablation: ExperimentConfig = field(default_factory=ExperimentConfig)
     lasa: ExperimentConfig = field(default_factory=ExperimentConfig)
     training: TimingConfig = field(default_factory=TimingConfig)
+    obstacles: ObstaclesTableConfig = field(default_factory=ObstaclesTableConfig)
+    lasa_defaults: LasaDefaultsConfig = field(default_factory=LasaDefaultsConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     jobs_dir: str = "runs/tables/jobs"
     out_dir: Optional[str] = None
@@ -292,6 +317,13 @@ def check_reproduce(cfg: ReproduceConfig) -> None:
         check_experiment(cfg.lasa, "lasa")
         if cfg.lasa.lasa is None:
             raise ConfigError("lasa.lasa is missing: give lasa.lasa.shapes (empty: all 30) and lasa.lasa.length_scale")
+    if "lasa_defaults" in cfg.tables and cfg.lasa_defaults.shapes:
+        from geods_cli.data.lasa import lasa_shapes
+
+        unknown = sorted(set(cfg.lasa_defaults.shapes) - set(lasa_shapes()))
+        if unknown:
+            raise ConfigError(f"lasa_defaults.shapes: unknown shape(s) {', '.join(unknown)}; choose from "
+                              f"{', '.join(lasa_shapes())}")
     check_sweep(cfg.sweep)
 
 

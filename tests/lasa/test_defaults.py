@@ -1,4 +1,4 @@
-"""``python -m geods_cli.lasa.defaults``: the table it writes, its refusal of unknown shapes, and one
+"""``geods reproduce tables=[lasa_defaults]``: the table it writes, its refusal of unknown shapes, and one
 shape end to end with the default options (the grid check of the trained and deployed flow)."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import csv
 
 import pytest
 
-from geods_cli.lasa.defaults import COLUMNS, check_shape, main, write_table
+from geods_cli.lasa.defaults import COLUMNS, check_shape, write_table
 
 
 def _row(shape, plain, deployed):
@@ -25,11 +25,15 @@ def test_table_counts_the_shapes_every_start_reaches(tmp_path):
     assert "8\\%" in (out / "lasa_defaults.tex").read_text()
 
 
-def test_unknown_shape_is_refused_in_one_line(capsys, tmp_path):
-    assert main(["--shapes", "Angle", "Triangle", "--out", str(tmp_path / "t")]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "unknown shape(s) Triangle" in err
-    assert not (tmp_path / "t").exists()
+def test_unknown_shape_is_refused_in_one_line():
+    from geods_cli.compose import compose
+    from geods_cli.config import typed
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables.schema import ReproduceConfig, check_reproduce
+
+    cfg = typed(ReproduceConfig, compose("reproduce", ["tables=[lasa_defaults]", "lasa_defaults.shapes=[Angle,Triangle]"]))
+    with pytest.raises(ConfigError, match=r"lasa_defaults.shapes: unknown shape\(s\) Triangle; choose from Angle"):
+        check_reproduce(cfg)
 
 
 @pytest.mark.slow

@@ -118,12 +118,12 @@ def test_the_readme_hybrid_command_is_the_suite_row():
 
 
 def test_suite_results_page_holds_the_scenario_table(tmp_path):
-    from geods_cli.obstacles.task import _results_page
+    from geods_cli.obstacles.task import results_page
 
     (tmp_path / "run").mkdir()
     (tmp_path / "run" / "scenarios.md").write_text("| scenario | reached |\n|---|---|\n| ball | 32/32 |\n")
-    page = _results_page(tmp_path / "run", tmp_path / "docs").read_text()
-    assert page.startswith("<!-- written by: geods obstacles") and "# Obstacles results" in page
+    page = results_page(tmp_path / "run", tmp_path / "docs", "geods reproduce tables=[obstacles]").read_text()
+    assert page.startswith("<!-- written by: geods reproduce tables=[obstacles]") and "# Obstacles results" in page
     assert "| ball | 32/32 |" in page and "Machine: " in page
 
 
