@@ -1,10 +1,10 @@
 """``geods obstacles``: the command-line task (the CLI's boundary to this package).
 
-The CLI composes ``conf/obstacles.yaml``, validates the top level against :data:`SCHEMA` (every
-top-level key is declared; the nested values stay plain data here) and calls
-:func:`run_obstacles_task`, which
+The CLI composes ``conf/obstacles.yaml``, validates it against :data:`SCHEMA` (the scenario's
+settings, typed to the last key, and the command's own keys) and calls :func:`run_obstacles_task`,
+which
 
-1. validates the scenario keys with :func:`~geods_cli.obstacles.settings.settings_from_dict`,
+1. takes the scenario's :class:`~geods_cli.obstacles.settings.ObstacleSettings` from it,
 2. creates the run directory (``runs/obstacles/...``: config, provenance, log) with
    :func:`geods_cli.runs.start_run`,
 3. runs one scenario (:func:`~geods_cli.obstacles.runner.run_obstacles`) — or, with
@@ -21,67 +21,39 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, Optional
+from typing import Optional, Union
 
+from geods_cli.config import typed
 from geods_cli.errors import ConfigError
-from geods_cli.obstacles.settings import COMMAND_KEYS, settings_from_dict, settings_to_dict
+from geods_cli.obstacles.settings import COMMAND_KEYS, ObstacleSettings, settings_to_dict
 
 __all__ = ["SCHEMA", "ObstaclesCommand", "run_obstacles_task", "COMMAND_KEYS"]
 
 
-@dataclass
-class ObstaclesCommand:
-    """Top-level keys of ``conf/obstacles.yaml`` (nested values are validated by settings_from_dict)."""
+@dataclass(frozen=True)
+class ObstaclesCommand(ObstacleSettings):
+    """``conf/obstacles.yaml``: one scenario's settings (:class:`ObstacleSettings`, every key
+    typed and checked at the command line) plus the command's own keys."""
 
     run_dir: Optional[str] = None
-    suite: Any = None
-    arm2_run: Optional[str] = None
-    docs_dir: Optional[str] = None  # with suite: rewrite the results page <docs_dir>/obstacles.md
-    name: str = "scenario"
-    seed: int = 0
-    field: str = "flat"
-    motion: str = "first"
-    method: str = "direct"
-    deploy: Any = None
-    flat: Any = None
-    obstacle: Any = None
-    kernel: Any = None
-    gate: Any = None
-    hybrid: Any = None
-    dissipation: Any = None
-    bump: Any = None
-    starts: Any = None
-    rollout: Any = None
-    metrics: Any = None
-    plots: Any = None
+    suite: Optional[Union[str, list[str]]] = None   # all, a name or a list of names: the suite
+    arm2_run: Optional[str] = None                  # trained run for the suite's learned-field rows
+    docs_dir: Optional[str] = None                  # with suite: rewrite the results page <docs_dir>/obstacles.md
 
 
 SCHEMA = ObstaclesCommand
 
 
-def _plain(cfg) -> dict:
-    if isinstance(cfg, dict):
-        return dict(cfg)
+def _command(cfg) -> ObstaclesCommand:
+    """``cfg`` as an :class:`ObstaclesCommand`: as it is, or a mapping (a plain dict, a Hydra
+    DictConfig) validated into one (ConfigError naming the first bad key)."""
     if isinstance(cfg, ObstaclesCommand):
-        return {f.name: getattr(cfg, f.name) for f in fields(cfg)}
-    from omegaconf import OmegaConf  # a DictConfig handed over directly
+        return cfg
+    if not isinstance(cfg, dict):
+        from omegaconf import OmegaConf
 
-    return OmegaConf.to_container(cfg, resolve=True)
-
-
-def _to_builtin(v):
-    """OmegaConf containers that survived ``to_object`` inside ``Any`` fields → dict/list."""
-    if isinstance(v, dict):
-        return {k: _to_builtin(u) for k, u in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_to_builtin(u) for u in v]
-    try:
-        from omegaconf import DictConfig, ListConfig, OmegaConf
-    except ImportError:  # pragma: no cover
-        return v
-    if isinstance(v, (DictConfig, ListConfig)):
-        return OmegaConf.to_container(v, resolve=True)
-    return v
+        cfg = OmegaConf.to_container(cfg, resolve=True)
+    return typed(ObstaclesCommand, {k: v for k, v in cfg.items() if k not in ("defaults", "hydra")})
 
 
 def run_obstacles_task(cfg) -> Path:
@@ -90,18 +62,18 @@ def run_obstacles_task(cfg) -> Path:
     from geods_cli.obstacles.runner import run_obstacles
     from geods_cli.obstacles.suite import SUITE, run_all_scenarios
 
-    d = _to_builtin(_plain(cfg))
-    command = {k: d.pop(k, None) for k in COMMAND_KEYS}
-    scenario = {k: v for k, v in d.items() if v is not None}
-    settings = settings_from_dict(scenario)  # validates the scenario keys (also the suite's base)
+    cfg = _command(cfg)
+    command = {k: getattr(cfg, k) for k in COMMAND_KEYS}
+    settings = ObstacleSettings(**{f.name: getattr(cfg, f.name) for f in fields(ObstacleSettings)})
+    scenario = settings_to_dict(settings)
     suite = command["suite"]
-    if suite in (None, False, "", "none"):
+    if suite in (None, "", "none"):
         tag = settings.name
         run_dir = runs.start_run("obstacles", {**command, **settings_to_dict(settings)}, command["run_dir"], tag,
                                  settings.seed)
         metrics = run_obstacles(settings, run_dir)
     else:
-        names = list(SUITE) if suite in ("all", True) else ([suite] if isinstance(suite, str) else list(suite))
+        names = list(SUITE) if suite == "all" else ([suite] if isinstance(suite, str) else list(suite))
         unknown = [n for n in names if n not in SUITE]
         if unknown:
             raise ConfigError(f"unknown suite entry {unknown[0]!r}; choose from {', '.join(SUITE)} or suite=all")
