@@ -149,6 +149,28 @@ def warm_start(model, fit: Callable[[DynamicalSystem], object], damping):
     return history, first
 
 
+#: Rana et al. (2020)'s optimiser for their Euclideanizing Flows (``model.variant=rana``): Adam lr 1e-4,
+#: SmoothL1 on velocities, gradient norm clipped at 1 (and the data box normalised to [-0.5, 0.5]).
+RANA_SETTINGS = {"lr": 1e-4, "loss": "smooth_l1", "grad_clip": 1.0}
+
+
+def prepare(model, settings, data):
+    """The training settings ``model`` trains under, after it has taken what it needs from its
+    training data ``data`` (:class:`~geods_cli.training.TrainData`). Only the Rana variant of the
+    Euclideanizing Flow has its own: it normalises the data's bounding box to [-0.5, 0.5] inside the
+    module (so it still takes and returns data units) and trains with :data:`RANA_SETTINGS`,
+    whatever ``train=`` says. Every other model trains under ``settings`` as given."""
+    from dataclasses import replace
+
+    from geods_cli.dynamics.flows import EuclideanizingFlow, box_normalisation
+
+    if type(model) is not EuclideanizingFlow or model.variant != "rana":
+        return settings
+    offset, scale = box_normalisation(data.x)
+    model.set_normalisation(offset, scale)
+    return replace(settings, **RANA_SETTINGS)
+
+
 def _psi(cfg: ModelConfig, dim: int) -> PsiMLP:
     return PsiMLP(dim, hidden=tuple(cfg.psi.hidden), activation=cfg.psi.activation, init=cfg.psi.init)
 

@@ -144,7 +144,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     """``geods train``: prepare the data, build the model, start it (:func:`geods_cli.models.resolve_start`),
     fit, save. The run's config.yaml records the start and the training settings that ran."""
     from geods_cli.data import load_dataset, save_dataset, start_distances
-    from geods_cli.models import build_model, resolve_start
+    from geods_cli.models import build_model, prepare, resolve_start
 
     state, resumed = None, {}
     if cfg.resume:
@@ -179,9 +179,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         with torch.no_grad():
             model.attractor.mul_(scale)
     data = _train_data(model, train, cfg.data.settle_tail, scale)
-    settings = cfg.train
-    if cfg.model.kind == "euclideanizing_flow" and cfg.model.variant == "rana":
-        settings = _rana_settings(model, settings, data)
+    settings = prepare(model, cfg.train, data)
     if state is None:  # config.yaml: the settings and the start that run
         tag = f"{cfg.dataset.replace('/', '-')}_{cfg.model.kind}_s{cfg.seed}" + (f"_{cfg.name}" if cfg.name else "")
         run_dir = runs.start_run("train", to_dict(replace(cfg, start=kind, train=settings)), cfg.run_dir, tag, cfg.seed)
@@ -260,16 +258,6 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     loss_curve(history.as_dict(), run_dir / runs.FIGURES)
     runs.log.info("trained %d epochs in %.1f s, final loss %.3g (%s)", n_epochs, train_seconds, metrics["final_loss"], history.stop_reason)
     return run_dir
-
-
-def _rana_settings(model, settings, data):
-    from geods_cli.dynamics.flows import box_normalisation
-
-    rec = model.recommended_optimizer()
-    offset, scale = box_normalisation(data.x)
-    model.set_normalisation(offset, scale)
-    return replace(settings, lr=rec.get("lr", settings.lr), grad_clip=rec.get("grad_clip_norm", settings.grad_clip),
-                   loss=rec.get("loss", settings.loss))
 
 
 def _fit_with_progress(model, data, settings, state, checkpoint, progress: bool) -> History:

@@ -77,7 +77,6 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
 
 import torch
 from torch import Tensor, nn
@@ -196,37 +195,6 @@ class EuclideanizingFlow(nn.Module, Field):
             raise ValueError(f"scale must be positive and finite, got {scale.tolist()}")
         self.offset.copy_(offset)
         self.scale.copy_(scale)
-
-    def recommended_optimizer(self) -> dict[str, Any]:
-        """Optimiser settings of this variant (a plain dict for the training loop).
-
-        Returns
-        -------
-        dict with keys ``optimizer`` ("adam"), ``lr``, ``weight_decay``, ``loss``
-        ("mse" | "smooth_l1", on velocities), ``grad_clip_norm`` (``None`` = no clipping) and
-        ``data_box`` (half-width the data should be normalised to, ``None`` = raw units).
-
-        ``"paper"``: Adam lr 1e-2, weight decay 1e-6, MSE — the method's own optimiser, as in
-        the paper's comparison. ``"rana"``: Adam lr 1e-4, SmoothL1, gradient norm clipped at
-        1.0, data in [-0.5, 0.5] (Rana et al. 2020); weight decay 1e-6 as for the paper.
-        """
-        if self.variant == "paper":
-            return {
-                "optimizer": "adam",
-                "lr": 1e-2,
-                "weight_decay": 1e-6,
-                "loss": "mse",
-                "grad_clip_norm": None,
-                "data_box": None,
-            }
-        return {
-            "optimizer": "adam",
-            "lr": 1e-4,
-            "weight_decay": 1e-6,
-            "loss": "smooth_l1",
-            "grad_clip_norm": 1.0,
-            "data_box": 0.5,
-        }
 
     @property
     def speed(self) -> Tensor:

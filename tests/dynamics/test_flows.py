@@ -7,8 +7,13 @@ fit) is checked on top.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import pytest
 import torch
+
+from geods_cli.config import TrainSettings
+from geods_cli.models import prepare
 
 from geods_cli.dynamics.flows import (
     AffineCoupling,
@@ -180,10 +185,14 @@ def test_rana_latent_speed_is_normalised():
 def test_rana_defaults_and_normalisation_in_data_units():
     model = EuclideanizingFlow(2, n_layers=2, n_features=10, variant="rana").double()
     assert model.lengthscale == 0.45
-    assert model.recommended_optimizer()["loss"] == "smooth_l1"
     data = torch.tensor([[10.0, -4.0], [14.0, 0.0], [12.0, -2.0]], dtype=torch.float64)
+    settings = prepare(model, TrainSettings(), SimpleNamespace(x=data))  # their optimiser, the box in [-0.5, 0.5]
+    assert (settings.loss, settings.lr, settings.grad_clip) == ("smooth_l1", 1e-4, 1.0)
     offset, scale = box_normalisation(data)
-    model.set_normalisation(offset, scale)
+    torch.testing.assert_close(model.offset, offset)
+    torch.testing.assert_close(model.scale, scale)
+    paper = EuclideanizingFlow(2, n_layers=2, n_features=10).double()
+    assert prepare(paper, TrainSettings(), SimpleNamespace(x=data)) == TrainSettings()  # the paper's: as given
     xn = (data - model.offset) * model.scale
     assert xn.abs().max() == pytest.approx(0.5)
     model.attractor.copy_(data[2])
@@ -229,8 +238,7 @@ def test_short_fit_reduces_error():
     target = torch.stack([-y[:, 0], c * y[:, 0] - y[:, 1]], -1)
 
     model = EuclideanizingFlow(2, n_layers=6, n_features=50, seed=0)
-    cfg = model.recommended_optimizer()
-    opt = torch.optim.Adam(model.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2, weight_decay=1e-6)  # the paper's comparison (train=paper)
     with torch.no_grad():
         mse0 = (model(x) - target).square().mean().item()
     for _ in range(200):
@@ -309,7 +317,7 @@ def test_exact_flow_grid_check_has_no_failures_where_euler_blows_up():
 
     model = randomise(EuclideanizingFlow(2, n_layers=10, n_features=40, seed=2).double(), 5, std=0.8)
     pts = np.random.default_rng(0).uniform(-1, 1, (50, 2))
-    euler = stability_check(model, pts, grid=6, horizon=30.0, dt=0.05, fast=False)
+    euler = stability_check(model, pts, grid=6, horizon=30.0, dt=0.05, fast=False, method="fixed")
     exact = stability_check(model, pts, grid=6, horizon=30.0, dt=0.05, method="exact")
     assert euler.n_diverged > 0
     assert exact.n_failed == 0 and np.isfinite(exact.settle_time).all()
