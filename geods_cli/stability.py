@@ -201,13 +201,15 @@ def arrival_certificate(model, radius: float) -> Certificate | None:
     return None
 
 
-def _numpy_field(system, order: int):
-    """``system`` (a torch-facing field: a DynamicalSystem or a numpy twin) as a function of (n, d)
-    float64 arrays; a twin that wraps :class:`~geods_cli.dynamics.fast.NumpyDS` or
-    :class:`~geods_cli.dynamics.fast.NumpyFlow` is called directly."""
-    inner = getattr(system, "ds", None) or getattr(system, "flow", None)
-    if inner is not None and callable(getattr(inner, "batch", None)) and not isinstance(system, torch.nn.Module):
-        return inner.batch
+def _numpy_field(system, order: int, fast: bool = True):
+    """``system`` as a function of (n, d) float64 arrays: its numpy form where it has one
+    (:func:`geods_cli.dynamics.deployed.numpy_field`: the same terms around the numpy closed forms
+    of its trained fields), else the torch system called through tensors."""
+    from geods_cli.dynamics.deployed import numpy_field
+
+    face = numpy_field(system) if fast else None
+    if face is not None:
+        return face
     call = _numpy(system)
     return (lambda x: call(x)) if order == 1 else (lambda x, v: call(x, v))
 
@@ -333,11 +335,13 @@ def stability_check(
         if cert is not None:
             inner = cert.radius ** 2
 
-            def arrived(x, v):
+            def inside_certified_level(x, v):
                 hit = ((x - att) ** 2).sum(-1) <= inner
                 if hit.any():
                     hit[hit] = cert.function(x[hit], None if v is None else v[hit]) <= cert.level
                 return hit
+
+            arrived = inside_certified_level
 
     if method == "exact":
         from geods_cli.dynamics.flows import EuclideanizingFlow
@@ -355,13 +359,13 @@ def stability_check(
         paths = out.x.numpy()
         final = paths[-1]
     elif method in FIXED:
-        out = fixed_rollout(_numpy_field(system, model.order), starts, order=model.order, dt=dt, steps=steps,
+        out = fixed_rollout(_numpy_field(model, model.order, fast), starts, order=model.order, dt=dt, steps=steps,
                             method=method, record_every=record_every, arrived=arrived)
         paths, final = out.x, out.final_x
     else:
         record = np.asarray([i * dt for i in range(steps + 1) if i % record_every == 0 or i == steps])
         record[-1] = float(horizon)
-        field = _numpy_field(system, model.order)
+        field = _numpy_field(model, model.order, fast)
         out = adaptive_rollout(field, starts, order=model.order, horizon=horizon, record=record,
                                atol=accuracy * threshold, h0=dt, arrived=arrived, max_steps=max(1000, steps // 2))
         paths, final = out.x, out.final_x

@@ -25,7 +25,7 @@ from geods_cli.config import AttractorPull
 from geods_cli.dynamics.directional import (GATE_BAND, GATE_MODES, PULL_ALLOWANCE, DirectionalDissipation,
                                             DirectionalParams, check_energy_levels, check_gate)
 from geods_cli.dynamics import arrays as ar
-from geods_cli.dynamics.fast import batched, batched_manifold
+from geods_cli.dynamics.fast import NumpyDS, batched, batched_manifold, numpy_face
 from geods_cli.dynamics.systems import DynamicalSystem, ManifoldField, Wrapper
 
 __all__ = [
@@ -39,6 +39,7 @@ __all__ = [
     "SpeedFloor",
     "check_energy_levels",
     "check_gate",
+    "numpy_field",
     "numpy_twin",
 ]
 
@@ -122,6 +123,21 @@ def numpy_twin(system):
         base = numpy_twin(system.base)
         return None if base is None else system.rebuild(base)
     return batched(system)
+
+
+def numpy_field(system):
+    """``system`` on numpy arrays, or None: the same deployed terms, with the same parameters, around
+    the numpy closed forms of its trained fields (:func:`~geods_cli.dynamics.fast.numpy_face`), so
+    that a numpy integrator calls it with (n, d) arrays and no tensor is made."""
+    if type(system) is DirectionalDissipation:
+        base, reference = numpy_face(system.base), numpy_face(system.reference)
+        if not isinstance(base, NumpyDS) or not isinstance(reference, NumpyDS):
+            return None
+        return DirectionalDissipation(base, reference, system.params)
+    if type(system) in (SpeedFloor, PulledToAttractor):
+        base = numpy_field(system.base)
+        return None if base is None else system.rebuild(base)
+    return numpy_face(system)
 
 
 # --------------------------------------------------------------------------------------------

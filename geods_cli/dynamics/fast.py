@@ -320,15 +320,27 @@ class TorchFacingManifold(TorchFacing, ManifoldField):
         return self._out(self.field.energy(self._in(x), self._in(v)))
 
 
-def batched_manifold(model) -> TorchFacingManifold | None:
-    """A plain first- or second-order manifold DS (exactly a FirstOrderDS or SecondOrderDS) with a
-    one-component PsiMLP as its :class:`NumpyDS` facing torch, else None."""
+def numpy_face(model):
+    """The numpy closed forms of a trained ``model`` on arrays, or None: its :class:`NumpyFlow` (a
+    Euclideanizing Flow) or its :class:`NumpyDS` (a plain first- or second-order manifold DS with a
+    one-component PsiMLP)."""
+    from geods_cli.dynamics.flows import EuclideanizingFlow
+
+    if type(model) is EuclideanizingFlow:
+        return NumpyFlow.from_model(model)
     if type(model) not in (FirstOrderDS, SecondOrderDS):
         return None
     try:
-        return TorchFacingManifold(NumpyDS.from_model(model))
+        return NumpyDS.from_model(model)
     except TypeError:
         return None
+
+
+def batched_manifold(model) -> TorchFacingManifold | None:
+    """A plain first- or second-order manifold DS (exactly a FirstOrderDS or SecondOrderDS) with a
+    one-component PsiMLP as its :class:`NumpyDS` facing torch, else None."""
+    face = numpy_face(model)
+    return TorchFacingManifold(face) if isinstance(face, NumpyDS) else None
 
 
 def batched(model):
@@ -336,8 +348,7 @@ def batched(model):
     becomes its :class:`NumpyFlow`, a plain manifold DS its :class:`NumpyDS` (:func:`batched_manifold`),
     each facing torch (:class:`TorchFacing`). The deployed forms of these have theirs too
     (:func:`geods_cli.dynamics.deployed.numpy_twin`)."""
-    from geods_cli.dynamics.flows import EuclideanizingFlow
-
-    if type(model) is EuclideanizingFlow:
-        return TorchFacing(NumpyFlow.from_model(model))
-    return batched_manifold(model)
+    face = numpy_face(model)
+    if face is None:
+        return None
+    return TorchFacingManifold(face) if isinstance(face, NumpyDS) else TorchFacing(face)
