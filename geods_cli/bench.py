@@ -1,15 +1,17 @@
 """``make bench``: measured speeds, closed form against the generic autodiff oracle, in one run.
 
 Prints, for a ψ = 2×64 tanh MLP on 3800 points (the paper's training-set size) in float32:
-milliseconds per full-batch training step (forward + backward + Adam) of the first- and
-second-order losses through the closed forms of :mod:`geods_cli.geometry.closed_form`, the same
-compiled (``train.compile``), and through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff,
-Γ by the Koszul formula: the generic computation), and their ratios (timed alternately); seconds
-per epoch and whole ``geods train`` runs of EF (eager and with ``train.compile``), first and second
-order on arm2_demo1, and, first, where EF's epoch goes (:func:`bench_ef_epoch`: the parts of the
-bare step with glibc's default allocator and with the memory kept, then ``fit``'s epoch eager and
-compiled, each against the default bare step); the field-evaluation and rollout throughput, the single-state query latencies and (when the robot
-stack is installed) the per-tick control breakdown. Timings are medians over repeated runs.
+milliseconds per full-batch training step (forward + backward + Adam) of the first- and second-order
+losses through the closed forms of :mod:`geods_cli.geometry.closed_form`, the same compiled
+(``train.compile``), and through :mod:`geods_cli.geometry.oracle` (G = JᵀJ by autodiff, Γ by the
+Koszul formula: the generic computation), and their ratios (timed alternately); seconds per epoch
+and whole ``geods train`` runs of EF (eager and with ``train.compile``), first and second order and
+the first order in learned coordinates (``model=latent_first_order``) on arm2_demo1, and, first,
+where EF's epoch goes (:func:`bench_ef_epoch`: the parts of the bare step with glibc's default
+allocator and with the memory kept, then ``fit``'s epoch eager and compiled, each against the
+default bare step); the field-evaluation and rollout throughput, the single-state query latencies
+and (when the robot stack is installed) the per-tick control breakdown. Timings are medians over
+repeated runs.
 """
 
 from __future__ import annotations
@@ -106,10 +108,11 @@ def bench_training(n: int = 3800, hidden=(64, 64), repeats: int = 20, compiled: 
 
 
 def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
-    """Wall seconds of whole ``geods train`` runs on arm2_demo1 with ``train=fast`` (the stall rule):
-    first order, second order started from it (``init_from``), EF and EF with ``train.compile=true``
-    (its compile, or its load from the disk cache, included), each as the command runs it (data,
-    training, checkpoint, run directory) in a scratch folder; epochs, stop reason and final loss beside."""
+    """Wall seconds of whole ``geods train`` runs on arm2_demo1 with ``train=fast`` (the stall rule): first
+    order, second order started from it (``init_from``), the latent first order, EF and EF with
+    ``train.compile=true`` (its compile, or its load from the disk cache, included), each as the command
+    runs it (data, training, checkpoint, run directory) in a scratch folder; epochs, stop reason and final
+    loss beside."""
     import json
     import tempfile
     from pathlib import Path
@@ -122,7 +125,8 @@ def bench_whole_trainings(threads: int = 2) -> dict[str, dict]:
     with tempfile.TemporaryDirectory() as root:
         generate_dataset("arm2_demo1", Path(root))
         first = None
-        for label in ("first_order", "second_order", "euclideanizing_flow", "euclideanizing_flow, train.compile"):
+        for label in ("first_order", "second_order", "latent_first_order", "euclideanizing_flow",
+                      "euclideanizing_flow, train.compile"):
             model = label.split(",")[0]
             ov = [f"model={model}", "train=fast", f"train.threads={threads}", f"data.root={root}",
                   f"run_dir={root}/{label.replace(', ', '_').replace('.', '_')}"]
@@ -236,8 +240,8 @@ def bench_policy(calls: int = 2000) -> list[tuple[str, str, dict]]:
 
 
 def bench_epochs(threads: int = 2, steps: int = 5, rounds: int = 3) -> dict[str, dict]:
-    """Seconds per training epoch of EF, first and second order on arm2_demo1 (the paper's
-    training set, the default configs), measured side by side in this process
+    """Seconds per training epoch of EF, first and second order and the latent first order on
+    arm2_demo1 (the paper's training set, the default configs), measured side by side in this process
     (:func:`geods_cli.tables.timing.side_by_side`); the dataset is generated in a scratch folder."""
     import tempfile
     from pathlib import Path
@@ -249,7 +253,7 @@ def bench_epochs(threads: int = 2, steps: int = 5, rounds: int = 3) -> dict[str,
     with tempfile.TemporaryDirectory() as root:
         generate_dataset("arm2_demo1", Path(root))
         configs = {m: compose_train([f"model={m}", f"data.root={root}"], f"bench, {m}")
-                   for m in ("euclideanizing_flow", "first_order", "second_order")}
+                   for m in ("euclideanizing_flow", "first_order", "second_order", "latent_first_order")}
         return side_by_side(configs, steps=steps, rounds=rounds, warmup=2, threads=threads)
 
 

@@ -1,4 +1,4 @@
-"""``make bench``'s pieces: the side-by-side epoch timing of the three methods and the CSV it writes
+"""``make bench``'s pieces: the side-by-side epoch timing of the methods and the CSV it writes
 (the numbers themselves are never asserted: tests do not time)."""
 
 import csv
@@ -8,7 +8,7 @@ from geods_cli.bench import _write_csv, bench_epochs
 
 def test_bench_epochs_times_every_method_on_the_same_points():
     out = bench_epochs(threads=1, steps=1, rounds=1)
-    assert set(out) == {"euclideanizing_flow", "first_order", "second_order"}
+    assert set(out) == {"euclideanizing_flow", "first_order", "second_order", "latent_first_order"}
     assert len({t["n_points"] for t in out.values()}) == 1
     assert all(t["seconds_per_epoch"] > 0 for t in out.values())
 
