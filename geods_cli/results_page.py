@@ -34,7 +34,8 @@ MAX_WIDTH = 1000  # px: figures are downscaled to this width on the page (docs/ 
 
 def machine_line(machine: dict) -> str:
     """One line from a :func:`geods_cli.tables.timing.describe_machine`-style dict (missing keys skipped)."""
-    parts = [str(machine[k]) for k in ("cpu", "cores", "memory", "os") if machine.get(k)]
+    parts = [f"{machine[k]} cores" if k == "cores" and isinstance(machine[k], int) else str(machine[k])
+             for k in ("cpu", "cores", "memory", "os") if machine.get(k)]
     if machine.get("torch"):
         parts.append(f"torch {machine['torch']}")
     return ", ".join(parts) if parts else "not recorded"

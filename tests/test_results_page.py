@@ -49,7 +49,7 @@ def test_wide_figures_are_downscaled(tmp_path):
 
 
 def test_machine_line_skips_missing_keys():
-    assert machine_line({"cpu": "AMD", "cores": 2, "torch": "2.13.0"}) == "AMD, 2, torch 2.13.0"
+    assert machine_line({"cpu": "AMD", "cores": 2, "torch": "2.13.0"}) == "AMD, 2 cores, torch 2.13.0"
     assert machine_line({}) == "not recorded"
 
 
