@@ -306,32 +306,10 @@ def fixed_rollout(
             if not n:
                 break
             if order == 1:
-                if method == "rk4":
-                    k1 = f(x)
-                    k2 = f(x + 0.5 * dt * k1)
-                    k3 = f(x + 0.5 * dt * k2)
-                    x = x + (dt / 6.0) * (k1 + 2 * k2 + 2 * k3 + f(x + dt * k3))
-                    evaluations += 4 * n
-                else:
-                    x = x + dt * f(x)
-                    evaluations += n
-            elif method == "semi_implicit":
-                v = v + dt * f(x, v)
-                x = x + dt * v
-                evaluations += n
-            elif method == "euler":
-                x, v = x + dt * v, v + dt * f(x, v)
-                evaluations += n
+                x = _step1(f, x, dt, method)
             else:
-                a1 = f(x, v)
-                x2, v2 = x + 0.5 * dt * v, v + 0.5 * dt * a1
-                a2 = f(x2, v2)
-                x3, v3 = x + 0.5 * dt * v2, v + 0.5 * dt * a2
-                a3 = f(x3, v3)
-                x4, v4 = x + dt * v3, v + dt * a3
-                a4 = f(x4, v4)
-                x, v = x + (dt / 6.0) * (v + 2 * v2 + 2 * v3 + v4), v + (dt / 6.0) * (a1 + 2 * a2 + 2 * a3 + a4)
-                evaluations += 4 * n
+                x, v = _step2(f, x, v, dt, method)
+            evaluations += (4 if method == "rk4" else 1) * n
             if i % record_every == 0 or i == steps:
                 xs[slot, rows] = x
                 slot += 1
