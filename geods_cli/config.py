@@ -60,6 +60,7 @@ class PsiConfig:
     hidden: list[PositiveInt] = field(default_factory=lambda: [64, 64])
     activation: Literal["tanh", "softplus", "sigmoid", "sin"] = "tanh"
     init: Literal["default", "near_zero"] = "default"
+    n_out: PositiveInt = 1  # ψ: R^d -> R^n_out; n_out > 1 a wider embedding, G = I + JᵀJ (docs/findings.md §11)
 
 
 @dataclass

@@ -172,7 +172,8 @@ def prepare(model, settings, data):
 
 
 def _psi(cfg: ModelConfig, dim: int) -> PsiMLP:
-    return PsiMLP(dim, hidden=tuple(cfg.psi.hidden), activation=cfg.psi.activation, init=cfg.psi.init)
+    return PsiMLP(dim, hidden=tuple(cfg.psi.hidden), activation=cfg.psi.activation, init=cfg.psi.init,
+                  n_out=cfg.psi.n_out)
 
 
 def _first(cfg: ModelConfig, dim: int, attractor: torch.Tensor) -> DynamicalSystem:

@@ -302,3 +302,17 @@ def test_main_job_writes_summary_beside_published(workdir, data_root):
     assert float(cell[("first_order", "dtwd")]["value"]) > 0
     assert {"summary.md", "summary.tex", "summary.csv", "metrics.json"} <= {p.name for p in out.iterdir()}
     assert (out / "figures" / "comparison.png").is_file()
+
+
+def test_a_wider_embedding_trains_evaluates_and_loads(workdir, tiny):
+    """model.psi.n_out=2: ψ: R² → R², G = I + JᵀJ; trained, evaluated (with its grid check, through
+    torch: the numpy closed forms take one component) and loaded with its two components."""
+    import geods_cli
+
+    run = _ok(geods("train", "model=first_order", "model.psi.n_out=2", *tiny))
+    ev = _ok(geods("evaluate", f"run={run}", "eval.figures=false", "eval.check_grid=3", "eval.check_horizon=5"))
+    metrics = json.loads((ev / "metrics.json").read_text())
+    assert np.isfinite(metrics["dtwd"]) and metrics["check_starts"] == 9
+    loaded = geods_cli.load(run)
+    assert loaded.psi(np.array([[0.1, -0.2]])).shape == (1, 2)
+    _one_line_error(geods("train", "model=first_order", "model.psi.n_out=0", *tiny), contains="n_out")

@@ -10,6 +10,7 @@ psi:
   hidden: [64, 64]
   activation: tanh
   init: near_zero          # psi ~ 0: the start is xdot = -K (x - x*)
+  n_out: 1                # components of psi: R^d -> R^n (n > 1: a wider embedding, G = I + J^T J)
 stiffness:
   structure: full
   init: 1.0

@@ -5,6 +5,7 @@ psi:
   hidden: [64, 64]         # the paper's stored results; its text says [32, 32]
   activation: tanh
   init: default            # default | near_zero
+  n_out: 1                # components of psi: R^d -> R^n (n > 1: a wider embedding, G = I + J^T J)
 stiffness:
   structure: full          # spherical | diagonal | full | eigen (log-eigenvalues + rotation)
   init: 1.0
