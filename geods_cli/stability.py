@@ -214,6 +214,14 @@ def _numpy_field(system, order: int, fast: bool = True):
     return (lambda x: call(x)) if order == 1 else (lambda x, v: call(x, v))
 
 
+def _torch_rollout_field(model, fast: bool):
+    """The field the torch fixed-step rollout calls: ``model``'s numpy form facing torch
+    (:func:`geods_cli.dynamics.deployed.numpy_twin`) where it has one and ``fast``, else ``model``."""
+    from geods_cli.dynamics.deployed import numpy_twin
+
+    return (numpy_twin(model) if fast else None) or model
+
+
 def _finish_fixed(field, order, out, left, dt, horizon, record_every, arrived):
     """The starts ``left`` of an adaptive rollout ``out`` rolled on from where they stopped with the
     evaluation's fixed-step scheme, recorded on the same times; returns (out, paths, final)."""
@@ -323,11 +331,6 @@ def stability_check(
                          f"or exact")
     if isinstance(model, torch.nn.Module):
         model = model.to(torch.float64).eval()
-    system = model
-    if fast and method != "exact":  # (the exact flow steps nothing)
-        from geods_cli.dynamics.deployed import numpy_twin
-
-        system = numpy_twin(model) or model
     steps = int(round(horizon / dt))
     arrived = None
     if early_exit and method != "exact":
@@ -355,7 +358,8 @@ def stability_check(
         final = paths[-1]
     elif method in FIXED and not early_exit:
         with np.errstate(all="ignore"):
-            out = rollout(system, torch.as_tensor(starts), dt=dt, steps=steps, method=method, record_every=record_every)
+            out = rollout(_torch_rollout_field(model, fast), torch.as_tensor(starts), dt=dt, steps=steps, method=method,
+                          record_every=record_every)
         paths = out.x.numpy()
         final = paths[-1]
     elif method in FIXED:

@@ -25,6 +25,11 @@ def like(a, ref):
     return np.asarray(a.detach().cpu().numpy() if is_torch(a) else a, dtype=np.asarray(ref).dtype)
 
 
+def numpy(a) -> np.ndarray:
+    """``a`` (a tensor or an array) as a float64 numpy array."""
+    return np.asarray(a.detach().cpu().numpy() if is_torch(a) else a, dtype=np.float64)
+
+
 def norm(a):
     """|a| over the last axis, shape (..., 1)."""
     return a.norm(dim=-1, keepdim=True) if is_torch(a) else np.sqrt((a * a).sum(-1, keepdims=True))

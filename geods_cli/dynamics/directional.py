@@ -300,7 +300,7 @@ class DirectionalDissipation(Modifier):
                 raise ValueError(f"a descent budget needs a manifold base (metric: a ManifoldDS) and a reference with a "
                                  f"stiffness K₁ (a FirstOrderDS); {type(base).__name__} / {type(reference).__name__} "
                                  "are not, use descent_budget=None")
-            if not np.allclose(ar.like(base.attractor, np.zeros(0)), ar.like(reference.attractor, np.zeros(0))):
+            if not np.allclose(ar.numpy(base.attractor), ar.numpy(reference.attractor)):
                 raise ValueError("a descent budget needs the base and the reference to share their attractor x*; "
                                  "train both on the same demonstrations")
         if p.gate_at_rest is not None and p.gate_mode == "push" and not manifold:
