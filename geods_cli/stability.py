@@ -165,7 +165,17 @@ def _potential_certificate(model):
     return None
 
 
-def arrival_certificate(model, radius: float) -> Certificate | None:
+def _energy_function(model, fast: bool):
+    """V(x, v) = ½|v|²_G(x) + φ(x) of a second-order manifold DS on (n, d) arrays: its numpy closed
+    form (:class:`~geods_cli.dynamics.fast.NumpyDS`, one ∇ψ sweep) where ``fast`` and it has one,
+    else through torch."""
+    from geods_cli.dynamics.fast import NumpyDS, numpy_face
+
+    face = numpy_face(model) if fast else None
+    return face.energy if isinstance(face, NumpyDS) else _numpy(model.energy)
+
+
+def arrival_certificate(model, radius: float, fast: bool = True) -> Certificate | None:
     """The sublevel set that proves an arrival permanent for ``model``'s exact flow, or None.
 
     * First order ẋ = −G⁻¹K(x − x*) (:class:`~geods_cli.dynamics.systems.FirstOrderDS`), under a
@@ -178,7 +188,8 @@ def arrival_certificate(model, radius: float) -> Certificate | None:
       (:class:`~geods_cli.dynamics.deployed.DirectionalDissipation`); W ≥ ½(λ_min(K) + κλ_min(K₁))|x − x*|².
 
     Other systems (the Euclideanizing Flow, the ``euclidean`` damping, a directional term without
-    budget, hand-made fields) have none here: their starts run to the horizon.
+    budget, hand-made fields) have none here: their starts run to the horizon. ``fast``: V is
+    evaluated by the numpy closed forms where the model has them (as the field is, ``stability_check``).
     """
     from geods_cli.dynamics.deployed import DirectionalDissipation
     from geods_cli.dynamics.systems import FirstOrderDS, SecondOrderDS
@@ -189,13 +200,19 @@ def arrival_certificate(model, radius: float) -> Certificate | None:
         what, fn, lam = first
         return Certificate(fn, 0.5 * lam * r2, float(radius), what)
     if type(model) is SecondOrderDS and model.damping_mode == "riemannian":
-        return Certificate(_numpy(model.energy), 0.5 * _lowest_stiffness(model) * r2, float(radius), "energy V")
+        return Certificate(_energy_function(model, fast), 0.5 * _lowest_stiffness(model) * r2, float(radius), "energy V")
     if type(model) is DirectionalDissipation:
         base, ref, kappa = model.base, model.reference, model.params.descent_budget
         if (kappa is not None and type(base) is SecondOrderDS and base.damping_mode == "riemannian"
                 and type(ref) is FirstOrderDS and float(kappa) > 0):
             k = float(kappa)
-            fn = _numpy(lambda x, v: base.energy(x, v) + k * ref.potential(x))
+            energy = _energy_function(base, fast)
+            K1 = ref.stiffness().detach().cpu().double().numpy()
+            x1 = np.asarray(ref.attractor.detach().cpu().double().numpy()).reshape(-1)
+
+            def fn(x, v):  # W = V + κφ₁, φ₁ = ½(x − x*)ᵀK₁(x − x*)
+                e = x - x1
+                return energy(x, v) + 0.5 * k * ((e @ K1) * e).sum(-1)
             level = 0.5 * (_lowest_stiffness(base) + k * _lowest_stiffness(ref)) * r2
             return Certificate(fn, level, float(radius), "V + kappa phi1")
     return None
@@ -334,7 +351,7 @@ def stability_check(
     steps = int(round(horizon / dt))
     arrived = None
     if early_exit and method != "exact":
-        cert = arrival_certificate(model, ARRIVAL_RADIUS * threshold)
+        cert = arrival_certificate(model, ARRIVAL_RADIUS * threshold, fast)
         if cert is not None:
             inner = cert.radius ** 2
 

@@ -56,12 +56,14 @@ class NumpyDS(ManifoldField):
         self.dim = self.attractor.shape[0]
         #: Gaussian deformations ψ̂ = ψ + Σ η_i exp(−|x − c_i|²/(2σ_i²)) (the direct obstacle method)
         self.kernels = [] if kernels is None else [(np.asarray(c, float), float(s), float(w)) for c, s, w in kernels]
+        self._memo = None  # (x, ψ, ∇ψ) of the last batch: a deployed term asks for ∇ψ at one x several times
 
     def with_kernels(self, kernels) -> "NumpyDS":
         """A copy deformed by Gaussian kernels ``[(centre (d,), sigma, weight), ...]``."""
         out = NumpyDS.__new__(NumpyDS)
         out.__dict__.update(self.__dict__)
         out.kernels = self.kernels + [(np.asarray(c, float), float(s), float(w)) for c, s, w in kernels]
+        out._memo = None
         return out
 
     @classmethod
@@ -141,7 +143,11 @@ class NumpyDS(ManifoldField):
         """:meth:`jet` for a batch: ψ (B,), ∇ψ (B, d) and vᵀHv (B,) (or None) at x (B, d).
 
         ∇ψ by one reverse sweep (a (B, w) matrix product per layer), vᵀHv by the forward
-        directional pass of :meth:`jet`; no per-sample Jacobians."""
+        directional pass of :meth:`jet`; no per-sample Jacobians. ψ and ∇ψ of the last batch are
+        kept (read-only): asked again at equal x without v, they are not recomputed."""
+        memo = self._memo
+        if v is None and memo is not None and memo[0].shape == x.shape and np.array_equal(memo[0], x):
+            return memo[1], memo[2], None
         W, b = self.W, self.b
         z = x @ W[0].T + b[0]  # (B, w)
         t = None if v is None else v @ W[0].T
@@ -165,6 +171,9 @@ class NumpyDS(ManifoldField):
             psi, g = psi + k, g - k[:, None] * e / (sig * sig)
             if v is not None:
                 hvv = hvv + k * (((v * e).sum(-1)) ** 2 / sig**4 - (v * v).sum(-1) / (sig * sig))
+        psi, g = np.array(psi), np.array(g)
+        psi.flags.writeable = g.flags.writeable = False
+        self._memo = (np.array(x), psi, g)
         return psi, g, hvv
 
     def batch(self, x: np.ndarray, v: np.ndarray | None = None) -> np.ndarray:
@@ -176,7 +185,8 @@ class NumpyDS(ManifoldField):
             w = e @ self.K.T
         else:
             v = np.asarray(v, dtype=np.float64)
-            _, g, hvv = self.jet_batch(x, v)
+            _, g, hvv = self.jet_batch(x, v if v.any() else None)  # at rest vᵀHv = 0 (and ∇ψ maybe kept)
+            hvv = np.zeros(len(x)) if hvv is None else hvv
             w = e @ self.K.T + g * hvv[:, None]
             if self.damping_mode == "riemannian":
                 w = w + v @ self.D.T

@@ -124,3 +124,26 @@ def test_numpy_flow_equals_torch_and_rolls_out_identically(variant, d):
     a = rollout(flow, x[:8], dt=0.01, steps=steps).x
     b = rollout(fast, x[:8], dt=0.01, steps=steps).x
     np.testing.assert_allclose(b.numpy(), a.numpy(), atol=1e-9)
+
+
+def test_kept_gradient_is_the_gradient_at_the_state_asked():
+    """ψ and ∇ψ of the last batch are reused only at an equal x: a new x, a copy deformed by kernels
+    and a state at rest (vᵀHv = 0) give what a fresh evaluation gives; the kept arrays are read-only."""
+    torch.manual_seed(0)
+    second = SecondOrderDS(PsiMLP(2, (8, 8)).double(), SPDMatrix(2, "full", torch.eye(2, dtype=torch.float64)),
+                           SPDMatrix(2, "full", torch.eye(2, dtype=torch.float64)))
+    rng = np.random.default_rng(0)
+    x, v = rng.normal(size=(6, 2)), rng.normal(size=(6, 2))
+    warm, cold = NumpyDS.from_model(second), lambda: NumpyDS.from_model(second)
+    _, g, _ = warm.jet_batch(x, v)
+    with pytest.raises(ValueError):
+        g[0, 0] = 1.0
+    np.testing.assert_array_equal(warm.solve_metric(x, v), cold().solve_metric(x, v))
+    y = x + 1e-3
+    np.testing.assert_array_equal(warm.jet_batch(y)[1], cold().jet_batch(y)[1])
+    np.testing.assert_array_equal(warm.batch(x, np.zeros_like(v)), cold().batch(x, np.zeros_like(v)))
+    bumped = warm.with_kernels([(x[0], 0.3, 2.0)])
+    np.testing.assert_array_equal(bumped.jet_batch(x)[1], cold().with_kernels([(x[0], 0.3, 2.0)]).jet_batch(x)[1])
+    assert not np.allclose(bumped.jet_batch(x)[1], warm.jet_batch(x)[1])
+    t = second(torch.as_tensor(x), torch.zeros(6, 2, dtype=torch.float64)).detach().numpy()
+    np.testing.assert_allclose(warm.batch(x, np.zeros_like(v)), t, atol=1e-10)
