@@ -20,7 +20,7 @@ help:
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
 	@echo "make lasa-defaults     LASA with the default options: train + evaluate each shape, grid check"
 	@echo "make reproduce-robot   train the Franka models, simulate the three controllers, robot table"
-	@echo "make reproduce-tables  the paper's tables and the obstacle table (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
+	@echo "make reproduce-tables  the paper's tables, the obstacle and robot tables (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
 	@echo "make benchmark-lasa    LASA: 30 shapes x EF/1st/2nd x 3 seeds + grid stability (PROFILE=quick: 2 shapes)"
 
 install: $(STAMP)
@@ -51,11 +51,10 @@ lasa-defaults: install
 	$(BIN)/geods reproduce profile=$(PROFILE) tables=[lasa_defaults] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 
 reproduce-robot: install
-	$(BIN)/python -m geods_cli.tables.robot --scenarios nominal push obstacle $(if $(DOCS),--docs $(DOCS))
+	$(BIN)/geods reproduce profile=$(PROFILE) tables=[robot] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 
 reproduce-tables: install
 	$(BIN)/geods reproduce profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
-	@if [ "$(PROFILE)" = "full" ]; then $(MAKE) --no-print-directory reproduce-robot; fi
 
 benchmark-lasa: install
 	$(BIN)/geods lasa profile=$(PROFILE) sweep.n_jobs=$(N_JOBS) $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)

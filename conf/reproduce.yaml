@@ -15,7 +15,8 @@ defaults:
   - override hydra/job_logging: none      # leave logging alone: each run logs to its log.txt
   - override hydra/hydra_logging: none
 
-tables: [evaluation, training, ablation, obstacles]   # any of evaluation, training, ablation, obstacles, lasa, lasa_defaults
+tables: [evaluation, training, ablation, obstacles, robot]   # any of evaluation, training, ablation, obstacles, robot,
+                                                      # lasa, lasa_defaults
 obstacles:                 # the obstacle scenarios (geods obstacles suite=all) over flat fields and a learned arm2 field
   arm2_run: null           # a first-order arm2_demo1 train run; null: train one (geods train dataset=arm2_demo1 model=first_order)
   train: []                # overrides of that training
@@ -25,6 +26,14 @@ lasa_defaults:             # LASA with the default options: geods train dataset=
   shapes: []               # empty: all 30
   train: []                # overrides of every training (none: the defaults the page is about)
   evaluate: []             # overrides of every evaluation
+robot:                     # geods simulate of the three controllers on the franka_demos test demonstrations (the robot table)
+  first_run: null          # a first-order franka_demos train run; null: train one (conf/experiment/franka_first_order.yaml)
+  second_run: null         # a second-order one; null: train one (franka_second_order.yaml, init_from the first)
+  simulate_runs: []        # finished geods simulate runs: only the table from them (nothing trained or simulated)
+  controllers: [operational_space, qp_ik, qp_id]
+  scenarios: [nominal, push, obstacle]
+  train: []                # overrides of both trainings
+  simulate: []             # overrides of every geods simulate call, e.g. [sim.timeout=40]
 sweep:
   launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | submitit_local | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)

@@ -155,6 +155,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         summary["obstacles_run"] = str(_obstacles_table(cfg, out))
     if "lasa_defaults" in wanted:
         summary.update(_lasa_defaults_table(cfg, out, machine))
+    if "robot" in wanted:
+        summary.update(_robot_table(cfg, out, machine))
     for r in records:
         if r.get("status") in ("done", "diverged") and r.get("diverged"):
             summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
@@ -286,6 +288,23 @@ def _lasa_defaults_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict
         runs.log.info("wrote %s", page)
     return {"lasa_defaults_shapes": len(rows),
             "lasa_defaults_all_reached_deployed": sum(r["check_reached_deployed"] == 1.0 for r in rows)}
+
+
+def _robot_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict:
+    """The robot table (:mod:`geods_cli.tables.robot`): ``geods simulate`` of the controllers and
+    scenarios of ``cfg.robot`` on the franka_demos train runs (given or trained now), or the
+    simulate runs given; ``robot.{md,tex,csv}`` (and ``robot_scenarios.csv``, ``figures/robot.*``)
+    in ``out``; with ``docs_dir`` its results page. Returns the summary's entries."""
+    from geods_cli.results_page import command_line, machine_line
+    from geods_cli.tables.robot import results_page, robot_table, simulate_runs
+
+    sims = simulate_runs(cfg.robot)
+    runs.setup_logging(out)  # each train / simulate run re-pointed the log to its own folder
+    robot_table(sims, out, figures=cfg.figures)
+    if cfg.docs_dir:
+        page = results_page(out, Path(cfg.docs_dir), command_line("geods reproduce (from Python)"), machine_line(machine))
+        runs.log.info("wrote %s", page)
+    return {"robot_simulate_runs": [str(s) for s in sims]}
 
 
 def _results_pages(tables, cfg: ReproduceConfig, machine: dict, out: Path) -> None:

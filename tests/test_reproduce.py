@@ -94,3 +94,23 @@ def test_lasa_defaults_and_obstacles_tables_write_their_pages(tmp_path, workdir)
     for page, title in (("lasa_defaults", "# LASA with default options results"), ("obstacles", "# Obstacles results")):
         text = (tmp_path / "docs" / f"{page}.md").read_text()
         assert text.startswith("<!-- written by: geods reproduce") and title in text
+
+
+@pytest.mark.slow
+def test_robot_table_quick_profile_end_to_end(tmp_path, workdir):
+    """tables=[robot], profile=quick: two tiny Franka models trained (the second from the first),
+    each controller simulated in each quick scenario, the table and its page written by geods reproduce."""
+    out = _run("reproduce", tmp_path, f"out_dir={tmp_path / 'tables'}", "tables=[robot]", f"docs_dir={tmp_path / 'docs'}")
+    rows = list(csv.DictReader((out / "robot.csv").open()))
+    assert [r["controller"] for r in rows] == ["operational_space", "qp_ik", "qp_id"]
+    assert all(r["n_runs"] == "1" and r["n_demos"] == "3" for r in rows)
+    assert len(list(csv.DictReader((out / "robot_scenarios.csv").open()))) == 3  # the obstacle runs
+    m = json.loads((out / "metrics.json").read_text())
+    sims = json.loads(m["robot_simulate_runs"])
+    assert m["jobs"] == 0 and len(sims) == 6 and all(Path(s).is_dir() for s in sims)
+    assert len(list((workdir / "runs" / "train").iterdir())) == 2
+    second = json.loads((Path(sims[2]) / "metrics.json").read_text())
+    assert second["controller"] == "qp_id" and second["directional_run"] == json.loads(
+        (Path(sims[0]) / "metrics.json").read_text())["train_run"]
+    page = (tmp_path / "docs" / "robot.md").read_text()
+    assert page.startswith("<!-- written by: geods reproduce") and "# Robot results" in page

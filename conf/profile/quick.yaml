@@ -79,3 +79,8 @@ lasa_defaults:
   shapes: [Angle]
   train: [train.max_epochs=40, data.n_points=100]
   evaluate: [eval.check_horizon=20.0, eval.check_grid=4]
+
+robot:                     # tiny models, a fraction of a second of the learned phase: a smoke run of the pipeline
+  scenarios: [nominal, obstacle]
+  train: [train.max_epochs=20, data.n_points=100, "model.psi.hidden=[8]", train.checkpoint_every=20]
+  simulate: [sim.timeout=0.3, sim.approach_timeout=4.0, sim.figures=false, sim.progress=false]

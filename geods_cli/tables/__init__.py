@@ -11,8 +11,8 @@ Modules (one concept each):
 - :mod:`~geods_cli.tables.figures` — DTWD bars, ablation heat maps;
 - :mod:`~geods_cli.tables.timing` — seconds/epoch side by side, machine description;
 - the LASA benchmark's rows, deployed columns, table and figures: :mod:`geods_cli.lasa`;
-- :mod:`~geods_cli.tables.robot` — the robot table from ``geods simulate`` runs (and the script that
-  trains, simulates and builds it);
+- :mod:`~geods_cli.tables.robot` — the robot table from ``geods simulate`` runs (and the train and
+  simulate runs behind it, ``geods reproduce tables=[robot]``);
 - the ``geods reproduce`` / ``geods lasa`` task, above this package and :mod:`geods_cli.lasa`:
   :mod:`geods_cli.reproduce`.
 

@@ -1,4 +1,4 @@
-"""The paper's robot table from ``geods simulate`` runs, and a script that builds it.
+"""The paper's robot table from ``geods simulate`` runs, and the runs it is built from.
 
 :func:`robot_table` reads simulate run directories (their ``metrics.json``) and writes
 ``robot.md``, ``robot.tex`` and ``robot.csv``: per controller, our DTWD (mean ± std over the test
@@ -9,31 +9,23 @@ median / p99 tick). Runs of the push and obstacle scenarios get a second table (
 clearance). Several nominal runs of one controller (e.g. seeds) are averaged, their std is
 then over runs.
 
-``python -m geods_cli.tables.robot`` is the whole experiment::
-
-    python -m geods_cli.tables.robot                         # train 1st + 2nd order, simulate, table
-    python -m geods_cli.tables.robot --first RUN --second RUN   # reuse train runs
-    python -m geods_cli.tables.robot --simulate RUN [RUN ...]   # only the table, from simulate runs
-    python -m geods_cli.tables.robot --scenarios nominal push obstacle
-
-It trains with the experiment configs ``conf/experiment/franka_first_order.yaml`` and
-``franka_second_order.yaml`` (the second starting from the first: incremental learning), runs
-``geods simulate`` for the three controllers on the run's test demonstrations and writes the
-tables under ``runs/tables/robot_<timestamp>/`` (its last line on stdout). ``--train k=v ...`` and
-``--sim k=v ...`` pass overrides to every train / simulate call.
+The whole experiment is ``geods reproduce tables=[robot]`` (``make reproduce-robot``; its settings:
+:class:`geods_cli.tables.schema.RobotTableConfig`, the ``robot:`` section of conf/reproduce.yaml):
+:func:`simulate_runs` trains with the experiment configs ``conf/experiment/franka_first_order.yaml``
+and ``franka_second_order.yaml`` (the second starting from the first: incremental learning), or
+reuses given train runs, and runs ``geods simulate`` for the three controllers on the runs' test
+demonstrations; :func:`robot_table` writes the tables into the reproduction's folder and
+:func:`results_page` the page ``docs/results/robot.md``.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import io
 import json
 import math
-import sys
-from datetime import datetime
 from pathlib import Path
-from typing import Sequence
+from typing import TYPE_CHECKING, Sequence
 
 from geods_cli.report import csv_value
 from geods_cli.report import fmt as _fmt
@@ -41,7 +33,10 @@ from geods_cli.report import markdown_table as _md
 from geods_cli.report import tex_escape as _tex_escape
 from geods_cli.tables import published as _published
 
-__all__ = ["robot_table", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ", "main"]
+if TYPE_CHECKING:
+    from geods_cli.tables.schema import RobotTableConfig
+
+__all__ = ["robot_table", "simulate_runs", "results_page", "PUBLISHED_REAL", "PUBLISHED_SIM", "PUBLISHED_RATE_HZ"]
 
 CONTROLLERS = _published.ROBOT_CONTROLLERS
 ORDER = dict(_published.ROBOT_ORDER)
@@ -259,7 +254,7 @@ def robot_table(simulate_run_dirs: Sequence[str | Path], out_dir: str | Path, fi
     return out
 
 
-# ---------------------------------------------------------------------------- script
+# ---------------------------------------------------------------------------- the experiment
 def _train(experiment: str, extra: list[str], init_from: str | None = None) -> Path:
     """``geods train experiment=<experiment> [init_from=…] <extra>``."""
     from geods_cli.compose import compose_typed
@@ -281,66 +276,30 @@ def _simulate(train_run: Path, controller: str, scenario: str, extra: list[str])
     return run_simulate_task(compose_typed(SimulateConfig, "simulate", ov))
 
 
-def _results_page(folder: Path, docs_dir: Path, argv: Sequence[str]) -> Path:
-    """``<docs_dir>/robot.md`` from the table in ``folder`` and its figures."""
-    import shlex
+def simulate_runs(cfg: "RobotTableConfig") -> list[Path]:
+    """The ``geods simulate`` runs the table of ``cfg`` is built from: ``cfg.simulate_runs`` as
+    given, else one run per scenario × controller (in that order) on the first-order train run
+    (operational_space, qp_ik) or the second-order one (qp_id), each reused when given, else
+    trained (the first only when a controller needs it or the second starts from it)."""
+    if cfg.simulate_runs:
+        return [Path(s) for s in cfg.simulate_runs]
+    first = Path(cfg.first_run) if cfg.first_run else None
+    second = Path(cfg.second_run) if cfg.second_run else None
+    need_second = "qp_id" in cfg.controllers
+    need_first = any(ORDER[c] == 1 for c in cfg.controllers) or (second is None and need_second)
+    if first is None and need_first:
+        first = _train("franka_first_order", list(cfg.train))
+    if second is None and need_second:
+        second = _train("franka_second_order", list(cfg.train), init_from=str(first))
+    return [_simulate(first if ORDER[c] == 1 else second, c, scenario, list(cfg.simulate))
+            for scenario in cfg.scenarios for c in cfg.controllers]
 
-    from geods_cli.results_page import this_machine, write_results_page
 
-    command = "python -m geods_cli.tables.robot " + " ".join(shlex.quote(a) for a in argv)
-    return write_results_page(docs_dir, "robot", "Robot", command.strip(), this_machine(),
+def results_page(folder: Path, docs_dir: Path, command: str, machine: str) -> Path:
+    """``<docs_dir>/robot.md`` from the table :func:`robot_table` wrote into ``folder`` and its
+    figure, naming the ``command`` that wrote it and the ``machine`` it ran on."""
+    from geods_cli.results_page import write_results_page
+
+    return write_results_page(docs_dir, "robot", "Robot", command, machine,
                               [("Simulated Franka", (folder / "robot.md").read_text(encoding="utf-8"))],
-                              sorted((folder / "figures").glob("*.png")), run_dir=folder)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``python -m geods_cli.tables.robot`` (see the module docstring)."""
-    import os
-
-    os.environ.setdefault("MPLBACKEND", "Agg")
-    from geods_cli.errors import GeodsError
-
-    p = argparse.ArgumentParser(prog="python -m geods_cli.tables.robot", description=__doc__.split("\n\n")[0])
-    p.add_argument("--first", help="a first-order franka_demos train run to reuse (operational_space, qp_ik)")
-    p.add_argument("--second", help="a second-order franka_demos train run to reuse (qp_id)")
-    p.add_argument("--simulate", nargs="+", metavar="RUN", help="only build the table from these simulate runs")
-    p.add_argument("--controllers", nargs="+", default=list(CONTROLLERS), choices=CONTROLLERS)
-    p.add_argument("--scenarios", nargs="+", default=["nominal"], choices=["nominal", "push", "obstacle"])
-    p.add_argument("--train", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for both train calls")
-    p.add_argument("--sim", nargs="*", default=[], metavar="KEY=VALUE", help="overrides for every simulate call")
-    p.add_argument("--out", help="output folder (default runs/tables/robot_<timestamp>)")
-    p.add_argument("--docs", metavar="DIR", help="also rewrite the results page DIR/robot.md (e.g. docs/results)")
-    args = p.parse_args(argv)
-    train_extra, sim_extra = list(args.train), list(args.sim)
-    out = Path(args.out) if args.out else Path("runs") / "tables" / f"robot_{datetime.now():%Y-%m-%d_%H-%M-%S}"
-    try:
-        if args.simulate:
-            sims = [Path(s) for s in args.simulate]
-        else:
-            first = Path(args.first) if args.first else None
-            second = Path(args.second) if args.second else None
-            need_first = any(ORDER[c] == 1 for c in args.controllers) or (second is None and "qp_id" in args.controllers)
-            if first is None and need_first:
-                first = _train("franka_first_order", train_extra)
-            if second is None and "qp_id" in args.controllers:
-                second = _train("franka_second_order", train_extra, init_from=str(first))
-            sims = []
-            for scenario in args.scenarios:
-                for c in args.controllers:
-                    sims.append(_simulate(first if ORDER[c] == 1 else second, c, scenario, sim_extra))
-        folder = robot_table(sims, out)
-        if args.docs:
-            _results_page(folder, Path(args.docs), argv if argv is not None else sys.argv[1:])
-    except GeodsError as err:
-        print(f"robot table: error: {err}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("robot table: interrupted", file=sys.stderr)
-        return 130
-    print((folder / "robot.md").read_text(encoding="utf-8"), file=sys.stderr)
-    print(folder)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+                              sorted((folder / "figures").glob("robot*.png")), run_dir=folder)

@@ -9,7 +9,7 @@ can type. Validated with :func:`geods_cli.config.typed` like every other command
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Annotated, Literal, Optional
 
 from annotated_types import Ge, Interval
@@ -24,7 +24,7 @@ LAUNCHERS_BUILTIN = ("inline",)
 REGRESSION_FACTOR = 10.0
 """A model whose training loss ends above this × the lowest its run reached blew up below the divergence checks."""
 
-Table = Literal["evaluation", "training", "ablation", "lasa", "obstacles", "lasa_defaults"]
+Table = Literal["evaluation", "training", "ablation", "lasa", "obstacles", "lasa_defaults", "robot"]
 SplitMode = Literal["random", "exhaustive"]
 
 
@@ -211,6 +211,30 @@ class LasaDefaultsConfig:
     evaluate: list[str] = field(default_factory=list)  # overrides of every evaluation
 
 
+RobotController = Literal["operational_space", "qp_ik", "qp_id"]
+RobotScenario = Literal["nominal", "push", "obstacle"]
+
+
+@dataclass
+class RobotTableConfig:
+    """The robot table (:func:`geods_cli.tables.robot.robot_table`): ``geods simulate`` of each of
+    ``controllers`` in each of ``scenarios`` on the test demonstrations of two franka_demos train
+    runs, the first order (operational_space, qp_ik) and the second order (qp_id).
+
+    ``first_run`` / ``second_run``: train runs to reuse; null trains them with
+    ``conf/experiment/franka_first_order.yaml`` and ``franka_second_order.yaml`` plus ``train``,
+    the second started from the first (``init_from``: incremental learning). ``simulate_runs``
+    (finished ``geods simulate`` runs): only the table from them, nothing trained or simulated."""
+
+    first_run: Optional[str] = None
+    second_run: Optional[str] = None
+    simulate_runs: list[str] = field(default_factory=list)
+    controllers: list[RobotController] = field(default_factory=lambda: ["operational_space", "qp_ik", "qp_id"])
+    scenarios: list[RobotScenario] = field(default_factory=lambda: ["nominal", "push", "obstacle"])
+    train: list[str] = field(default_factory=list)     # overrides of both trainings
+    simulate: list[str] = field(default_factory=list)  # overrides of every geods simulate call
+
+
 @dataclass
 class SweepConfig:
     """How the jobs run: a Hydra launcher (``joblib`` on the cores of one machine, ``basic``
@@ -237,6 +261,7 @@ class ReproduceConfig:
     training: TimingConfig = field(default_factory=TimingConfig)
     obstacles: ObstaclesTableConfig = field(default_factory=ObstaclesTableConfig)
     lasa_defaults: LasaDefaultsConfig = field(default_factory=LasaDefaultsConfig)
+    robot: RobotTableConfig = field(default_factory=RobotTableConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     jobs_dir: str = "runs/tables/jobs"
     out_dir: Optional[str] = None
@@ -324,7 +349,48 @@ def check_reproduce(cfg: ReproduceConfig) -> None:
         if unknown:
             raise ConfigError(f"lasa_defaults.shapes: unknown shape(s) {', '.join(unknown)}; choose from "
                               f"{', '.join(lasa_shapes())}")
+    if "robot" in cfg.tables:
+        check_robot(cfg.robot)
     check_sweep(cfg.sweep)
+
+
+def check_robot(r: RobotTableConfig) -> None:
+    """Reject a robot table that cannot be built, before anything runs: run folders that are not
+    there, nothing to simulate, and ``train`` / ``simulate`` overrides that ``geods train`` /
+    ``geods simulate`` refuse (composed here, each message prefixed with its key)."""
+    from pathlib import Path
+
+    if r.simulate_runs:
+        if r.first_run or r.second_run:
+            raise ConfigError("robot.simulate_runs tabulates finished simulate runs and trains nothing; drop "
+                              "robot.first_run / robot.second_run, or set robot.simulate_runs=[] to simulate them")
+        for i, run in enumerate(r.simulate_runs):
+            if not (Path(run) / "metrics.json").is_file():
+                raise ConfigError(f"robot.simulate_runs[{i}] = {run!r} is not a finished geods simulate run (no "
+                                  "metrics.json); pass the folders geods simulate printed")
+        return
+    for key, run in (("first_run", r.first_run), ("second_run", r.second_run)):
+        if run is not None and not Path(run).is_dir():
+            raise ConfigError(f"robot.{key} = {run!r} is not a directory; pass a franka_demos geods train run, or "
+                              f"robot.{key}=null to train one")
+    if not r.controllers or not r.scenarios:
+        raise ConfigError("robot.controllers and robot.scenarios must each name at least one; or give "
+                          "robot.simulate_runs to tabulate finished simulate runs")
+    from geods_cli.compose import compose_typed
+    from geods_cli.config import TrainConfig
+
+    try:
+        compose_typed(TrainConfig, "train", ["experiment=franka_first_order", *r.train])
+    except ConfigError as err:
+        raise ConfigError(f"robot.train: {err}") from None
+    from geods_cli.robot.task import SimulateConfig, _settings
+
+    try:
+        sim = compose_typed(SimulateConfig, "simulate", ["run=unset", *r.simulate])
+        for controller in r.controllers:
+            _settings(replace(sim, controller=controller))
+    except ConfigError as err:
+        raise ConfigError(f"robot.simulate: {err}") from None
 
 
 def check_sweep(s: SweepConfig) -> None:

@@ -1,4 +1,5 @@
-"""The robot table (geods_cli.tables.robot) from ``geods simulate`` run folders, and its results page."""
+"""The robot table (geods_cli.tables.robot) from ``geods simulate`` run folders, its results page, and
+``geods reproduce tables=[robot]``: composed, checked, run on given simulate runs."""
 
 from __future__ import annotations
 
@@ -58,17 +59,107 @@ def test_robot_table_rejects_other_folders(tmp_path):
         robot_table([bad], tmp_path / "t")
 
 
-def test_robot_results_page(tmp_path):
-    from geods_cli.tables.robot import _results_page, robot_table
+def _fake_nominal(folder):
+    return _fake_run(folder, controller="operational_space", scenario="nominal", dtwd=1.0, dtwd_std=0.1,
+                     tick_median_us=100.0, n_demos=3, converged=1.0, limit_violations=0, qp_failures=0,
+                     tick_p99_us=400.0, torque_saturation_ticks=0, final_error=0.005, train_run="runs/train/x")
 
-    run = _fake_run(tmp_path / "os", controller="operational_space", scenario="nominal", dtwd=1.0, dtwd_std=0.1,
-                    tick_median_us=100.0, n_demos=3, converged=1.0, limit_violations=0, qp_failures=0,
-                    tick_p99_us=400.0, torque_saturation_ticks=0, final_error=0.005, train_run="runs/train/x")
-    out = robot_table([run], tmp_path / "table")
-    page = _results_page(out, tmp_path / "docs", ["--simulate", str(run)]).read_text()
-    assert page.startswith("<!-- written by: python -m geods_cli.tables.robot --simulate ")
-    assert "# Robot results" in page and "1.00 ± 0.10" in page
+
+def test_robot_results_page(tmp_path):
+    from geods_cli.tables.robot import results_page, robot_table
+
+    out = robot_table([_fake_nominal(tmp_path / "os")], tmp_path / "table")
+    page = results_page(out, tmp_path / "docs", "geods reproduce tables=[robot]", "cpu X, 2 cores").read_text()
+    assert page.startswith("<!-- written by: geods reproduce tables=[robot] -->")
+    assert "# Robot results" in page and "## Simulated Franka" in page and "1.00 ± 0.10" in page
+    assert f"Run directory: `{out}`" in page and "Machine: cpu X, 2 cores" in page
     assert (tmp_path / "docs" / "robot" / "robot.png").is_file()
+
+
+def _reproduce(*overrides):
+    from geods_cli.compose import compose_typed
+    from geods_cli.tables.schema import ReproduceConfig
+
+    return compose_typed(ReproduceConfig, "reproduce", list(overrides))
+
+
+def test_geods_reproduce_builds_the_robot_table_from_simulate_runs(tmp_path, workdir):
+    """tables=[robot] with robot.simulate_runs: the table and its page from finished simulate runs,
+    nothing trained or simulated, no job run."""
+    from geods_cli.reproduce import run_reproduce
+
+    runs = [_fake_nominal(tmp_path / "os"),
+            _fake_run(tmp_path / "ik", controller="qp_ik", scenario="obstacle", dtwd=2.0, n_demos=3, converged=1.0,
+                      limit_violations=0, qp_failures=0, obstacle_min_clearance=0.02, obstacle_collisions=0)]
+    cfg = _reproduce("tables=[robot]", f"robot.simulate_runs=[{runs[0]},{runs[1]}]", f"out_dir={tmp_path / 'out'}",
+                     f"jobs_dir={tmp_path / 'jobs'}", f"docs_dir={tmp_path / 'docs'}")
+    out = run_reproduce(cfg)
+    assert out == tmp_path / "out"
+    for name in ("robot.md", "robot.tex", "robot.csv", "robot_scenarios.csv", "figures/robot.png"):
+        assert (out / name).is_file(), name
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["jobs"] == 0 and json.loads(m["robot_simulate_runs"]) == [str(r) for r in runs]
+    page = (tmp_path / "docs" / "robot.md").read_text()
+    assert page.startswith("<!-- written by: geods reproduce") and "# Robot results" in page
+    assert (out / "robot.md").read_text().strip() in page and "Reactivity scenarios" in page
+    assert not (workdir / "runs" / "train").exists() and not (workdir / "runs" / "simulate").exists()
+
+
+def test_the_robot_defaults_compose_and_the_yaml_restates_them():
+    """conf/reproduce.yaml's robot section is RobotTableConfig's defaults (the Makefile's three
+    scenarios); robot is a default table; the quick profile keeps it to tiny runs."""
+    from dataclasses import asdict
+
+    from geods_cli.tables.schema import RobotTableConfig, check_reproduce
+
+    cfg = _reproduce()
+    assert cfg.robot == RobotTableConfig() and asdict(cfg.robot)["scenarios"] == ["nominal", "push", "obstacle"]
+    assert "robot" in cfg.tables
+    check_reproduce(cfg)
+    quick = _reproduce("profile=quick")
+    assert "robot" in quick.tables and "train.max_epochs=20" in quick.robot.train
+    assert "sim.timeout=0.3" in quick.robot.simulate
+    check_reproduce(quick)
+
+
+@pytest.mark.parametrize("overrides,message", [
+    (["robot.scenarios=[nominal,wobble]"],
+     "robot.scenarios[1] = 'wobble' is not one of nominal, push, obstacle"),
+    (["robot.controllers=[pid]"], "robot.controllers[0] = 'pid' is not one of operational_space, qp_ik, qp_id"),
+    (["robot.first_run=/no/such/run"],
+     "robot.first_run = '/no/such/run' is not a directory; pass a franka_demos geods train run, or "
+     "robot.first_run=null to train one"),
+    (["robot.simulate_runs=[/no/such/run]"],
+     "robot.simulate_runs[0] = '/no/such/run' is not a finished geods simulate run (no metrics.json); pass the "
+     "folders geods simulate printed"),
+    (["robot.scenarios=[]"], "robot.controllers and robot.scenarios must each name at least one; or give "
+                             "robot.simulate_runs to tabulate finished simulate runs"),
+    (['robot.simulate=["sim.timeout=-1"]'], "robot.simulate: sim.timeout = -1 is out of range (must be > 0)"),
+    (['robot.simulate=["sim.no_such_key=1"]'], "robot.simulate: unknown config key 'sim.no_such_key' for geods "
+                                              "simulate; see conf/simulate.yaml (add keys with +key=value only if "
+                                              "you know why)"),
+    (['robot.train=["train.lr=0"]'], "robot.train: train.lr = 0 is out of range (must be > 0)"),
+])
+def test_a_bad_robot_table_is_refused_in_one_line(overrides, message):
+    from geods_cli.errors import ConfigError
+    from geods_cli.tables.schema import check_reproduce
+
+    with pytest.raises(ConfigError) as err:
+        check_reproduce(_reproduce("tables=[robot]", *overrides))
+    assert str(err.value) == message
+
+
+def test_geods_reproduce_refuses_a_bad_robot_table_before_any_run(tmp_path, workdir):
+    from typer.testing import CliRunner
+
+    from geods_cli.cli import app
+
+    res = CliRunner().invoke(app, ["reproduce", "tables=[robot]", "robot.scenarios=[wobble]",
+                                   f"out_dir={tmp_path / 'never'}"])
+    assert res.exit_code == 2, (res.stdout, res.stderr)
+    lines = [ln for ln in res.stderr.strip().splitlines() if ln.strip()]
+    assert lines == ["geods reproduce: error: robot.scenarios[0] = 'wobble' is not one of nominal, push, obstacle"]
+    assert not (tmp_path / "never").exists()
 
 
 def test_robot_table_gives_the_distance_at_the_end_and_the_stop_cause(tmp_path):
