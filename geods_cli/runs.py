@@ -266,27 +266,82 @@ def read_metrics(run_dir: Path) -> dict:
 # --------------------------------------------------------------------------- checkpoints
 
 
-def save_checkpoint(run_dir: Path, state: dict) -> Path:
-    """Atomically write ``checkpoint.pt`` (tensors, numbers, strings, lists and dicts only)."""
+CHECKPOINT_FORMAT = 1
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """``checkpoint.pt`` of a train run, typed: the state that continues the training bit for bit
+    and what the run adds to it. On disk it is a plain dict of tensors, numbers, strings, lists and
+    dicts (loadable with ``weights_only=True``), with the keys of :meth:`to_file`.
+
+    Attributes
+    ----------
+    state : TrainState
+        Model, optimiser and scheduler state, epoch, loss history, RNG state and the lowest-loss
+        iterate (``train.keep_best``) of :func:`geods_cli.training.fit`.
+    numerics : list
+        ``[[first epoch, numerics string], ...]``: what decided the floating-point results of each
+        part of the run (one part per start or resume; :func:`numerics`).
+    warm_start : dict or None
+        The state dict of the first-order fit a second order started from (``train.warm_start``),
+        kept for its deployed form; None for other starts.
+    length_scale : float
+        The positions were multiplied by it for training; the model state is in those units
+        (:func:`load_run` maps it back to the data's).
+    """
+
+    state: Any
+    numerics: list
+    warm_start: dict | None = None
+    length_scale: float = 1.0
+
+    def to_file(self) -> dict:
+        """The dict ``torch.save`` writes."""
+        s = self.state
+        return {"format": CHECKPOINT_FORMAT, "model": s.model, "optimizer": s.optimizer, "scheduler": s.scheduler,
+                "epoch": int(s.epoch), "history": s.history, "rng": s.rng, "best": s.best,
+                "numerics": self.numerics, "warm_start": self.warm_start, "length_scale": float(self.length_scale)}
+
+    @classmethod
+    def from_file(cls, raw: Any, path: Path) -> "Checkpoint":
+        """Check a loaded ``checkpoint.pt`` and type it (RunError naming ``path`` and what is wrong).
+        Checkpoints written before the numerics were kept read as one part, not recorded."""
+        from geods_cli.training import TrainState
+
+        if not isinstance(raw, dict) or not isinstance(raw.get("model"), dict):
+            raise RunError(f"checkpoint {path} has no model state; retrain or restore it")
+        if int(raw.get("format", CHECKPOINT_FORMAT)) > CHECKPOINT_FORMAT:
+            raise RunError(f"checkpoint {path} has format {raw['format']}, newer than this geods reads "
+                           f"({CHECKPOINT_FORMAT}); upgrade geods")
+        missing = [k for k in ("optimizer", "scheduler", "epoch", "history", "rng") if k not in raw]
+        if missing:
+            raise RunError(f"checkpoint {path} lacks {', '.join(missing)}; retrain or restore it")
+        state = TrainState(raw["model"], raw["optimizer"], raw["scheduler"], int(raw["epoch"]), raw["history"],
+                           raw["rng"], raw.get("best"))
+        return cls(state, raw.get("numerics") or [[0, NUMERICS_NOT_RECORDED]], raw.get("warm_start"),
+                   float(raw.get("length_scale", 1.0)))
+
+
+def save_checkpoint(run_dir: Path, checkpoint: Checkpoint) -> Path:
+    """Atomically write ``checkpoint.pt``."""
     path = Path(run_dir) / CHECKPOINT
     tmp = path.with_suffix(".pt.tmp")
-    torch.save(state, tmp)
+    torch.save(checkpoint.to_file(), tmp)
     os.replace(tmp, path)
     return path
 
 
-def load_checkpoint(run_dir: Path) -> dict:
-    """Load ``checkpoint.pt`` safely (``weights_only=True``)."""
+def load_checkpoint(run_dir: Path) -> Checkpoint:
+    """Load ``checkpoint.pt`` safely (``weights_only=True``) and type it (:meth:`Checkpoint.from_file`)."""
     path = Path(run_dir) / CHECKPOINT
     if not path.is_file():
         raise RunError(f"checkpoint {path} is missing; train the run first (geods train) or pick another run")
     try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
+        raw = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # corrupt, truncated or not a checkpoint at all
         raise RunError(f"checkpoint {path} is corrupt or unreadable ({type(err).__name__}); retrain or restore it") from None
-    if not isinstance(state, dict) or "model" not in state:
-        raise RunError(f"checkpoint {path} has no model state; retrain or restore it")
-    return state
+    return Checkpoint.from_file(raw, path)
 
 
 # --------------------------------------------------------------------------- loading runs
@@ -377,28 +432,28 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         raise RunError(f"{path} is a '{raw.get('command')}' run, not a train run; pass a train run directory")
     raw.pop("command")
     cfg = typed(TrainConfig, raw)
-    state = load_checkpoint(path)
+    ck = load_checkpoint(path)
     train = load_dataset(path / DATA / "train")
     test = load_dataset(path / DATA / "test")
     model = build_model(cfg.model, train.dim, train.attractor)
     try:
-        model.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in state["model"].items()})
+        model.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in ck.state.model.items()})
     except (RuntimeError, KeyError) as err:
         raise RunError(f"checkpoint of {path} does not match its config.yaml ({str(err).splitlines()[0]}); retrain") from None
-    scale = float(state.get("length_scale", 1.0))  # trained on positions x scale: back to the data's units
+    scale = ck.length_scale  # trained on positions x scale: back to the data's units
     if scale != 1.0:
         _unscale(model, scale)
     model.eval()
     metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).is_file() else {}
     warm = None
-    if state.get("warm_start") is not None and isinstance(model, ManifoldDS):
+    if ck.warm_start is not None and isinstance(model, ManifoldDS):
         import copy
 
         from geods_cli.dynamics.systems import FirstOrderDS
 
         warm = FirstOrderDS(copy.deepcopy(model.embedding), copy.deepcopy(model.stiffness), model.attractor.clone())
         try:
-            warm.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in state["warm_start"].items()})
+            warm.to(torch.float64).load_state_dict({k: v.to(torch.float64) for k, v in ck.warm_start.items()})
         except (RuntimeError, KeyError) as err:
             raise RunError(f"warm-start model in the checkpoint of {path} does not match its config.yaml "
                            f"({str(err).splitlines()[0]}); retrain") from None

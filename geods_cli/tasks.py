@@ -133,13 +133,6 @@ def _history_csv(path: Path, history: History) -> None:
             w.writerow([i, repr(l), repr(lr), f"{s:.6f}"])
 
 
-def _state_dict(state: TrainState) -> dict:
-    return {
-        "format": 1, "model": state.model, "optimizer": state.optimizer, "scheduler": state.scheduler,
-        "epoch": state.epoch, "history": state.history, "rng": state.rng, "best": state.best,
-    }
-
-
 def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
     """``geods train``: prepare the data, build the model, start it (:func:`geods_cli.models.resolve_start`),
     fit, save. The run's config.yaml records the start and the training settings that ran."""
@@ -154,13 +147,11 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
             raise RunError(f"{run_dir} is not a train run; pass the directory of an interrupted geods train")
         cfg = typed(TrainConfig, saved)
         ck = runs.load_checkpoint(run_dir)
-        hist = ck["history"]
-        if hist.get("stop_reason") in ("converged", "stalled", "max_epochs") and ck["epoch"] >= 1:
-            raise RunError(f"{run_dir} already finished ({hist['stop_reason']}); nothing to resume")
-        state = TrainState(ck["model"], ck["optimizer"], ck["scheduler"], int(ck["epoch"]), hist, ck["rng"], ck.get("best"))
-        resumed = {"length_scale": float(ck.get("length_scale", 1.0)), "warm_start": ck.get("warm_start")}
-        # the numerics of each part of the run; a checkpoint written before they were kept: not recorded
-        parts = ck.get("numerics") or [[0, runs.NUMERICS_NOT_RECORDED]]
+        state, stop = ck.state, ck.state.history.get("stop_reason")
+        if stop in ("converged", "stalled", "max_epochs") and state.epoch >= 1:
+            raise RunError(f"{run_dir} already finished ({stop}); nothing to resume")
+        resumed = {"length_scale": ck.length_scale, "warm_start": ck.warm_start}
+        parts = ck.numerics  # the numerics of each part of the run
         train, test = load_dataset(run_dir / runs.DATA / "train"), load_dataset(run_dir / runs.DATA / "test")
         runs.setup_logging(run_dir).info("resuming at epoch %d", state.epoch)
     else:
@@ -206,21 +197,20 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         first_state = resumed.get("warm_start")
 
     def checkpoint(s: TrainState) -> None:
-        runs.save_checkpoint(run_dir, {**_state_dict(s), "numerics": parts, "warm_start": first_state,
-                                       "length_scale": scale})
+        runs.save_checkpoint(run_dir, runs.Checkpoint(s, parts, first_state, scale))
 
     try:
         history = _fit_with_progress(model, data, settings, state, checkpoint, progress)
     except KeyboardInterrupt:
-        ck = runs.load_checkpoint(run_dir)
-        runs.log.warning("interrupted at epoch %d", ck["epoch"])
+        epoch = runs.load_checkpoint(run_dir).state.epoch
+        runs.log.warning("interrupted at epoch %d", epoch)
         raise Interrupted(
-            f"training interrupted at epoch {ck['epoch']}; state saved in {run_dir}; "
+            f"training interrupted at epoch {epoch}; state saved in {run_dir}; "
             f"continue with: geods train resume={run_dir}", run_dir=run_dir
         ) from None
     except TrainingDiverged as err:
-        ck = runs.load_checkpoint(run_dir)
-        runs.write_metrics(run_dir, {"diverged": True, "epochs": int(ck["epoch"]), "final_loss": float("nan")})
+        epoch = runs.load_checkpoint(run_dir).state.epoch
+        runs.write_metrics(run_dir, {"diverged": True, "epochs": epoch, "final_loss": float("nan")})
         raise TrainingDiverged(f"{err} (run: {run_dir})", run_dir=run_dir) from None
     wall = time.perf_counter() - t0
     n_epochs = len(history.loss)

@@ -85,9 +85,41 @@ def test_training_in_scaled_units_saves_the_model_in_the_data_units(data_root, w
     assert json.loads((run / "metrics.json").read_text())["length_scale"] == 0.5
     loaded, ck = load_run(run), load_checkpoint(run)
     raw = build_model(loaded.config.model, 2, loaded.train.attractor).double()
-    raw.load_state_dict({k: v.double() for k, v in ck["model"].items()})
+    assert ck.length_scale == 0.5
+    raw.load_state_dict({k: v.double() for k, v in ck.state.model.items()})
     x = torch.as_tensor(loaded.test.trajectories[0].x)
     with torch.no_grad():
         torch.testing.assert_close(loaded.model(x), raw(0.5 * x) / 0.5, rtol=1e-10, atol=1e-12)
     plain = run_command("train", tiny)  # auto on the arm's radians: unscaled
     assert json.loads((plain / "metrics.json").read_text())["length_scale"] == 1.0
+
+
+def test_a_checkpoint_round_trips_and_a_malformed_one_is_named(tmp_path):
+    """runs.Checkpoint: saved and loaded field for field; a file that loads but lacks the training
+    state, a newer format, or no model is refused with the file and what is wrong; an older
+    checkpoint without numerics, scale or warm start reads with their defaults."""
+    import torch
+
+    from geods_cli.errors import RunError
+    from geods_cli.runs import NUMERICS_NOT_RECORDED, Checkpoint, load_checkpoint, save_checkpoint
+    from geods_cli.training import TrainState
+
+    state = TrainState({"w": torch.arange(3.0)}, {"state": {}}, {"last_epoch": 4}, 4, {"loss": [1.0, 0.5]},
+                       torch.get_rng_state(), None)
+    save_checkpoint(tmp_path, Checkpoint(state, [[0, "torch x"]], {"k": torch.ones(2)}, 0.1))
+    ck = load_checkpoint(tmp_path)
+    assert ck.state.epoch == 4 and ck.state.history == {"loss": [1.0, 0.5]} and ck.length_scale == 0.1
+    assert torch.equal(ck.state.model["w"], torch.arange(3.0)) and torch.equal(ck.warm_start["k"], torch.ones(2))
+    assert ck.numerics == [[0, "torch x"]] and torch.equal(ck.state.rng, state.rng)
+    raw = Checkpoint(state, [[0, "x"]]).to_file()
+    for key in ("numerics", "length_scale", "warm_start", "best", "format"):
+        raw.pop(key)
+    torch.save(raw, tmp_path / "checkpoint.pt")
+    old = load_checkpoint(tmp_path)
+    assert old.numerics == [[0, NUMERICS_NOT_RECORDED]] and old.length_scale == 1.0 and old.warm_start is None
+    no_optimizer = {k: v for k, v in raw.items() if k != "optimizer"}
+    for broken, says in ((no_optimizer, "lacks optimizer"), (dict(raw, format=99), "newer"), ({"epoch": 1}, "no model state")):
+        torch.save(broken, tmp_path / "checkpoint.pt")
+        with pytest.raises(RunError, match=says) as err:
+            load_checkpoint(tmp_path)
+        assert str(tmp_path) in str(err.value) and "\n" not in str(err.value)
