@@ -10,7 +10,7 @@ TEST_JOBS ?= 2
 DOCS    ?= $(if $(filter full,$(PROFILE)),docs/results,)
 export MPLBACKEND := Agg
 
-.PHONY: install run test test-slow bench obstacles lasa-defaults reproduce-robot reproduce-tables benchmark-lasa clean-runs help
+.PHONY: install run test test-slow bench obstacles lasa-defaults grid-check reproduce-robot reproduce-tables benchmark-lasa clean-runs help
 
 help:
 	@echo "make run               install, generate arm2_demo1, train 1st/2nd order, evaluate, figures + table"
@@ -19,6 +19,7 @@ help:
 	@echo "make bench             closed form vs autodiff oracle, training-step and rollout timings"
 	@echo "make obstacles         the obstacle-avoidance scenario table (flat fields + a learned arm2 field)"
 	@echo "make lasa-defaults     LASA with the default options: train + evaluate each shape, grid check"
+	@echo "make grid-check        LASA: the grid check against a reference (and the fixed-step check), every shape"
 	@echo "make reproduce-robot   train the Franka models, simulate the three controllers, robot table"
 	@echo "make reproduce-tables  the paper's tables, the obstacle and robot tables (PROFILE=quick for a smoke run; N_JOBS=2 workers)"
 	@echo "make benchmark-lasa    LASA: 30 shapes x EF/1st/2nd x 3 seeds + grid stability (PROFILE=quick: 2 shapes)"
@@ -49,6 +50,9 @@ obstacles: install
 
 lasa-defaults: install
 	$(BIN)/geods reproduce profile=$(PROFILE) tables=[lasa_defaults] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
+
+grid-check: install
+	$(BIN)/geods reproduce profile=$(PROFILE) tables=[grid_check] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)
 
 reproduce-robot: install
 	$(BIN)/geods reproduce profile=$(PROFILE) tables=[robot] $(if $(DOCS),docs_dir=$(DOCS)) $(ARGS)

@@ -16,7 +16,7 @@ defaults:
   - override hydra/hydra_logging: none
 
 tables: [evaluation, training, ablation, obstacles, robot]   # any of evaluation, training, ablation, obstacles, robot,
-                                                      # lasa, lasa_defaults
+                                                      # lasa, lasa_defaults, grid_check
 obstacles:                 # the obstacle scenarios (geods obstacles suite=all) over flat fields and a learned arm2 field
   arm2_run: null           # a first-order arm2_demo1 train run; null: train one (geods train dataset=arm2_demo1 model=first_order)
   train: []                # overrides of that training
@@ -34,6 +34,17 @@ robot:                     # geods simulate of the three controllers on the fran
   scenarios: [nominal, push, obstacle]
   train: []                # overrides of both trainings
   simulate: []             # overrides of every geods simulate call, e.g. [sim.timeout=40]
+grid_check:                # the grid check against a reference on every LASA shape (geods_cli/lasa/grid_agreement.py)
+  seed: 0
+  shapes: []               # empty: all 30
+  train: []                # overrides of both trainings (geods train dataset=lasa/<Shape> model=... train=fast)
+  grid: null               # grid, margin, tol, horizon, dt: null = the LASA protocol's (lasa.stability)
+  margin: null
+  tol: null
+  horizon: null
+  dt: null
+  accuracy: 1.0e-4         # the default check's tolerance, a share of the threshold
+  reference_accuracy: 1.0e-7   # the reference's (the same integrator, every start to the horizon)
 sweep:
   launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | submitit_local | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)

@@ -157,6 +157,8 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         summary.update(_lasa_defaults_table(cfg, out, machine))
     if "robot" in wanted:
         summary.update(_robot_table(cfg, out, machine))
+    if "grid_check" in wanted:
+        summary.update(_grid_check_table(cfg, out, machine))
     for r in records:
         if r.get("status") in ("done", "diverged") and r.get("diverged"):
             summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
@@ -305,6 +307,31 @@ def _robot_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict:
         page = results_page(out, Path(cfg.docs_dir), command_line("geods reproduce (from Python)"), machine_line(machine))
         runs.log.info("wrote %s", page)
     return {"robot_simulate_runs": [str(s) for s in sims]}
+
+
+def _grid_check_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict:
+    """The grid check against its reference on every LASA shape
+    (:func:`geods_cli.lasa.grid_agreement.run_grid_check`; trainings and checks cached under
+    ``jobs_dir/grid_check/``), the table in ``out/grid_check/``; with ``docs_dir`` its results page.
+    Returns the summary's counts."""
+    from geods_cli.lasa.grid_agreement import REFERENCE_NOTE, run_grid_check, shape_row, summary_rows
+    from geods_cli.results_page import command_line, machine_line, write_results_page
+
+    g = cfg.grid_check
+    folder, results, settings = run_grid_check(g, cfg.lasa.stability, Path(cfg.jobs_dir), out / "grid_check")
+    runs.setup_logging(out)
+    if cfg.docs_dir and results:
+        note = REFERENCE_NOTE.format(reference=g.reference_accuracy, accuracy=g.accuracy)
+        page = write_results_page(Path(cfg.docs_dir), "grid_check", "Grid check against a reference",
+                                  command_line("geods reproduce (from Python)"), machine_line(machine),
+                                  [("The reference", note),
+                                   (f"LASA, seed {g.seed}, train=fast: new and fixed-step check against the reference",
+                                    (folder / "grid_check.md").read_text(encoding="utf-8"))], run_dir=folder)
+        runs.log.info("wrote %s", page)
+    summary = summary_rows([shape_row(c) for c in results])
+    return {"grid_check_shapes": len({c.shape for c in results}),
+            "grid_check_new_vs_reference": sum(s["new_vs_reference"] for s in summary),
+            "grid_check_fixed_vs_reference": sum(s["fixed_vs_reference"] for s in summary)}
 
 
 def _results_pages(tables, cfg: ReproduceConfig, machine: dict, out: Path) -> None:

@@ -80,6 +80,12 @@ lasa_defaults:
   train: [train.max_epochs=40, data.n_points=100]
   evaluate: [eval.check_horizon=20.0, eval.check_grid=4]
 
+grid_check:                # two shapes, tiny trainings, a short horizon
+  shapes: [Angle, Sshape]
+  train: [train.max_epochs=40, data.n_points=100]
+  horizon: 20.0
+  dt: 0.01
+
 robot:                     # tiny models, a fraction of a second of the learned phase: a smoke run of the pipeline
   scenarios: [nominal, obstacle]
   train: [train.max_epochs=20, data.n_points=100, "model.psi.hidden=[8]", train.checkpoint_every=20]

@@ -24,7 +24,7 @@ LAUNCHERS_BUILTIN = ("inline",)
 REGRESSION_FACTOR = 10.0
 """A model whose training loss ends above this × the lowest its run reached blew up below the divergence checks."""
 
-Table = Literal["evaluation", "training", "ablation", "lasa", "obstacles", "lasa_defaults", "robot"]
+Table = Literal["evaluation", "training", "ablation", "lasa", "obstacles", "lasa_defaults", "robot", "grid_check"]
 SplitMode = Literal["random", "exhaustive"]
 
 
@@ -211,6 +211,27 @@ class LasaDefaultsConfig:
     evaluate: list[str] = field(default_factory=list)  # overrides of every evaluation
 
 
+@dataclass
+class GridCheckTableConfig:
+    """The grid stability check against a reference on every LASA shape of ``shapes`` (empty: all
+    30), one seed (:mod:`geods_cli.lasa.grid_agreement`): the first and second order trained with
+    ``train=fast`` (plus ``train``), three forms (first order, deployed first order, deployed second
+    order), each checked by the default check (``accuracy``), the reference (the same integrator at
+    ``reference_accuracy``, every start to the horizon) and the fixed-step check. The grid settings
+    left null are the LASA protocol's (``lasa.stability``)."""
+
+    seed: NonNegativeInt = 0
+    shapes: list[str] = field(default_factory=list)
+    train: list[str] = field(default_factory=list)  # overrides of both trainings (after train=fast)
+    grid: Optional[PositiveInt] = None              # null: lasa.stability's (as margin, tol, horizon, dt)
+    margin: Optional[NonNegative] = None
+    tol: Optional[Positive] = None
+    horizon: Optional[Positive] = None
+    dt: Optional[Positive] = None
+    accuracy: Positive = 1e-4                       # the default check's tolerance (share of the threshold)
+    reference_accuracy: Positive = 1e-7             # the reference's
+
+
 RobotController = Literal["operational_space", "qp_ik", "qp_id"]
 RobotScenario = Literal["nominal", "push", "obstacle"]
 
@@ -262,6 +283,7 @@ class ReproduceConfig:
     obstacles: ObstaclesTableConfig = field(default_factory=ObstaclesTableConfig)
     lasa_defaults: LasaDefaultsConfig = field(default_factory=LasaDefaultsConfig)
     robot: RobotTableConfig = field(default_factory=RobotTableConfig)
+    grid_check: GridCheckTableConfig = field(default_factory=GridCheckTableConfig)
     sweep: SweepConfig = field(default_factory=SweepConfig)
     jobs_dir: str = "runs/tables/jobs"
     out_dir: Optional[str] = None
@@ -351,6 +373,13 @@ def check_reproduce(cfg: ReproduceConfig) -> None:
                               f"{', '.join(lasa_shapes())}")
     if "robot" in cfg.tables:
         check_robot(cfg.robot)
+    if "grid_check" in cfg.tables and cfg.grid_check.shapes:
+        from geods_cli.data.lasa import lasa_shapes
+
+        unknown = sorted(set(cfg.grid_check.shapes) - set(lasa_shapes()))
+        if unknown:
+            raise ConfigError(f"grid_check.shapes: unknown shape(s) {', '.join(unknown)}; choose from "
+                              f"{', '.join(lasa_shapes())}")
     check_sweep(cfg.sweep)
 
 
