@@ -286,6 +286,42 @@ def typed(schema: type, cfg: DictConfig | dict, prefix: str = "") -> Any:
     return obj
 
 
+@functools.lru_cache(maxsize=None)
+def overlay(schema: type) -> type:
+    """The schema of an overlay on the dataclass ``schema``: the same keys, each optional with
+    default None (unset), a nested dataclass an overlay itself (default: an empty one), every
+    value of the type (range, choices) ``schema`` declares. :func:`typed` checks an overlay like
+    any config, before the base it goes on is known (a preset chosen at run time, e.g. simulate's
+    protocol); :func:`set_leaves` puts it on that base; the defaults stay in ``schema`` alone.
+    The class has ``schema``'s name, so messages and field names read as ``schema``'s; its repr
+    says ``overlay[<schema>]``."""
+    hints = _hints(schema)
+    specs = []
+    for f in dataclasses.fields(schema):
+        tp, default = hints[f.name], field(default=None)
+        if dataclasses.is_dataclass(_strip(tp)):
+            tp = overlay(_strip(tp))
+            default = field(default_factory=tp)  # an empty overlay: nothing set below it
+        specs.append((f.name, Optional[tp], default))
+    cls = dataclasses.make_dataclass(schema.__name__, specs)
+    cls.__qualname__ = f"overlay[{schema.__qualname__}]"
+    cls.__module__ = schema.__module__
+    cls.__doc__ = f"An overlay on {schema.__name__}: its keys, each optional (None: unset)."
+    return cls
+
+
+def set_leaves(base: dict, over: Any) -> dict:
+    """``base`` (a config as a dict) with the set (not None) leaves of ``over`` (an
+    :func:`overlay` instance, or its dict) on top."""
+    out = dict(base)
+    for k, v in (asdict(over) if dataclasses.is_dataclass(over) else over).items():
+        if isinstance(v, dict):
+            out[k] = set_leaves(out[k] if isinstance(out.get(k), dict) else {}, v)
+        elif v is not None:
+            out[k] = v
+    return out
+
+
 def to_dict(obj: Any) -> dict:
     """A typed config back to a plain dict (for config.yaml)."""
     return asdict(obj)

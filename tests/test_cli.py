@@ -191,6 +191,23 @@ def test_unknown_key_and_wrong_type(workdir, tiny):
     _one_line_error(geods("evaluate"), contains="run")
 
 
+@pytest.mark.parametrize("override,message", [
+    ("sim.timeout=-1", "sim.timeout = -1 is out of range (must be > 0)"),
+    ("sim.push.force=[0,1]", "sim.push.force has too few values (sim.push.force[2] is missing)"),
+    ("sim.start=sofa", "sim.start = 'sofa' is not one of home, demo, middle (or null)"),
+    ("+sim.controller.qp_ik.kp=[1,-2]", "sim.controller.qp_ik.kp[1] = -2 is out of range (must be >= 0)"),
+    ("+sim.world.no_such_key=1", "unknown key sim.world.no_such_key; the keys of sim.world are time_step, gravity, "
+                                 "gui, finger_position, finger_force, ground"),
+    ("sim.no_such_key=1", "unknown config key 'sim.no_such_key' for geods simulate; see conf/simulate.yaml (add keys "
+                          "with +key=value only if you know why)"),
+])
+def test_simulate_refuses_a_bad_sim_key_in_one_line_before_any_run(workdir, override, message):
+    target = workdir / "never"
+    err = _one_line_error(geods("simulate", "run=runs/train/none", override, f"run_dir={target}"))
+    assert err == f"geods simulate: error: {message}"
+    assert not target.exists() and not (workdir / "runs").exists()
+
+
 def test_bad_settle_tail_refused_before_any_run_directory(workdir, tiny):
     target = workdir / "never"
     _one_line_error(geods("train", "data.settle_tail=1.5", f"run_dir={target}", *tiny), contains="settle_tail")

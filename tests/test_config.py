@@ -32,7 +32,7 @@ SCHEMAS = {
     "evaluate": EvaluateConfig,
     "obstacles": ObstacleSettings,
     "simulate": SimulateConfig,
-    "simulate sim.*": SimulateSettings,  # the ``sim`` overrides of simulate, validated when the task starts
+    "simulate sim.*": SimulateSettings,  # the settings simulate's protocol and sim keys give, checked as the task starts
     "reproduce": ReproduceConfig,         # also ``geods lasa`` (the same schema, tables=[lasa])
     "export": ExportConfig,
 }
@@ -225,7 +225,7 @@ def test_every_command_composes_and_validates_with_its_defaults(command, overrid
 
     from geods_cli.compose import compose
     from geods_cli.obstacles.settings import settings_from_dict
-    from geods_cli.robot.task import _settings
+    from geods_cli.robot.task import simulate_settings
     from geods_cli.tables.schema import check_reproduce
 
     cfg = compose(command, overrides)
@@ -237,20 +237,41 @@ def test_every_command_composes_and_validates_with_its_defaults(command, overrid
     if command == "simulate":
         for controller in ("operational_space", "qp_ik", "qp_id"):
             for protocol in ("geods", "paper"):
-                _settings(dataclasses.replace(typed_cfg, controller=controller, protocol=protocol))
+                simulate_settings(dataclasses.replace(typed_cfg, controller=controller, protocol=protocol))
     if schema is ReproduceConfig:
         check_reproduce(typed_cfg)
 
 
 def test_simulate_names_the_sim_keys():
-    from geods_cli.robot.task import _settings
+    """The sim keys are SimulateSettings' own, each optional (null: the protocol's value), checked
+    when the command is composed; the protocol's settings with them on top are checked again by
+    the rules between fields when the task starts."""
+    from geods_cli.robot.task import SimOverrides, simulate_settings
 
     with pytest.raises(ConfigError) as err:
-        _settings(SimulateConfig(run="x", sim={"timeout": -1.0, "push": {"force": None}}))
+        typed(SimulateConfig, {"run": "x", "sim": {"timeout": -1.0, "push": {"force": None}}})
     assert _one_line(err) == "sim.timeout = -1.0 is out of range (must be > 0)"
     with pytest.raises(ConfigError) as err:
-        _settings(SimulateConfig(run="x", sim={"controller": {"qp_ik": {"kp": [1.0, -2.0]}}}))
+        typed(SimulateConfig, {"run": "x", "sim": {"controller": {"qp_ik": {"kp": [1.0, -2.0]}}}})
     assert _one_line(err) == "sim.controller.qp_ik.kp[1] = -2.0 is out of range (must be >= 0)"
+    cfg = typed(SimulateConfig, {"run": "x", "protocol": "paper", "controller": "qp_ik",
+                                 "sim": {"timeout": 5, "controller": {"qp_ik": {"slack_weight": 100}}}})
+    assert isinstance(cfg.sim, SimOverrides) and cfg.sim.timeout == 5.0 and cfg.sim.start is None
+    s = simulate_settings(cfg)
+    paper = SimulateSettings.paper("qp_ik")
+    assert s.timeout == 5.0 and s.controller.qp_ik.slack_weight == 100.0  # the keys given
+    assert s.switch_distance == paper.switch_distance and s.approach == "linear"  # the rest: the protocol's
+    assert simulate_settings(SimulateConfig(run="x")) == SimulateSettings()  # geods: the dataclass defaults
+
+
+def test_the_simulate_yaml_restates_only_the_dataclass_defaults():
+    """conf/simulate.yaml composes to SimulateConfig's defaults (its deploy group to the robot
+    preset the dataclass holds), every sim key null: the protocol's settings decide."""
+    from geods_cli.compose import compose
+    from geods_cli.robot.task import SimOverrides
+
+    cfg = typed(SimulateConfig, compose("simulate", ["run=x"]))
+    assert cfg == SimulateConfig(run="x") and cfg.sim == SimOverrides()
 
 
 # ------------------------------------------------------------------------------ the command line

@@ -3,6 +3,10 @@
 ``geods simulate run=<train run on franka_demos> controller=operational_space|qp_ik|qp_id
 [scenario=nominal|push|obstacle] [protocol=geods|paper] [sim.<SimulateSettings field>=…]``
 
+The ``sim`` keys (:data:`SimOverrides`) are those of :class:`~geods_cli.robot.settings.SimulateSettings`,
+typed and checked when the command is composed; the keys left null take the protocol's values
+(:func:`simulate_settings`).
+
 The DS is queried in the control loop through :class:`geods_cli.dynamics.fast.NumpyDS` (the
 closed forms in numpy, proven equal to the torch model in ``tests/dynamics/test_fast.py``).
 Operational space and QP inverse kinematics track a first-order run, QP inverse dynamics a
@@ -28,13 +32,15 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Dict, Literal, Optional
+from typing import Literal, Optional
 
 import numpy as np
 
 from geods_cli import runs
-from geods_cli.config import MISSING, AttractorPull, DeploySpec, DirectionalSpec, NonNegative, OpenUnit, to_dict, typed
+from geods_cli.config import (MISSING, AttractorPull, DeploySpec, DirectionalSpec, NonNegative, OpenUnit, overlay,
+                              set_leaves, to_dict, typed)
 from geods_cli.errors import ConfigError
+from geods_cli.robot.settings import SimulateSettings
 
 CONTROLLER_ORDER = {"operational_space": 1, "qp_ik": 1, "qp_id": 2}
 
@@ -54,6 +60,11 @@ class ObstacleDeformation:
     margin: NonNegative = 0.05     # influence radius = obstacle radius + margin (m)
 
 
+SimOverrides = overlay(SimulateSettings)
+"""The ``sim`` keys of simulate: every :class:`~geods_cli.robot.settings.SimulateSettings` key,
+typed and checked as it declares, each optional (null: the protocol's value)."""
+
+
 @dataclass
 class SimulateConfig:
     run: str = MISSING
@@ -63,7 +74,7 @@ class SimulateConfig:
     demos: Literal["test", "all"] = "test"         # test: the run's test split | all: all seven demonstrations
     deploy: DeploySpec = field(default_factory=lambda: ROBOT_DEPLOY)  # the deployed form (conf/deploy/robot.yaml)
     deformation: ObstacleDeformation = field(default_factory=ObstacleDeformation)
-    sim: Dict[str, Any] = field(default_factory=dict)  # overrides of SimulateSettings fields (checked by _settings)
+    sim: SimOverrides = field(default_factory=SimOverrides)  # SimulateSettings keys over the protocol's settings
     run_dir: Optional[str] = None
     name: str = ""
 
@@ -71,30 +82,18 @@ class SimulateConfig:
 SCHEMA = SimulateConfig
 
 
-def _overlay(base: dict, overrides: dict) -> dict:
-    """``base`` with the set leaves of ``overrides`` on top (conf/simulate.yaml lists the ``sim``
-    keys as null = unset)."""
-    out = dict(base)
-    for k, v in overrides.items():
-        if isinstance(v, dict):
-            out[k] = _overlay(out[k] if isinstance(out.get(k), dict) else {}, v)
-        elif v is not None:
-            out[k] = v
-    return out
-
-
-def _settings(cfg: SimulateConfig):
-    """The simulation settings: the protocol's (``geods``: tuned for this arm, ``paper``: the
-    authors'), the ``sim.*`` overrides on top, validated like every config
-    (:func:`geods_cli.config.typed`, keys named ``sim.<field>``), and the scenario switched on."""
+def simulate_settings(cfg: SimulateConfig) -> SimulateSettings:
+    """The simulation settings: the protocol's (``geods``: tuned for this arm, the
+    :class:`SimulateSettings` defaults; ``paper``: the authors', :meth:`SimulateSettings.paper`),
+    the set ``sim.*`` keys on top, validated with the rules between fields (keys named
+    ``sim.<field>``), and the scenario switched on."""
     from geods_cli.robot.controllers.settings import ControllerSettings
-    from geods_cli.robot.settings import SimulateSettings
 
     if cfg.protocol == "paper":
         base = SimulateSettings.paper(cfg.controller)
     else:
         base = SimulateSettings(controller=ControllerSettings(name=cfg.controller))
-    settings = typed(SimulateSettings, _overlay(asdict(base), cfg.sim), prefix="sim")
+    settings = typed(SimulateSettings, set_leaves(asdict(base), cfg.sim), prefix="sim")
     if cfg.scenario == "push":
         settings = replace(settings, push=replace(settings.push, enabled=True))
     if cfg.scenario == "obstacle":
@@ -131,8 +130,8 @@ def task_offset(loaded, cfg: SimulateConfig) -> tuple[float, float, float]:
     they were recorded)."""
     from geods_cli.robot.settings import TASK_OFFSET
 
-    if cfg.sim.get("task_offset") is not None:
-        return tuple(float(c) for c in cfg.sim["task_offset"])
+    if cfg.sim.task_offset is not None:
+        return tuple(float(c) for c in cfg.sim.task_offset)
     declared = loaded.test.meta.get("sim_task_offset")
     if declared is None:
         return TASK_OFFSET
@@ -169,7 +168,7 @@ def run_simulate_task(cfg: SimulateConfig) -> Path:
     from geods_cli.robot.report import write_simulation
     from geods_cli.robot.simulate import simulate
 
-    settings = _settings(cfg)
+    settings = simulate_settings(cfg)
     loaded = runs.load_run(cfg.run)
     need = CONTROLLER_ORDER[cfg.controller]
     if loaded.model.order != need:

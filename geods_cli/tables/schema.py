@@ -412,12 +412,12 @@ def check_robot(r: RobotTableConfig) -> None:
         compose_typed(TrainConfig, "train", ["experiment=franka_first_order", *r.train])
     except ConfigError as err:
         raise ConfigError(f"robot.train: {err}") from None
-    from geods_cli.robot.task import SimulateConfig, _settings
+    from geods_cli.robot.task import SimulateConfig, simulate_settings
 
     try:
         sim = compose_typed(SimulateConfig, "simulate", ["run=unset", *r.simulate])
         for controller in r.controllers:
-            _settings(replace(sim, controller=controller))
+            simulate_settings(replace(sim, controller=controller))
     except ConfigError as err:
         raise ConfigError(f"robot.simulate: {err}") from None
 

@@ -97,13 +97,13 @@ def test_the_task_lies_where_the_dataset_declares_it(tiny_runs, tmp_path):
 
     from geods_cli.commands import run_command
     from geods_cli.errors import ConfigError
-    from geods_cli.robot.task import SimulateConfig, task_offset
+    from geods_cli.robot.task import SimOverrides, SimulateConfig, task_offset
     from geods_cli.runs import load_run
 
     loaded = load_run(tiny_runs[0])
     assert loaded.test.meta["sim_task_offset"] == [0, 0, 0.1]
     assert task_offset(loaded, SimulateConfig(run="x")) == (0.0, 0.0, 0.1)
-    assert task_offset(loaded, SimulateConfig(run="x", sim={"task_offset": [0, 0, 0.2]})) == (0.0, 0.0, 0.2)
+    assert task_offset(loaded, SimulateConfig(run="x", sim=SimOverrides(task_offset=(0, 0, 0.2)))) == (0.0, 0.0, 0.2)
     users = SimpleNamespace(path="mine", test=SimpleNamespace(meta={}))
     assert task_offset(users, SimulateConfig(run="x")) == (0.0, 0.0, 0.0)
     with pytest.raises(ConfigError, match="meta.sim_task_offset must be 3 numbers"):
