@@ -40,29 +40,32 @@ from geods_cli.tables import builders as B
 from geods_cli.tables.experiment import (compose_train, describe_repetitions, ensure_datasets, experiment_jobs,
                                          table_methods)
 from geods_cli.tables.jobs import with_loss_regression
+from geods_cli.tables.jobspec import JobSpec
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import ReproduceConfig, check_reproduce
 from geods_cli.tables.sweep import launch
 
 __all__ = ["run_reproduce", "write_jobs_csv", "collect_errors"]
 
 
-def write_jobs_csv(records: Sequence[dict], path: Path) -> Path:
-    keys: list[str] = []
-    for r in records:
-        keys += [k for k in r if k not in keys]
+def write_jobs_csv(records: Sequence[JobRecord], path: Path) -> Path:
+    """Every record's ``metrics.json`` fields, a row each (columns: each record's fields in name order, the
+    first record's first)."""
+    rows = [dict(sorted(r.to_json().items())) for r in records]
+    keys = list(dict.fromkeys(k for row in rows for k in row))
     with Path(path).open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keys, extrasaction="ignore")
         w.writeheader()
-        for r in records:
-            w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in keys})
+        for row in rows:
+            w.writerow({k: ("" if row.get(k) is None else row[k]) for k in keys})
     return Path(path)
 
 
-def collect_errors(records: Sequence[dict], out_dir: Path) -> list[dict]:
-    errors = [r for r in records if r.get("status") == "error"]
+def collect_errors(records: Sequence[JobRecord], out_dir: Path) -> list[JobRecord]:
+    errors = [r for r in records if r.status == "error"]
     if errors:
         lines = ["# Jobs that did not finish", "", "Rerun the same command to retry them (finished jobs are reused).", ""]
-        lines += [f"- {r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r.get('error')} (`{r.get('dir')}`)" for r in errors]
+        lines += [f"- {r.experiment}/{r.row}/{r.method}/rep{r.rep}: {r.error} (`{r.dir}`)" for r in errors]
         (Path(out_dir) / "errors.md").write_text("\n".join(lines) + "\n")
     return errors
 
@@ -74,7 +77,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     log = runs.log
     jobs_root = Path(cfg.jobs_dir)
     wanted = set(cfg.tables)
-    jobs: list[tuple[dict, Path]] = []
+    jobs: list[tuple[JobSpec, Path]] = []
     eval_jobs, abl_jobs = [], []
     if wanted & {"evaluation", "training"}:
         eval_jobs = experiment_jobs(cfg.evaluation, jobs_root, cfg.data_root)
@@ -99,7 +102,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
 
     machine = _machine(cfg)
     (out / "machine.json").write_text(json.dumps(machine, indent=2))
-    summary: dict = {"profile": cfg.profile, "jobs": len(records), "jobs_failed": sum(r["status"] == "error" for r in records)}
+    summary: dict = {"profile": cfg.profile, "jobs": len(records), "jobs_failed": sum(r.status == "error" for r in records)}
     tables = []
     if "evaluation" in wanted:
         t = B.evaluation_table(eval_records, rows=_row_datasets(eval_jobs), methods=table_methods(cfg.evaluation),
@@ -160,11 +163,11 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     if "grid_check" in wanted:
         summary.update(_grid_check_table(cfg, out, machine))
     for r in records:
-        if r.get("status") in ("done", "diverged") and r.get("diverged"):
-            summary.setdefault("diverged_jobs", []).append(f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: {r['status']}")
-        if r.get("status") == "done" and B.regressed(r):
+        if r.finished and r.diverged:
+            summary.setdefault("diverged_jobs", []).append(f"{r.experiment}/{r.row}/{r.method}/rep{r.rep}: {r.status}")
+        if r.status == "done" and B.regressed(r):
             summary.setdefault("regressed_jobs", []).append(
-                f"{r['experiment']}/{r['row']}/{r['method']}/rep{r['rep']}: loss {r['loss_regression']:.3g} x its lowest")
+                f"{r.experiment}/{r.row}/{r.method}/rep{r.rep}: loss {r.loss_regression:.3g} x its lowest")
     summary["seconds"] = time.perf_counter() - t0
     runs.write_metrics(out, {k: (json.dumps(v) if isinstance(v, list) else v) for k, v in summary.items()})
     for t in tables:
@@ -189,10 +192,10 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
     return out
 
 
-def _row_datasets(jobs) -> dict[str, str]:
+def _row_datasets(jobs: Sequence[tuple[JobSpec, Path]]) -> dict[str, str]:
     out: dict[str, str] = {}
     for spec, _ in jobs:
-        out.setdefault(spec["row"], spec["train"]["dataset"])
+        out.setdefault(spec.row, spec.train["dataset"])
     return out
 
 

@@ -13,14 +13,15 @@ import sys
 from geods_cli import runs
 from geods_cli.lasa import deploy as DP
 from geods_cli.lasa.followup import followup_records
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["measured_records", "summary_checks"]
 
 
-def _deployed(records: list[dict], exp: ExperimentConfig, n_jobs: int | None, compute: bool) -> list[dict]:
+def _deployed(records: list[JobRecord], exp: ExperimentConfig, n_jobs: int | None, compute: bool) -> list[JobRecord]:
     """Records of the deployment columns; none when disabled. ``compute`` False: the cached measurements only."""
-    out: list[dict] = []
+    out: list[JobRecord] = []
     sf, d = exp.speed_floor, exp.deploy
     columns = []
     if sf.enabled:
@@ -39,7 +40,7 @@ def _deployed(records: list[dict], exp: ExperimentConfig, n_jobs: int | None, co
     return out
 
 
-def _followup(records: list[dict], exp: ExperimentConfig, n_jobs: int | None, compute: bool) -> list[dict]:
+def _followup(records: list[JobRecord], exp: ExperimentConfig, n_jobs: int | None, compute: bool) -> list[JobRecord]:
     """``records`` with the grid follow-ups' fields: the failed starts to a longer horizon
     (``followup``), with a finer step (``refine``) and through the model's exact flow (``exact``);
     ``compute`` False: the cached re-runs only."""
@@ -61,8 +62,8 @@ def _followup(records: list[dict], exp: ExperimentConfig, n_jobs: int | None, co
     return records
 
 
-def measured_records(records: list[dict], exp: ExperimentConfig, n_jobs: int | None = None,
-                     compute: bool = True) -> list[dict]:
+def measured_records(records: list[JobRecord], exp: ExperimentConfig, n_jobs: int | None = None,
+                     compute: bool = True) -> list[JobRecord]:
     """The sweep's ``records`` plus the deployed columns' records, all with the follow-ups' fields."""
     return _followup(records + _deployed(records, exp, n_jobs, compute), exp, n_jobs, compute)
 

@@ -17,6 +17,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from geods_cli.errors import DataError
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["scaled_folder", "ensure_scaled", "lasa_experiment", "to_mm"]
@@ -77,18 +78,19 @@ def lasa_experiment(exp: ExperimentConfig, data_root: str) -> tuple[ExperimentCo
     return replace(exp, rows=rows), shapes, info
 
 
-def to_mm(record: dict) -> dict:
-    """A job record with lengths converted back from training units to mm."""
-    k = record.get("info_length_scale")
+def to_mm(record: JobRecord) -> JobRecord:
+    """A job record with lengths converted back from training units to mm (its ``length_scale`` info)."""
+    k = record.info.get("length_scale")
     if not k:
-        return dict(record)
-    out = dict(record)
-    for key in _LINEAR:
-        if out.get(key) is not None:
-            out[key] = float(out[key]) / k
-            if f"{key}_std" in out and out[f"{key}_std"] is not None:
-                out[f"{key}_std"] = float(out[f"{key}_std"]) / k
-    for key in _QUADRATIC:
-        if out.get(key) is not None:
-            out[key] = float(out[key]) / k**2
-    return out
+        return record
+
+    def linear(group: dict) -> dict:
+        out = dict(group)
+        for key in (key for key in _LINEAR if out.get(key) is not None):
+            for name in (key, f"{key}_std"):
+                if out.get(name) is not None:
+                    out[name] = float(out[name]) / k
+        return out
+
+    quadratic = {key: float(getattr(record, key)) / k**2 for key in _QUADRATIC if getattr(record, key) is not None}
+    return replace(record, metrics=linear(record.metrics), stability=linear(record.stability), **quadratic)

@@ -13,7 +13,7 @@ import numpy as np
 
 from geods_cli.report import fmt
 from geods_cli.tables.builders import METHOD_LABEL
-from geods_cli.tables.jobspec import stability_file
+from geods_cli.tables.records import JobRecord, stability_file
 
 __all__ = ["overview", "streamlines", "write_figures"]
 
@@ -24,12 +24,12 @@ def _plt():
     return plt, save
 
 
-def write_figures(records: Sequence[dict], shapes: Sequence[str], methods: Sequence[str], rep: int,
+def write_figures(records: Sequence[JobRecord], shapes: Sequence[str], methods: Sequence[str], rep: int,
                   out: Path) -> list[Path]:
     """A streamline figure per shape and an overview per method (for repetition ``rep``)."""
     from geods_cli import runs
 
-    chosen = {(r["row"], r["method"]): r for r in records if r.get("rep") == rep and r.get("status") == "done"}
+    chosen = {(r.row, r.method): r for r in records if r.rep == rep and r.status == "done"}
     paths: list[Path] = []
     per_method: dict[str, list] = {m: [] for m in methods}
     cache: dict = {}
@@ -41,15 +41,15 @@ def write_figures(records: Sequence[dict], shapes: Sequence[str], methods: Seque
                 panels.append((m, None, None, None, ""))
                 per_method[m].append((shape, None, None, None))
                 continue
-            loaded = runs.load_run(r["train_run"])
+            loaded = runs.load_run(r.train_run)
             grid = stability_file(r)
             p = f = None
             if grid.is_file():
                 z = np.load(grid)
                 p, f = z["paths"], z["failed"]
-            k = r.get("info_length_scale") or 1.0
-            title = (f"{METHOD_LABEL.get(m, m)}: DTWD {fmt((r.get('dtwd_paper_code') or float('nan')) / k)} mm, "
-                     f"unstable {r.get('stability_failed', '—')}/{r.get('stability_starts', '—')}")
+            k = r.info.get("length_scale") or 1.0
+            unstable = "/".join(str(r.stability.get(f"stability_{n}", "—")) for n in ("failed", "starts"))
+            title = f"{METHOD_LABEL.get(m, m)}: DTWD {fmt((r.value('dtwd_paper_code') or float('nan')) / k)} mm, unstable {unstable}"
             panels.append((m, loaded, p, f, title))
             per_method[m].append((shape, loaded, p, f))
             cache[(shape, m)] = k

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 from typing import Sequence
 
@@ -58,7 +59,8 @@ import numpy as np
 
 from geods_cli import runs
 from geods_cli.lasa.posthoc import measure_all
-from geods_cli.tables.jobspec import record_spec, stability_file
+from geods_cli.tables.jobspec import GridSettings
+from geods_cli.tables.records import JobRecord, record_spec, stability_file
 
 __all__ = ["followup_records", "followup_key", "FIELDS", "REFINED_FIELDS", "EXACT_FIELDS"]
 
@@ -70,17 +72,17 @@ EXACT_FIELDS = ("stability_exact_horizon", "stability_exact_failed", "stability_
                 "stability_exact_max_settle_time")
 
 
-def _settings(record: dict) -> dict:
+def _settings(record: JobRecord) -> GridSettings:
     spec = record_spec(record)
-    if not spec.get("stability"):
-        raise ValueError(f"{record['row']}/{record['method']}/rep{record['rep']}: its job ran no stability check")
-    return spec["stability"]
+    if not spec.stability:
+        raise ValueError(f"{record.row}/{record.method}/rep{record.rep}: its job ran no stability check")
+    return spec.stability
 
 
-def followup_key(record: dict, horizon: float, dt: float | None = None, exact: bool = False) -> str:
+def followup_key(record: JobRecord, horizon: float, dt: float | None = None, exact: bool = False) -> str:
     """8 hex digits naming the follow-up of one record's grid check to ``horizon`` (with step ``dt``,
     or through the model's exact flow)."""
-    what = {"key": record.get("key"), "npz": stability_file(record).parent.name, "horizon": float(horizon)}
+    what = {"key": record.key, "npz": stability_file(record).parent.name, "horizon": float(horizon)}
     if dt is not None:  # (absent for the longer horizon at the grid's step: its keys stay valid)
         what["dt"] = float(dt)
     if exact:
@@ -88,7 +90,7 @@ def followup_key(record: dict, horizon: float, dt: float | None = None, exact: b
     return hashlib.sha1(json.dumps(what, sort_keys=True).encode()).hexdigest()[:8]
 
 
-def _measure(record: dict, horizon: float, dt: float | None, exact: bool, folder: Path) -> dict:
+def _measure(record: JobRecord, horizon: float, dt: float | None, exact: bool, folder: Path) -> dict:
     import torch
 
     from geods_cli.lasa.deploy import deployed_model
@@ -97,13 +99,13 @@ def _measure(record: dict, horizon: float, dt: float | None, exact: bool, folder
     st = _settings(record)
     grid = np.load(stability_file(record))
     starts = np.asarray(grid["starts"], dtype=np.float64)[np.asarray(grid["failed"], dtype=bool)]
-    loaded = runs.load_run(record["train_run"])
-    model = deployed_model(record) if record.get("deployed_from") else loaded.model.to(torch.float64)
+    loaded = runs.load_run(record.train_run)
+    model = deployed_model(record) if record.deployed_from else loaded.model.to(torch.float64)
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
-    step = st["dt"] if dt is None else float(dt)
-    res = stability_check(model, pts, loaded.attractor, tol=st["tol"], horizon=horizon, dt=step,
+    step = st.dt if dt is None else float(dt)
+    res = stability_check(model, pts, loaded.attractor, tol=st.tol, horizon=horizon, dt=step,
                           record_every=max(1, int(round(1.0 / step))),
-                          method="exact" if exact else st.get("method"), starts=starts)
+                          method="exact" if exact else st.method, starts=starts)
     p = f"stability_{_kind(dt, exact)}_"
     out = {f"{p}horizon": float(horizon), f"{p}failed": res.n_failed, f"{p}diverged": res.n_diverged,
            f"{p}max_settle_time": float(np.max(res.settle_time)), f"{p}starts": len(starts)}
@@ -123,9 +125,9 @@ def _kind(dt: float | None, exact: bool = False) -> str:
     return "followup" if dt is None else "refined"
 
 
-def followup_records(records: Sequence[dict], *, horizon: float | None = None, dt: float | None = None,
+def followup_records(records: Sequence[JobRecord], *, horizon: float | None = None, dt: float | None = None,
                      exact: bool = False, methods: Sequence[str] = (), n_jobs: int | None = None,
-                     compute: bool = True) -> list[dict]:
+                     compute: bool = True) -> list[JobRecord]:
     """``records`` with the follow-up fields added to every finished record of ``methods``
     (empty: all) that ran a grid check; the others are returned unchanged.
 
@@ -144,18 +146,19 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
     kind = _kind(dt, exact)
     p = f"stability_{kind}_"
     keep = EXACT_FIELDS if exact else REFINED_FIELDS if dt is not None else FIELDS
-    out = [dict(r) for r in records]
+    out = list(records)
     tasks: list[tuple[Path, tuple]] = []
     where: list[int] = []
     for i, r in enumerate(out):
-        if r.get("status") != "done" or r.get("stability_starts") is None or (methods and r["method"] not in methods):
+        if r.status != "done" or r.value("stability_starts") is None or (methods and r.method not in methods):
             continue
-        until = float(horizon) if horizon is not None else float(_settings(r)["horizon"])
-        if int(r.get("stability_failed") or 0) == 0:
-            r.update({f"{p}horizon": until, f"{p}failed": 0, f"{p}diverged": 0,
-                      f"{p}max_settle_time": r.get("stability_max_settle_time")})
+        until = float(horizon) if horizon is not None else float(_settings(r).horizon)
+        if int(r.value("stability_failed") or 0) == 0:
+            none = {f"{p}horizon": until, f"{p}failed": 0, f"{p}diverged": 0,
+                    f"{p}max_settle_time": r.value("stability_max_settle_time")}
             if dt is not None:
-                r[f"{p}dt"] = float(dt)
+                none[f"{p}dt"] = float(dt)
+            out[i] = replace(r, stability={**r.stability, **none})
             continue
         tasks.append((stability_file(r).parent / f"{kind}-{followup_key(r, until, dt, exact)}", (r, until, dt, exact)))
         where.append(i)
@@ -163,5 +166,5 @@ def followup_records(records: Sequence[dict], *, horizon: float | None = None, d
             else f"stability re-run at dt {dt:g} s")
     for i, extra in zip(where, measure_all(tasks, _measure, n_jobs, what=what, compute=compute)):
         if extra is not None:
-            out[i].update({k: v for k, v in extra.items() if k in keep})
+            out[i] = replace(out[i], stability={**out[i].stability, **{k: v for k, v in extra.items() if k in keep}})
     return out

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Callable, Sequence
+from typing import Any, Callable, Sequence
 
 from geods_cli import runs
 from geods_cli.tables.lock import Lock
@@ -41,7 +41,7 @@ def cached(folder: Path) -> dict | None:
         return None
 
 
-def _locked(measure: Callable, args: tuple, folder: Path) -> dict:
+def _locked(measure: Callable, args: tuple, folder: Path, read: Callable[[Path], Any] = cached) -> Any:
     """``measure(*args, folder)`` under ``folder/lock``: another process measuring the same folder
     (two sweeps on one cache) is waited for and its record read back; a holder that died leaves the
     lock free (:class:`~geods_cli.tables.lock.Lock`), and the folder is measured here."""
@@ -49,28 +49,30 @@ def _locked(measure: Callable, args: tuple, folder: Path) -> dict:
     with Lock(folder / "lock") as lock:
         if not lock.held:
             lock.acquire(wait=True)
-        rec = cached(folder)
+        rec = read(folder)
         return rec if rec is not None else measure(*args, folder)
 
 
-def _in_worker(measure: Callable, args: tuple, folder: str) -> dict:
+def _in_worker(measure: Callable, args: tuple, folder: str, read: Callable[[Path], Any]) -> Any:
     import torch
 
     torch.set_num_threads(1)
-    return _locked(measure, args, Path(folder))
+    return _locked(measure, args, Path(folder), read)
 
 
 def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: int | None = None,
-                what: str = "measurements", compute: bool = True) -> list[dict | None]:
+                what: str = "measurements", compute: bool = True, read: Callable[[Path], Any] = cached) -> list[Any]:
     """``measure(*args, folder) -> record`` for every ``(folder, args)`` whose folder holds no
-    record yet; the others are read back. Returns the records in the order of ``tasks``.
+    record yet; the others are read back (``read(folder)``: the record, None when there is none;
+    :func:`cached` by default, or e.g. :func:`geods_cli.tables.records.read_record`). Returns the
+    records in the order of ``tasks``.
 
     ``measure`` must be a module-level function (it is sent to worker processes); ``n_jobs``
     processes at once (None or -1: one per core; 1: in this process). ``compute`` False (a table
     built from the cache, ``sweep.measure=false``): nothing is measured, and the tasks not cached yet
     come back as None (the caller leaves them out; :func:`pending` counts them).
     """
-    out = [cached(folder) for folder, _ in tasks]
+    out = [read(folder) for folder, _ in tasks]
     todo = [i for i, r in enumerate(out) if r is None]
     if not todo:
         return out
@@ -81,11 +83,12 @@ def measure_all(tasks: Sequence[tuple[Path, tuple]], measure: Callable, n_jobs: 
     runs.log.info("%s: measuring %d of %d", what, len(todo), len(tasks))
     workers = min(len(todo), n_jobs if n_jobs and n_jobs > 0 else os.cpu_count() or 1)
     if workers <= 1:
-        results = [_locked(measure, tasks[i][1], Path(tasks[i][0])) for i in todo]
+        results = [_locked(measure, tasks[i][1], Path(tasks[i][0]), read) for i in todo]
     else:
         from joblib import Parallel, delayed
 
-        results = Parallel(n_jobs=workers)(delayed(_in_worker)(measure, tasks[i][1], str(tasks[i][0])) for i in todo)
+        results = Parallel(n_jobs=workers)(delayed(_in_worker)(measure, tasks[i][1], str(tasks[i][0]), read)
+                                           for i in todo)
     for i, rec in zip(todo, results):
         out[i] = rec
     return out

@@ -5,13 +5,14 @@ caption's account of the grid check and the deployed columns.
 
 from __future__ import annotations
 
-from typing import Mapping, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from geods_cli.report import Table, fmt, markdown_table, tex_escape
 from geods_cli.tables import published as P
 from geods_cli.tables.builders import LEGEND, METHOD_LABEL, _group, _tex, cell
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["LASA_COLUMNS", "LASA_METRICS", "lasa_table", "stability_note"]
@@ -23,21 +24,21 @@ LASA_COLUMNS = ["shape", "method", "metric", "convention", "mean", "std", "n", "
                 "dtwd_rank", "regressed"]
 
 
-def _followup(rs: Sequence[Mapping], kind: str = "followup") -> tuple[int, float] | None:
+def _followup(rs: Sequence[JobRecord], kind: str = "followup") -> tuple[int, float] | None:
     """(starts still failing in the follow-up, its horizon (``followup``, ``exact``) or step
     (``refined``)) over ``rs``, or None unless every record has it (:mod:`geods_cli.lasa.followup`)."""
     what = "dt" if kind == "refined" else "horizon"
-    if not rs or any(r.get(f"stability_{kind}_failed") is None for r in rs):
+    if not rs or any(r.value(f"stability_{kind}_failed") is None for r in rs):
         return None
-    return sum(int(r[f"stability_{kind}_failed"]) for r in rs), float(rs[0][f"stability_{kind}_{what}"])
+    return sum(int(r.value(f"stability_{kind}_failed")) for r in rs), float(rs[0].value(f"stability_{kind}_{what}"))
 
 
-def _stuck(rs: Sequence[Mapping]) -> int | None:
+def _stuck(rs: Sequence[JobRecord]) -> int | None:
     """Grid starts held at rest by the directional term's friction, summed over ``rs`` (None unless
     every record has the count: :func:`geods_cli.lasa.deploy.deployed_records`)."""
-    if not rs or any(r.get("stability_stuck_at_rest") is None for r in rs):
+    if not rs or any(r.value("stability_stuck_at_rest") is None for r in rs):
         return None
-    return sum(int(r["stability_stuck_at_rest"]) for r in rs)
+    return sum(int(r.value("stability_stuck_at_rest")) for r in rs)
 
 
 def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int, float] | None = None,
@@ -58,7 +59,7 @@ def _unstable_cell(failed: int, starts: int, diverged: int = 0, later: tuple[int
     return text
 
 
-def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Sequence[str] = P.METHODS,
+def lasa_table(records: Sequence[JobRecord], shapes: Sequence[str], methods: Sequence[str] = P.METHODS,
                convention: str = "paper_code", name: str = "lasa", stability_note: str = "") -> Table:
     """LASA benchmark: one row per shape; DTWD, RMSE, CS and grid-stability failures per method.
 
@@ -99,10 +100,10 @@ def lasa_table(records: Sequence[Mapping], shapes: Sequence[str], methods: Seque
         stab = {}
         for m in methods:
             rs = checked[(shape, m)] = [r for r in groups.get((shape, m), [])
-                                        if r.get("status") == "done" and r.get("stability_starts") is not None]
-            failed = sum(int(r["stability_failed"]) for r in rs)
-            starts = sum(int(r["stability_starts"]) for r in rs)
-            diverged = sum(int(r.get("stability_diverged") or 0) for r in rs)
+                                        if r.status == "done" and r.value("stability_starts") is not None]
+            failed = sum(int(r.value("stability_failed")) for r in rs)
+            starts = sum(int(r.value("stability_starts")) for r in rs)
+            diverged = sum(int(r.value("stability_diverged") or 0) for r in rs)
             later, refined = _followup(rs), _followup(rs, "refined")
             stab[m] = (failed, starts, diverged, later, refined, _stuck(rs), _followup(rs, "exact"))
             unstable_total[m][0] += failed

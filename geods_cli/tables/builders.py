@@ -1,7 +1,8 @@
 """Tables from job records: numbers in, Markdown / LaTeX / CSV out (no training, no Hydra).
 
-Every builder takes the records of :func:`geods_cli.tables.jobs.run_job` (plain dicts, e.g. read
-back from ``metrics.json`` files, or synthetic ones in tests) and returns a :class:`Table`.
+Every builder takes job records (:class:`~geods_cli.tables.records.JobRecord`: those of
+:func:`geods_cli.tables.jobs.run_job`, read back from ``metrics.json`` files, or synthetic ones in
+tests) and returns a :class:`Table`.
 
 Divergence is never averaged away. Per (row, method):
 
@@ -26,6 +27,7 @@ from __future__ import annotations
 import math
 from collections import defaultdict
 from dataclasses import dataclass
+from operator import attrgetter
 from typing import Iterable, Mapping, Sequence
 
 import numpy as np
@@ -33,6 +35,7 @@ import numpy as np
 from geods_cli.report import Table, fmt, markdown_table, tex_escape, write_table  # noqa: F401 - write_table re-exported
 from geods_cli.runs import NUMERICS_NOT_RECORDED
 from geods_cli.tables import published as P
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import REGRESSION_FACTOR  # noqa: F401 - re-exported: the ↑k mark's threshold
 
 __all__ = [
@@ -87,31 +90,36 @@ class Cell:
         return body + ("" if not marks else " " + " ".join(marks))
 
 
-def cell(records: Sequence[Mapping], key: str) -> Cell:
-    """Mean ± std of ``key`` over the finished, non-excluded records of one (row, method)."""
-    done = [r for r in records if r.get("status") == "done"]
-    vals = [float(r[key]) for r in done if r.get(key) is not None and _finite(r.get(key))]
+def cell(records: Sequence[JobRecord], key: str) -> Cell:
+    """Mean ± std of the field ``key`` (:meth:`JobRecord.value`) over the finished, non-excluded records
+    of one (row, method)."""
+    done = [r for r in records if r.status == "done"]
+    vals = [float(v) for v in (r.value(key) for r in done) if v is not None and _finite(v)]
     return Cell(
         mean=float(np.mean(vals)) if vals else None,
         std=float(np.std(vals)) if vals else None,
         n=len(vals),
-        diverged=sum(bool(r.get("diverged")) for r in records if r.get("status") in ("done", "diverged")),
-        recovered=sum(bool(r.get("recovered")) for r in done),
-        excluded=sum(r.get("status") == "diverged" for r in records),
-        missing=sum(r.get("status") not in ("done", "diverged") for r in records),
+        diverged=sum(bool(r.diverged) for r in records if r.finished),
+        recovered=sum(bool(r.recovered) for r in done),
+        excluded=sum(r.status == "diverged" for r in records),
+        missing=sum(not r.finished for r in records),
         regressed=sum(regressed(r) for r in done),
     )
 
 
-def regressed(record: Mapping, factor: float | None = REGRESSION_FACTOR) -> bool:
+def regressed(record: JobRecord, factor: float | None = REGRESSION_FACTOR) -> bool:
     """The record's model ended more than ``factor`` × above its run's lowest training loss (its
-    ``loss_regression``); never when ``factor`` is None (the check off). The one rule behind the ↑k mark
-    and the recovery's retry of such runs (:mod:`geods_cli.tables.jobs`)."""
-    v = record.get("loss_regression")
-    return factor is not None and _finite(v) and float(v) > factor
+    ``loss_regression``; :func:`loss_regressed`)."""
+    return loss_regressed(record.loss_regression, factor)
 
 
-def numerics_counts(records: Sequence[Mapping]) -> dict[str, int]:
+def loss_regressed(ratio: float | None, factor: float | None = REGRESSION_FACTOR) -> bool:
+    """A final loss ``ratio`` × its run's lowest is more than ``factor``; never when ``factor`` is None (the
+    check off). The one rule behind the ↑k mark and the recovery's retry of such runs (:mod:`geods_cli.tables.jobs`)."""
+    return factor is not None and _finite(ratio) and float(ratio) > factor
+
+
+def numerics_counts(records: Sequence[JobRecord]) -> dict[str, int]:
     """How many of the finished trainings ran under each numerics (:func:`geods_cli.runs.numerics`).
 
     Records written before job records carried it count as :data:`~geods_cli.runs.NUMERICS_NOT_RECORDED`. Most frequent first
@@ -119,8 +127,8 @@ def numerics_counts(records: Sequence[Mapping]) -> dict[str, int]:
     """
     counts: dict[str, int] = {}
     for r in records:
-        if r.get("status") == "done":
-            key = r.get("numerics") or NUMERICS_NOT_RECORDED
+        if r.status == "done":
+            key = r.numerics or NUMERICS_NOT_RECORDED
             counts[key] = counts.get(key, 0) + 1
     return dict(sorted(counts.items(), key=lambda kv: (-kv[1], kv[0] == NUMERICS_NOT_RECORDED, kv[0])))
 
@@ -147,10 +155,13 @@ def _finite(v) -> bool:
         return False
 
 
-def _group(records: Iterable[Mapping], *keys: str) -> dict[tuple, list[Mapping]]:
-    out: dict[tuple, list[Mapping]] = defaultdict(list)
+def _group(records: Iterable[JobRecord], *fields: str) -> dict[tuple, list[JobRecord]]:
+    """The records by the values of their ``fields`` (e.g. ``row``, ``method``)."""
+    out: dict[tuple, list[JobRecord]] = defaultdict(list)
+    get = attrgetter(*fields)
     for r in records:
-        out[tuple(r.get(k) for k in keys)].append(r)
+        value = get(r)
+        out[value if len(fields) > 1 else (value,)].append(r)
     return out
 
 
@@ -178,7 +189,7 @@ LEGEND = ("†k: k repetitions diverged (the loss exploded or became NaN, or end
 
 
 def evaluation_table(
-    records: Sequence[Mapping], rows: Mapping[str, str] | None = None, methods: Sequence[str] = P.METHODS,
+    records: Sequence[JobRecord], rows: Mapping[str, str] | None = None, methods: Sequence[str] = P.METHODS,
     conventions: Sequence[str] = CONVENTIONS, name: str = "evaluation", protocol: str = "",
 ) -> Table:
     """The paper's "Evaluation results" table: RMSE, CS, DTWD per row and method, both conventions.
@@ -248,7 +259,7 @@ TRAIN_COLUMNS = ["method", "quantity", "mean", "std", "n", "diverged", "recovere
 
 
 def training_table(
-    records: Sequence[Mapping], timing: Mapping[str, Mapping] | None = None, machine: Mapping | None = None,
+    records: Sequence[JobRecord], timing: Mapping[str, Mapping] | None = None, machine: Mapping | None = None,
     methods: Sequence[str] = P.METHODS, name: str = "training",
 ) -> Table:
     """The paper's "Training results": final loss, seconds per epoch, epochs to convergence.
@@ -291,8 +302,8 @@ def training_table(
     # converged fraction
     md_cells, tex_cells = ["converged (Δloss within tol) / finished"], ["converged / finished"]
     for m in methods:
-        rs = [r for r in groups.get((m,), []) if r.get("status") == "done"]
-        k = sum(bool(r.get("converged")) for r in rs)
+        rs = [r for r in groups.get((m,), []) if r.status == "done"]
+        k = sum(bool(r.converged) for r in rs)
         csv_rows.append({"method": m, "quantity": "converged_fraction", "mean": (k / len(rs)) if rs else None, "n": len(rs)})
         md_cells.append(f"{k}/{len(rs)}")
         tex_cells.append(f"{k}/{len(rs)}")
@@ -346,7 +357,7 @@ ABL_COLUMNS = ["layers", "width", "metric", "mean", "std", "n", "diverged", "rec
                "published", "published_std", "unit", "regressed"]
 
 
-def ablation_table(records: Sequence[Mapping], layers: Sequence[int] = P.ABLATION_LAYERS,
+def ablation_table(records: Sequence[JobRecord], layers: Sequence[int] = P.ABLATION_LAYERS,
                    widths: Sequence[int] = P.ABLATION_WIDTHS, name: str = "ablation") -> Table:
     """The appendix ablation: second-order MSE over layers × width (K, D spherical and fixed).
 

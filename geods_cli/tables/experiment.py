@@ -15,7 +15,7 @@ from pathlib import Path
 from geods_cli.compose import compose_typed
 from geods_cli.config import TrainConfig
 from geods_cli.errors import ConfigError, GeodsError
-from geods_cli.tables.jobspec import job_dir, make_spec
+from geods_cli.tables.jobspec import GridSettings, JobSpec, Recovery, job_dir, make_spec
 from geods_cli.tables.schema import ExperimentConfig
 
 __all__ = ["expand_rows", "compose_train", "experiment_jobs", "ensure_datasets", "table_methods"]
@@ -39,7 +39,7 @@ def compose_train(overrides: list[str], where: str = "") -> TrainConfig:
 
 
 def experiment_jobs(exp: ExperimentConfig, jobs_root: Path, data_root: str, *, info: dict | None = None,
-                    row_info: dict[str, dict] | None = None, extra_common: list[str] | None = None) -> list[tuple[dict, Path]]:
+                    row_info: dict[str, dict] | None = None, extra_common: list[str] | None = None) -> list[tuple[JobSpec, Path]]:
     """Every job of ``exp``, repetition-major (all rows and methods of rep 0 first, so an
     interrupted sweep already holds complete repetitions)."""
     rows = expand_rows(exp)
@@ -55,8 +55,8 @@ def experiment_jobs(exp: ExperimentConfig, jobs_root: Path, data_root: str, *, i
             ov = [*exp.common, *(extra_common or []), *row_ov, *m_ov, f"data.root={data_root}"]
             base[(row, method)] = compose_train(ov, f"experiment {exp.name}, row {row}, method {method}")
     jobs = []
-    stability = asdict(exp.stability)
-    recovery = asdict(exp.recovery)
+    stability = GridSettings(**asdict(exp.stability))
+    recovery = Recovery(**asdict(exp.recovery))
     for rep in range(exp.reps):
         for (row, method), cfg in base.items():
             seed = exp.seed_offset + rep
@@ -72,7 +72,7 @@ def experiment_jobs(exp: ExperimentConfig, jobs_root: Path, data_root: str, *, i
     return jobs
 
 
-def ensure_datasets(jobs: list[tuple[dict, Path]]) -> list[Path]:
+def ensure_datasets(jobs: list[tuple[JobSpec, Path]]) -> list[Path]:
     """Generate the registered datasets the jobs need (once, before the sweep: every job would
     otherwise simulate the arm again)."""
     from geods_cli.data import dataset_folder, generate_dataset
@@ -81,7 +81,7 @@ def ensure_datasets(jobs: list[tuple[dict, Path]]) -> list[Path]:
     made = []
     seen = set()
     for spec, _ in jobs:
-        name, root = spec["train"]["dataset"], spec["train"]["data"]["root"]
+        name, root = spec.train["dataset"], spec.train["data"]["root"]
         if (name, root) in seen or name not in ARM2_NAMES or name == "arm2_random":
             continue
         seen.add((name, root))

@@ -1,8 +1,8 @@
 """One table job = one (experiment, row, method, rep) cell: train (with divergence recovery),
 then evaluate, test MSE and the stability check, each as configured.
 
-A job is a plain JSON-serialisable *spec* (the fully resolved ``geods train`` config plus what to
-measure). Its directory is deterministic::
+A job is a :class:`~geods_cli.tables.jobspec.JobSpec` (the fully resolved ``geods train`` config plus
+what to measure); its result a :class:`~geods_cli.tables.records.JobRecord`. Its directory is deterministic::
 
     <jobs_dir>/<experiment>/<row>/<method>/rep<k>-<key>/
         lock              held (``flock``) by the process running the job: one at a time (see below)
@@ -43,19 +43,17 @@ import shutil
 import traceback
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
-
 import numpy as np
 import torch
 
 from geods_cli import runs
-from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig, typed
+from geods_cli.config import EvalSettings, EvaluateConfig, TrainConfig
 from geods_cli.errors import GeodsError, Interrupted, RunError, TrainingDiverged
 from geods_cli.tables.atomic import fsync, sync_tree, write_atomic
-from geods_cli.tables.builders import regressed
-from geods_cli.tables.jobspec import (FORMAT, SPEC, STABILITY, job_dir, job_key, make_spec, record_spec,
-                                      regression_factor, stability_file)
+from geods_cli.tables.builders import loss_regressed, regressed
+from geods_cli.tables.jobspec import FORMAT, SPEC, STABILITY, GridSettings, JobSpec, Recovery, job_dir, job_key, make_spec
 from geods_cli.tables.lock import Lock
+from geods_cli.tables.records import JobRecord, read_record, record_spec, stability_file
 
 __all__ = [
     "RECORD",
@@ -77,16 +75,14 @@ RECORD = runs.METRICS
 ERROR = "error.txt"
 LOCK = "lock"
 EVAL = "eval"
-FINAL_STATUSES = ("done", "diverged")
 
-def read_record(folder: Path) -> dict | None:
-    """The job's record, or None when the job has not finished (or its record is unreadable)."""
-    path = Path(folder) / RECORD
+def _run_metrics(folder: Path) -> dict | None:
+    """The ``metrics.json`` of a train or evaluate run in ``folder``, or None (absent or unreadable)."""
     try:
-        rec = json.loads(path.read_text())
+        metrics = json.loads((Path(folder) / RECORD).read_text())
     except (OSError, ValueError):
         return None
-    return rec if isinstance(rec, dict) else None
+    return metrics if isinstance(metrics, dict) else None
 
 
 def is_complete(folder: Path, key: str | None = None, regression_factor: float | None = None) -> bool:
@@ -98,24 +94,24 @@ def is_complete(folder: Path, key: str | None = None, regression_factor: float |
     default factor), and running the job again retries it from its cached attempts.
     """
     rec = read_record(folder)
-    if rec is None or rec.get("status") not in FINAL_STATUSES:
+    if rec is None or not rec.finished:
         return False
-    if key is not None and rec.get("key") != key:
+    if key is not None and rec.key != key:
         return False
     if not _points_inside(Path(folder), rec):
         return False
-    if not regression_factor or rec.get("status") != "done":  # (no history read when the check is off)
+    if not regression_factor or rec.status != "done":  # (no history read when the check is off)
         return True
     return not regressed(with_loss_regression(rec), regression_factor)
 
 
-def _points_inside(folder: Path, record: dict) -> bool:
+def _points_inside(folder: Path, record: JobRecord) -> bool:
     """Whether the runs a record names are in its job folder, finished: its training attempt (by
     name: the jobs folder may have moved) and its evaluation. They are written before the record,
     so a record without them is one whose folder was partly deleted or copied; it is run again."""
-    if record.get("train_run") and not (folder / Path(record["train_run"]).name / runs.METRICS).is_file():
+    if record.train_run and not (folder / Path(record.train_run).name / runs.METRICS).is_file():
         return False
-    return not record.get("eval_run") or (folder / EVAL / runs.METRICS).is_file()
+    return not record.eval_run or (folder / EVAL / runs.METRICS).is_file()
 
 
 def wait_until_free(folder: Path) -> None:
@@ -133,13 +129,13 @@ class JobLocked(Exception):
 # --------------------------------------------------------------------------- training attempts
 
 
-def _attempt_config(cfg: TrainConfig, attempt: int, recovery: dict, folder: Path) -> TrainConfig:
+def _attempt_config(cfg: TrainConfig, attempt: int, recovery: Recovery, folder: Path) -> TrainConfig:
     settings = cfg.train
     if attempt > 0:
         settings = replace(
             settings,
-            lr=settings.lr * recovery["lr_factor"] ** attempt,
-            grad_clip=recovery.get("grad_clip") if recovery.get("grad_clip") else settings.grad_clip,
+            lr=settings.lr * recovery.lr_factor ** attempt,
+            grad_clip=recovery.grad_clip if recovery.grad_clip else settings.grad_clip,
         )
     return replace(cfg, train=settings, run_dir=str(folder), resume=None)
 
@@ -168,12 +164,12 @@ def loss_regression(train_dir: Path, final_loss) -> float | None:
     return final / low
 
 
-def with_loss_regression(record: dict) -> dict:
+def with_loss_regression(record: JobRecord) -> JobRecord:
     """``record`` with its ``loss_regression`` (computed from its training's history when an older
     record lacks it; unchanged otherwise). Not written back: the cached record stays as it was
     trained; the re-read costs ≈ 6 ms per record (LASA seed 2's 93: 0.5 s of a 10-s table)."""
-    if record.get("status") == "done" and "loss_regression" not in record and record.get("train_run"):
-        record = {**record, "loss_regression": loss_regression(Path(record["train_run"]), record.get("final_loss"))}
+    if record.status == "done" and record.loss_regression is None and record.train_run:
+        record = replace(record, loss_regression=loss_regression(Path(record.train_run), record.final_loss))
     return record
 
 
@@ -183,7 +179,7 @@ def finished_training(folder: Path) -> dict | None:
     ``geods train`` writes its ``metrics.json`` (atomically) and then its ``history.csv`` (not), so a
     training is finished when its metrics say it diverged (it writes no history then) or when its
     history holds a whole line for every one of its epochs."""
-    metrics = read_record(folder)
+    metrics = _run_metrics(folder)
     if metrics is None or metrics.get("diverged"):
         return metrics
     try:
@@ -219,19 +215,19 @@ def _train_once(cfg: TrainConfig, folder: Path) -> dict:
     return runs.read_metrics(folder)
 
 
-def _diverged(metrics: dict, folder: Path, recovery: dict) -> str:
+def _diverged(metrics: dict, folder: Path, recovery: Recovery) -> str:
     """Why this attempt counts as diverged ('' when it does not)."""
     if metrics.get("diverged"):
         return "loss exploded or became NaN (fit stopped)"
     loss = metrics.get("final_loss")
     if loss is None or not math.isfinite(float(loss)):
         return "final loss is not finite"
-    soft = recovery.get("soft_factor")
+    soft = recovery.soft_factor
     first = _first_loss(folder)
     if soft and math.isfinite(first) and float(loss) > soft * first:
         return f"final loss {float(loss):.3g} above {soft:g} x the initial loss {first:.3g}"
     ratio = loss_regression(folder, loss)
-    if regressed({"loss_regression": ratio}, regression_factor({"recovery": recovery})):
+    if loss_regressed(ratio, recovery.regression_factor):
         return f"final loss {float(loss):.3g} is {ratio:.3g} x the lowest of the run (blew up and stayed up)"
     return ""
 
@@ -261,14 +257,14 @@ def _drop_measurements(folder: Path) -> None:
             p.unlink()
 
 
-def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
+def _evaluate(train_dir: Path, folder: Path, spec: JobSpec) -> dict:
     """Evaluate ``train_dir``'s model into ``folder`` (or reuse the evaluation there of that model).
 
     The evaluation runs in ``<folder>.partial`` (named so in its ``config.yaml``) and is renamed to
     ``folder`` once whole: ``folder`` present = a finished evaluation."""
     from geods_cli.tasks import run_evaluate
 
-    done = read_record(folder)
+    done = _run_metrics(folder)
     if done is not None and _evaluated_run(folder) == str(train_dir):
         return done
     partial = folder.with_name(folder.name + ".partial")
@@ -278,7 +274,7 @@ def _evaluate(train_dir: Path, folder: Path, spec: dict) -> dict:
     cfg = EvaluateConfig(
         run=str(train_dir), run_dir=str(partial),
         # no grid-start check here: the experiment's own `stability` section runs it (stability.json)
-        eval=EvalSettings(dt=spec["eval"]["dt"], horizon=spec["eval"]["horizon"], figures=False, check_grid=0),
+        eval=EvalSettings(dt=spec.eval.dt, horizon=spec.eval.horizon, figures=False, check_grid=0),
     )
     run_evaluate(cfg)
     os.replace(partial, folder)
@@ -303,16 +299,16 @@ def test_mse(loaded) -> float:
 
 
 
-def _stability(loaded, settings: dict, folder: Path) -> dict:
+def _stability(loaded, settings: GridSettings, folder: Path) -> dict:
     """Grid stability check; the rollouts (every 0.4 s, float32) go to ``stability.npz``."""
     from geods_cli.stability import stability_check
 
     pts = np.concatenate([tr.x for tr in loaded.train.trajectories + loaded.test.trajectories])
     res = stability_check(
-        loaded.model, pts, loaded.attractor, grid=settings["grid"], margin=settings["margin"],
-        tol=settings["tol"], horizon=settings["horizon"], dt=settings["dt"],
-        record_every=max(1, int(round(0.1 / settings["dt"]))),  # a recorded state every 0.1 s
-        method=settings.get("method"),
+        loaded.model, pts, loaded.attractor, grid=settings.grid, margin=settings.margin,
+        tol=settings.tol, horizon=settings.horizon, dt=settings.dt,
+        record_every=max(1, int(round(0.1 / settings.dt))),  # a recorded state every 0.1 s
+        method=settings.method,
     )
     keep = np.r_[np.arange(0, len(res.paths) - 1, 4), len(res.paths) - 1]
     write_atomic(folder / STABILITY, lambda fh: np.savez_compressed(
@@ -323,7 +319,7 @@ def _stability(loaded, settings: dict, folder: Path) -> dict:
 # --------------------------------------------------------------------------- the job
 
 
-def run_job(spec: dict, folder: Path) -> dict:
+def run_job(spec: JobSpec, folder: Path) -> JobRecord:
     """Run (or reuse) one job; returns its record (also written to ``folder/metrics.json``).
 
     The record holds the train metrics of the final attempt (``final_loss``, ``epochs``,
@@ -337,13 +333,13 @@ def run_job(spec: dict, folder: Path) -> dict:
     A failure is written to ``error.txt`` (under the lock) and raised.
     """
     folder = Path(folder)
-    if is_complete(folder, spec["key"], regression_factor(spec)):
+    if is_complete(folder, spec.key, spec.recovery.regression_factor):
         return read_record(folder)  # type: ignore[return-value]
     folder.mkdir(parents=True, exist_ok=True)
     with Lock(folder / LOCK) as lock:
         if not lock.held:
             raise JobLocked(f"job {folder} is being run by another process")
-        if is_complete(folder, spec["key"], regression_factor(spec)):  # finished by that process meanwhile
+        if is_complete(folder, spec.key, spec.recovery.regression_factor):  # finished by that process meanwhile
             return read_record(folder)  # type: ignore[return-value]
         try:
             return _run_locked(spec, folder)
@@ -355,18 +351,18 @@ def run_job(spec: dict, folder: Path) -> dict:
             raise
 
 
-def _run_locked(spec: dict, folder: Path) -> dict:
+def _run_locked(spec: JobSpec, folder: Path) -> JobRecord:
     """:func:`run_job`'s work, in a folder whose lock this process holds."""
     old = read_record(folder)
-    if old is not None and old.get("key") == spec["key"] and old.get("status") in FINAL_STATUSES:
+    if old is not None and old.key == spec.key and old.finished:
         _drop_measurements(folder)  # a finished record redone (its model regressed): its measurements go with it
-    write_atomic(folder / SPEC, lambda fh: fh.write(json.dumps(spec, indent=2, sort_keys=True).encode()))
+    write_atomic(folder / SPEC, lambda fh: fh.write(json.dumps(spec.to_json(), indent=2, sort_keys=True).encode()))
     (folder / ERROR).unlink(missing_ok=True)
-    cfg = typed(TrainConfig, {k: v for k, v in spec["train"].items()})
-    recovery = spec["recovery"]
+    cfg = spec.train_config()
+    recovery = spec.recovery
     attempts: list[dict] = []
     train_dir, train_metrics = None, None
-    for attempt in range(int(recovery.get("retries", 0)) + 1):
+    for attempt in range(int(recovery.retries) + 1):
         tdir = folder / ("train" if attempt == 0 else f"train-retry{attempt}")
         acfg = _attempt_config(cfg, attempt, recovery, tdir)
         metrics = _train_once(acfg, tdir)
@@ -379,55 +375,50 @@ def _run_locked(spec: dict, folder: Path) -> dict:
         if not why:
             train_dir, train_metrics = tdir, metrics
             break
-    record: dict[str, Any] = {
-        "format": FORMAT, "key": spec["key"], "experiment": spec["experiment"], "row": spec["row"],
-        "method": spec["method"], "rep": spec["rep"], "dataset": cfg.dataset, "seed": cfg.seed,
-        "attempts": len(attempts), "diverged": any(a["diverged"] for a in attempts),
-        "attempt_log": json.dumps(attempts), **{f"info_{k}": v for k, v in spec.get("info", {}).items()},
-    }
+    job = dict(format=FORMAT, key=spec.key, experiment=spec.experiment, row=spec.row, method=spec.method, rep=spec.rep,
+               dataset=cfg.dataset, seed=cfg.seed, attempts=len(attempts), diverged=any(a["diverged"] for a in attempts),
+               attempt_log=json.dumps(attempts), info=dict(spec.info))
     if train_dir is None:
         last = attempts[-1]
-        record.update({"status": "diverged", "recovered": False, "reason": last["reason"],
-                       "final_loss": None, "epochs": last["epochs"]})
+        record = JobRecord(**job, status="diverged", recovered=False, reason=last["reason"], final_loss=None,
+                           epochs=last["epochs"])
         _write_record(folder, record)
         return record
-    record.update({"status": "done", "recovered": record["diverged"], "train_run": str(train_dir),
-                   "first_loss": _first_loss(train_dir), "lr": attempts[-1]["lr"], "grad_clip": attempts[-1]["grad_clip"]})
-    for k in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch", "stop_reason", "n_parameters",
-              "n_train_points", "order", "dim", "numerics"):
-        record[k] = train_metrics.get(k)
-    record["converged"] = train_metrics.get("stop_reason") == "converged"
-    if "kept_epoch" in train_metrics:  # train.keep_best: which iterate the model is
-        record["kept_epoch"] = train_metrics["kept_epoch"]
-    record["loss_regression"] = loss_regression(train_dir, record["final_loss"])
-    if spec["evaluate"]:
+    trained = {k: train_metrics.get(k) for k in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch",
+                                                 "stop_reason", "n_parameters", "n_train_points", "order", "dim",
+                                                 "numerics", "kept_epoch")}  # kept_epoch: train.keep_best's iterate
+    measured: dict = {}
+    if spec.evaluate:
         em = _evaluate(train_dir, folder / "eval", spec)
-        for k, v in em.items():
-            if any(k.startswith(m + "_paper_") for m in ("rmse", "cs", "dtwd")) or k == "final_distance":
-                record[k] = v
-        record["eval_run"] = str(folder / "eval")
-    if spec["test_mse"] or spec["stability"]:
+        measured["metrics"] = {k: v for k, v in em.items()
+                               if any(k.startswith(m + "_paper_") for m in ("rmse", "cs", "dtwd")) or k == "final_distance"}
+        measured["eval_run"] = str(folder / "eval")
+    if spec.test_mse or spec.stability:
         loaded = runs.load_run(train_dir)
-        if spec["test_mse"]:
-            record["test_mse"] = test_mse(loaded)
-        if spec["stability"]:
-            record.update(_stability(loaded, spec["stability"], folder))
+        if spec.test_mse:
+            measured["test_mse"] = test_mse(loaded)
+        if spec.stability:
+            measured["stability"] = _stability(loaded, spec.stability, folder)
+    record = JobRecord(**job, status="done", recovered=job["diverged"], train_run=str(train_dir),
+                       first_loss=_first_loss(train_dir), lr=attempts[-1]["lr"], grad_clip=attempts[-1]["grad_clip"],
+                       **trained, converged=train_metrics.get("stop_reason") == "converged",
+                       loss_regression=loss_regression(train_dir, trained["final_loss"]), **measured)
     _write_record(folder, record)
     return record
 
 
-def _write_record(folder: Path, record: dict) -> None:
+def _write_record(folder: Path, record: JobRecord) -> None:
     """The job's record, last: what it vouches for flushed to disk first, then the record (atomic)."""
     sync_tree(folder)
-    runs.write_metrics(folder, record)
+    runs.write_metrics(folder, record.to_json())
     fsync(folder / RECORD)
     fsync(folder)
 
 
-def run_job_safe(spec: dict, folder: Path) -> dict:
+def run_job_safe(spec: JobSpec, folder: Path) -> JobRecord:
     """:func:`run_job` that raises only on Ctrl-C: a failure (written to ``error.txt``) is returned
-    as ``{"status": "error", ...}`` (the job is not complete and runs again next time), a job another
-    process is running as ``{"status": "locked", ...}`` (nothing written).
+    as a record of status ``error`` (the job is not complete and runs again next time), a job another
+    process is running as one of status ``locked`` (nothing written).
 
     A Ctrl-C stops the sweep, not just this job: a training converts it into
     :class:`~geods_cli.errors.Interrupted` after saving its checkpoint, which is re-raised here as
@@ -435,8 +426,6 @@ def run_job_safe(spec: dict, folder: Path) -> dict:
     ``basic``/``inline`` launchers, would record the job as failed and start the next one). The rerun
     resumes that training from the checkpoint (:func:`_train_once`)."""
     folder = Path(folder)
-    about = {"key": spec.get("key"), "experiment": spec.get("experiment"), "row": spec.get("row"),
-             "method": spec.get("method"), "rep": spec.get("rep")}
     try:
         return run_job(spec, folder)
     except KeyboardInterrupt:
@@ -444,7 +433,7 @@ def run_job_safe(spec: dict, folder: Path) -> dict:
     except Interrupted:
         raise KeyboardInterrupt from None
     except JobLocked:
-        return {"status": "locked", **about, "dir": str(folder)}
+        return JobRecord.unfinished(spec, "locked", folder)
     except Exception as err:  # noqa: BLE001 - one failed job must not stop a sweep
         msg = str(err) if isinstance(err, GeodsError) else f"{type(err).__name__}: {str(err).splitlines()[0] if str(err) else ''}"
-        return {"status": "error", **about, "error": msg, "dir": str(folder)}
+        return JobRecord.unfinished(spec, "error", folder, msg)

@@ -29,7 +29,8 @@ from typing import Sequence
 from geods_cli.compose import CONF_DIR
 from geods_cli.errors import ConfigError
 from geods_cli.tables.jobs import ERROR, is_complete, read_record, run_job_safe, wait_until_free, with_loss_regression
-from geods_cli.tables.jobspec import regression_factor
+from geods_cli.tables.jobspec import JobSpec
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import SweepConfig
 
 __all__ = ["write_plan", "launch", "pending"]
@@ -37,25 +38,25 @@ __all__ = ["write_plan", "launch", "pending"]
 JOB_CONFIG = "tables_job"
 
 
-def write_plan(path: Path, jobs: Sequence[tuple[dict, Path]]) -> Path:
+def write_plan(path: Path, jobs: Sequence[tuple[JobSpec, Path]]) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    plan = {"jobs": [{"spec": s, "dir": str(d)} for s, d in jobs]}
+    plan = {"jobs": [{"spec": s.to_json(), "dir": str(d)} for s, d in jobs]}
     tmp = path.with_suffix(".tmp")
     tmp.write_text(json.dumps(plan, indent=1, sort_keys=True))
     os.replace(tmp, path)
     return path
 
 
-def pending(jobs: Sequence[tuple[dict, Path]]) -> list[int]:
+def pending(jobs: Sequence[tuple[JobSpec, Path]]) -> list[int]:
     """Indices of the jobs without a finished record."""
-    return [i for i, (spec, folder) in enumerate(jobs) if not is_complete(folder, spec["key"], regression_factor(spec))]
+    return [i for i, (spec, folder) in enumerate(jobs) if not is_complete(folder, spec.key, spec.recovery.regression_factor)]
 
 
-def _job_from_plan(plan: str, index: int) -> dict:
+def _job_from_plan(plan: str, index: int) -> JobRecord:
     data = json.loads(Path(plan).read_text())
     item = data["jobs"][int(index)]
-    return run_job_safe(item["spec"], Path(item["dir"]))
+    return run_job_safe(JobSpec.from_json(item["spec"], f"{plan}, job {index}"), Path(item["dir"]))
 
 
 def _hydra_task(cfg) -> dict:
@@ -64,10 +65,10 @@ def _hydra_task(cfg) -> dict:
 
     torch.set_num_threads(int(cfg.get("threads", 1)))
     rec = _job_from_plan(str(cfg.plan), int(cfg.index))
-    status = rec.get("status")
-    line = f"[geods tables] job {cfg.index}: {rec.get('experiment')}/{rec.get('row')}/{rec.get('method')}/rep{rec.get('rep')}: {status}"
+    status = rec.status
+    line = f"[geods tables] job {cfg.index}: {rec.experiment}/{rec.row}/{rec.method}/rep{rec.rep}: {status}"
     if status == "error":
-        line += f" ({rec.get('error')})"
+        line += f" ({rec.error})"
     elif status == "locked":
         line += " (another process is running it: waited for after the other jobs)"
     print(line, file=sys.stderr, flush=True)
@@ -84,7 +85,7 @@ def _overrides(sweep: SweepConfig, plan: Path, indices: Sequence[int], sweep_dir
     return out + list(sweep.extra)
 
 
-def launch(jobs: Sequence[tuple[dict, Path]], sweep: SweepConfig, plan_path: Path, sweep_dir: Path) -> list[dict]:
+def launch(jobs: Sequence[tuple[JobSpec, Path]], sweep: SweepConfig, plan_path: Path, sweep_dir: Path) -> list[JobRecord]:
     """Run every unfinished job (none with ``sweep.run=false``); returns the record (or error) of
     every job, in order.
 
@@ -105,17 +106,16 @@ def launch(jobs: Sequence[tuple[dict, Path]], sweep: SweepConfig, plan_path: Pat
     results = []
     for spec, folder in jobs:
         rec = read_record(folder)
-        if rec is not None and rec.get("key") == spec["key"] and rec.get("status") in ("done", "diverged"):
+        if rec is not None and rec.key == spec.key and rec.finished:
             results.append(with_loss_regression(rec))
         else:
             err = Path(folder) / ERROR
             msg = err.read_text().splitlines()[0] if err.is_file() else ("did not finish" if sweep.run else "not run")
-            results.append({"status": "error", "key": spec["key"], "experiment": spec["experiment"], "row": spec["row"],
-                            "method": spec["method"], "rep": spec["rep"], "error": msg, "dir": str(folder)})
+            results.append(JobRecord.unfinished(spec, "error", folder, msg))
     return results
 
 
-def _left_by_others(jobs: Sequence[tuple[dict, Path]], ran: Sequence[int]) -> list[int]:
+def _left_by_others(jobs: Sequence[tuple[JobSpec, Path]], ran: Sequence[int]) -> list[int]:
     """Of the jobs ``ran`` just went through, those another process held (this sweep skipped them)
     and left unfinished: each waited for until that process lets go of it. A job this sweep ran
     itself ends finished or with an ``error.txt`` (or the sweep raises), so it is never among them;
@@ -123,7 +123,7 @@ def _left_by_others(jobs: Sequence[tuple[dict, Path]], ran: Sequence[int]) -> li
 
     def unfinished(i: int) -> bool:
         spec, folder = jobs[i]
-        return not is_complete(folder, spec["key"], regression_factor(spec)) and not (Path(folder) / ERROR).is_file()
+        return not is_complete(folder, spec.key, spec.recovery.regression_factor) and not (Path(folder) / ERROR).is_file()
 
     waiting = [i for i in ran if unfinished(i)]
     if waiting:

@@ -16,7 +16,7 @@ def train_pair(data_root, tmp_path_factory):
     """``train_pair(stability)``: records of a tiny first-order and second-order job of row ``a``
     (rep 0, evaluated at dt 0.05 for 4 s) with the grid check ``stability``, in a fresh jobs folder."""
 
-    def make(stability: dict) -> list[dict]:
+    def make(stability: dict) -> list:
         root = tmp_path_factory.mktemp("jobs")
         records = []
         for method in ("first_order", "second_order"):

@@ -19,6 +19,7 @@ from geods_cli.errors import ConfigError
 from geods_cli.evaluation import evaluate
 from geods_cli.deployment import data_energy, data_potential
 from geods_cli.lasa.deploy import deploy_key, deployed_model, deployed_records, floored_records
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, check_experiment
 
 STAB = {"enabled": True, "grid": 3, "margin": 0.3, "tol": 0.01, "horizon": 4.0, "dt": 0.05}
@@ -51,91 +52,91 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     out = records(pair, directional=20.0)
     assert len(out) == 1
     rec = out[0]
-    assert rec["method"] == "dd" and rec["row"] == "a" and rec["rep"] == 0 and rec["status"] == "done"
-    assert rec["deployed_from"] == "second_order" and rec["reference_run"] == first["train_run"]
-    assert rec["stability_starts"] == 9 and np.load(rec["stability_npz"])["paths"].shape[1] == 9
-    starts = torch.as_tensor(np.load(rec["stability_npz"])["starts"])
-    assert rec["stability_stuck_at_rest"] == int(deployed_model(rec).stuck_at_rest(starts).sum())
+    assert rec.method == "dd" and rec.row == "a" and rec.rep == 0 and rec.status == "done"
+    assert rec.deployed_from == "second_order" and rec.reference_run == first.train_run
+    assert rec.value("stability_starts") == 9 and np.load(rec.value("stability_npz"))["paths"].shape[1] == 9
+    starts = torch.as_tensor(np.load(rec.value("stability_npz"))["starts"])
+    assert rec.value("stability_stuck_at_rest") == int(deployed_model(rec).stuck_at_rest(starts).sum())
     # the numbers are those of DirectionalDissipation(second, first), not of the plain second order
-    s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
+    s, f = runs.load_run(second.train_run), runs.load_run(first.train_run)
     model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), DirectionalParams(20.0))
     ref = evaluate(model, s.test, dt=0.05, horizon=4.0)["summary"]
-    assert rec["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
-    assert rec["dtwd_paper_code"] != pytest.approx(second["dtwd_paper_code"], rel=1e-6)
+    assert rec.value("dtwd_paper_code") == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert rec.value("dtwd_paper_code") != pytest.approx(second.value("dtwd_paper_code"), rel=1e-6)
     # measured once: a second call reads the cache; another lambda is another measurement
-    cache = sorted(p for p in (Path(second["train_run"]).parent).glob("deployed-*/metrics.json"))
+    cache = sorted(p for p in (Path(second.train_run).parent).glob("deployed-*/metrics.json"))
     stamp = cache[0].stat().st_mtime_ns
     again = records(pair, directional=20.0)
-    assert again[0]["dtwd_paper_code"] == rec["dtwd_paper_code"] and cache[0].stat().st_mtime_ns == stamp
+    assert again[0].value("dtwd_paper_code") == rec.value("dtwd_paper_code") and cache[0].stat().st_mtime_ns == stamp
     # two pending measurements (another lambda; a second row) run in two worker processes
-    twin = [{**first, "row": "b", "key": "twin1"}, {**second, "row": "b", "key": "twin2"}]
+    twin = [replace(first, row="b", key="twin1"), replace(second, row="b", key="twin2")]
     other = records([*pair, *twin], directional=5.0, n_jobs=2)
-    assert [r["row"] for r in other] == ["a", "b"] and all(r["directional"] == 5.0 for r in other)
-    assert other[0]["dtwd_paper_code"] == pytest.approx(other[1]["dtwd_paper_code"], rel=1e-12)
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 3
+    assert [r.row for r in other] == ["a", "b"] and all(r.directional["directional"] == 5.0 for r in other)
+    assert other[0].value("dtwd_paper_code") == pytest.approx(other[1].value("dtwd_paper_code"), rel=1e-12)
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 3
     # the term inside G^-1 is another deployment (own folder), rebuilt as such
     inside = records(pair, directional=20.0,
                               in_metric=True, n_jobs=1)[0]
-    assert inside["directional_in_metric"] is True and deployed_model(inside).params.in_metric
+    assert inside.directional["directional_in_metric"] is True and deployed_model(inside).params.in_metric
     assert not deployed_model(rec).params.in_metric
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 4
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 4
     # so are metric unit vectors: each option its own key
     normed = records(pair, directional=20.0,
                               norm="metric", n_jobs=1)[0]
-    assert normed["directional_norm"] == "metric" and deployed_model(normed).params.norm == "metric"
+    assert normed.directional["directional_norm"] == "metric" and deployed_model(normed).params.norm == "metric"
     assert deployed_model(rec).params.norm == "euclidean"
     assert len({key(second, first, 20.0), key(second, first, 20.0, norm="metric"),
                 key(second, first, 20.0, in_metric=True)}) == 3
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 5
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 5
     # an energy cap: a multiple of the training data's largest energy, recorded in both forms
     capped = records(pair, directional=20.0,
                               energy_cap=0.5, n_jobs=1)[0]
     scale = data_energy(s.model, s.train)
-    assert capped["directional_energy_cap"] == 0.5 and capped["directional_energy_cap_value"] == pytest.approx(0.5 * scale)
+    assert capped.directional["directional_energy_cap"] == 0.5 and capped.directional["directional_energy_cap_value"] == pytest.approx(0.5 * scale)
     assert deployed_model(capped).params.energy_cap == pytest.approx(0.5 * scale)
     assert deployed_model(rec).params.energy_cap is None
-    assert "directional_energy_cap" not in rec
+    assert "directional_energy_cap" not in rec.directional
     assert key(second, first, 20.0, energy_cap=0.5) not in {key(second, first, 20.0),
                                                                   key(second, first, 20.0, energy_cap=1.0)}
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 6
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 6
     # an energy floor: the same scale, its own key and folder, rebuilt with the cap it came with
     floored = records(pair, directional=20.0,
                                energy_cap=0.5, energy_floor=0.1, n_jobs=1)[0]
-    assert floored["directional_energy_floor"] == 0.1
-    assert floored["directional_energy_floor_value"] == pytest.approx(0.1 * scale)
+    assert floored.directional["directional_energy_floor"] == 0.1
+    assert floored.directional["directional_energy_floor_value"] == pytest.approx(0.1 * scale)
     rebuilt = deployed_model(floored)
     assert rebuilt.params.energy_floor == pytest.approx(0.1 * scale)
     assert rebuilt.params.energy_cap == pytest.approx(0.5 * scale)
-    assert deployed_model(capped).params.energy_floor is None and "directional_energy_floor" not in capped
+    assert deployed_model(capped).params.energy_floor is None and "directional_energy_floor" not in capped.directional
     assert key(second, first, 20.0, energy_cap=0.5, energy_floor=0.1) != key(second, first, 20.0,
                                                                                           energy_cap=0.5)
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 7
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 7
     # a speed scale: a multiple of the training data's median speed, recorded in both forms
     smooth = records(pair, directional=20.0,
                               speed_scale=0.1, n_jobs=1)[0]
     median = float(np.median(np.concatenate([np.linalg.norm(t.v, axis=-1) for t in s.train.trajectories])))
-    assert smooth["directional_speed_scale"] == 0.1
-    assert smooth["directional_speed_scale_value"] == pytest.approx(0.1 * median, rel=1e-12)
+    assert smooth.directional["directional_speed_scale"] == 0.1
+    assert smooth.directional["directional_speed_scale_value"] == pytest.approx(0.1 * median, rel=1e-12)
     assert deployed_model(smooth).params.speed_scale == pytest.approx(0.1 * median)
     assert deployed_model(rec).params.speed_scale is None
     smoothed = DirectionalParams(20.0, speed_scale=0.1 * median)
     ref_s = evaluate(DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), smoothed), s.test,
                      dt=0.05, horizon=4.0)["summary"]
-    assert smooth["dtwd_paper_code"] == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
+    assert smooth.value("dtwd_paper_code") == pytest.approx(ref_s["dtwd_paper_code"], rel=1e-9)
     assert key(second, first, 20.0, speed_scale=0.1) not in {key(second, first, 20.0),
                                                                    key(second, first, 20.0, speed_scale=0.2)}
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 8
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 8
     # a gate at rest (on top of the speed scale): recorded, rebuilt, keyed
     gated = records(pair, directional=20.0,
                              speed_scale=0.1, gate_at_rest=0.5, gate_mode="push", n_jobs=1)[0]
-    assert gated["directional_gate_at_rest"] == 0.5 and "directional_gate_at_rest" not in smooth
+    assert gated.directional["directional_gate_at_rest"] == 0.5 and "directional_gate_at_rest" not in smooth.directional
     assert deployed_model(gated).params.gate_at_rest == 0.5 and deployed_model(smooth).params.gate_at_rest is None
     assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) not in {
         key(second, first, 20.0, speed_scale=0.1), key(second, first, 20.0, speed_scale=0.1, gate_at_rest=1.0)}
     # the pull gate: recorded, rebuilt, keyed apart from the push gate (whose key is the one without a mode)
     pulled = records(pair, directional=20.0,
                               speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull", n_jobs=1)[0]
-    assert pulled["directional_gate_mode"] == "pull" and gated["directional_gate_mode"] == "push"
+    assert pulled.directional["directional_gate_mode"] == "pull" and gated.directional["directional_gate_mode"] == "push"
     assert deployed_model(pulled).params.gate_mode == "pull" and deployed_model(gated).params.gate_mode == "push"
     assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != \
         key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5) == \
@@ -148,7 +149,7 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
         assert key(second, first, 20.0, speed_scale=0.1, gate_at_rest=0.5, gate_mode="pull") != pull_key
     finally:
         deployed.PULL_ALLOWANCE = kept
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 10
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 10
     # a descent budget: κ in units of the data's largest V per the reference's largest potential φ₁
     budget = records(pair, directional=20.0,
                               energy_cap=0.5, descent_budget=0.1, n_jobs=1)[0]
@@ -157,15 +158,15 @@ def test_deployed_record_measures_the_modified_system_and_is_cached(pair):
     k1 = f.model.stiffness().detach().double().numpy()
     assert data_potential(f.model, s.train) == pytest.approx(float((0.5 * ((e @ k1) * e).sum(-1)).max()), rel=1e-9)
     unit = scale / data_potential(f.model, s.train)
-    assert budget["directional_descent_budget"] == 0.1
-    assert budget["directional_descent_budget_value"] == pytest.approx(0.1 * unit, rel=1e-12)
+    assert budget.directional["directional_descent_budget"] == 0.1
+    assert budget.directional["directional_descent_budget_value"] == pytest.approx(0.1 * unit, rel=1e-12)
     assert deployed_model(budget).params.descent_budget == pytest.approx(0.1 * unit)
     assert deployed_model(capped).params.descent_budget is None
-    assert "directional_descent_budget" not in capped
+    assert "directional_descent_budget" not in capped.directional
     assert key(second, first, 20.0, energy_cap=0.5, descent_budget=0.1) not in {
         key(second, first, 20.0, energy_cap=0.5), key(second, first, 20.0, energy_cap=0.5, descent_budget=1.0)}
-    assert len(list(Path(second["train_run"]).parent.glob("deployed-*/metrics.json"))) == 11
-    json.dumps(rec)  # a plain JSON record like every job's
+    assert len(list(Path(second.train_run).parent.glob("deployed-*/metrics.json"))) == 11
+    assert JobRecord.from_json(json.loads(json.dumps(rec.to_json()))) == rec  # a plain JSON record like every job's
 
 
 def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
@@ -181,23 +182,22 @@ def test_eval_substeps_reevaluate_and_reuse_the_grid(pair, monkeypatch):
                             eval_substeps=4, n_jobs=1)[0]
     assert key(second, first, 20.0, eval_substeps=4) != key(second, first, 20.0)
     assert key(second, first, 20.0, eval_substeps=1) == key(second, first, 20.0)
-    assert fine["eval_substeps"] == 4 and "eval_substeps" not in plain
+    assert fine.eval_substeps == 4 and plain.eval_substeps is None and "eval_substeps" not in plain.to_json()
     # the evaluation is the sub-stepped one ...
-    s, f = runs.load_run(second["train_run"]), runs.load_run(first["train_run"])
+    s, f = runs.load_run(second.train_run), runs.load_run(first.train_run)
     model = DirectionalDissipation(s.model.to(torch.float64), f.model.to(torch.float64), DirectionalParams(20.0))
     ref = evaluate(model, s.test, dt=0.05, horizon=4.0, substeps=4)["summary"]
-    assert fine["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
-    assert fine["dtwd_paper_code"] != pytest.approx(plain["dtwd_paper_code"], rel=1e-9)
+    assert fine.value("dtwd_paper_code") == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert fine.value("dtwd_paper_code") != pytest.approx(plain.value("dtwd_paper_code"), rel=1e-9)
     # ... the grid check that of the same system, read from its measurement (rollouts included)
-    assert {k: v for k, v in fine.items() if k.startswith("stability_")} == \
-        {k: v for k, v in plain.items() if k.startswith("stability_")}
-    assert Path(fine["stability_npz"]).is_file()
+    assert fine.stability == plain.stability
+    assert Path(fine.value("stability_npz")).is_file()
 
 
 def test_pairs_need_both_finished_jobs(pair):
     first, second = pair
     assert records([second], directional=20.0) == []
-    missing = {**first, "status": "error"}
+    missing = replace(first, status="error")
     assert records([missing, second], directional=20.0) == []
 
 
@@ -208,16 +208,16 @@ def test_cache_only_leaves_unmeasured_deployments_out(pair):
 
     first, second = pair
     kw = dict(directional=3.0)
-    before = set(Path(second["train_run"]).parent.glob("deployed-*"))
+    before = set(Path(second.train_run).parent.glob("deployed-*"))
     pending()
     assert records(pair, compute=False, **kw) == []
-    assert set(Path(second["train_run"]).parent.glob("deployed-*")) == before, "nothing measured, no folder made"
+    assert set(Path(second.train_run).parent.glob("deployed-*")) == before, "nothing measured, no folder made"
     assert [(left, of) for _, left, of in pending()] == [(1, 1)] and pending() == []
     assert floored_records([first], base="first_order", label="sf", floor=0.37, compute=False) == []
     assert [(left, of) for _, left, of in pending()] == [(1, 1)]
     measured = records(pair, n_jobs=1, **kw)
     again = records(pair, compute=False, **kw)
-    assert len(again) == 1 and again[0]["dtwd_paper_code"] == measured[0]["dtwd_paper_code"] and pending() == []
+    assert len(again) == 1 and again[0].value("dtwd_paper_code") == measured[0].value("dtwd_paper_code") and pending() == []
 
 
 def test_deploy_config_names_trained_methods():
@@ -254,25 +254,25 @@ def test_speed_floor_record_measures_the_floored_first_order_and_is_cached(pair)
     out = floored_records(pair, base="first_order", label="sf", floor=2.0, n_jobs=1)
     assert len(out) == 1
     rec = out[0]
-    assert rec["method"] == "sf" and rec["deployed_from"] == "first_order" and rec["speed_floor"] == 2.0
-    assert rec["stability_starts"] == 9 and Path(rec["stability_npz"]).is_file()
-    f = runs.load_run(first["train_run"])
+    assert rec.method == "sf" and rec.deployed_from == "first_order" and rec.speed_floor == 2.0
+    assert rec.value("stability_starts") == 9 and Path(rec.value("stability_npz")).is_file()
+    f = runs.load_run(first.train_run)
     model = deployed_model(rec)
     assert isinstance(model, SpeedFloor) and model.floor == 2.0
     ref = evaluate(SpeedFloor(f.model.to(torch.float64), 2.0), f.test, dt=0.05, horizon=4.0)["summary"]
-    assert rec["dtwd_paper_code"] == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
-    assert rec["rmse_paper_code"] > first["rmse_paper_code"]  # twice the speed or more: a worse velocity fit
+    assert rec.value("dtwd_paper_code") == pytest.approx(ref["dtwd_paper_code"], rel=1e-9)
+    assert rec.value("rmse_paper_code") > first.value("rmse_paper_code")  # twice the speed or more: a worse velocity fit
     # cached beside the first-order job; another floor is another folder
-    folder = Path(first["train_run"]).parent
+    folder = Path(first.train_run).parent
     stamp = {p: p.stat().st_mtime_ns for p in folder.glob("deployed-*/metrics.json")}
     assert len(stamp) == 1
-    assert floored_records(pair, base="first_order", label="sf", floor=2.0)[0]["dtwd_paper_code"] == rec["dtwd_paper_code"]
+    assert floored_records(pair, base="first_order", label="sf", floor=2.0)[0].value("dtwd_paper_code") == rec.value("dtwd_paper_code")
     assert {p: p.stat().st_mtime_ns for p in folder.glob("deployed-*/metrics.json")} == stamp
     floored_records(pair, base="first_order", label="sf", floor=0.1, n_jobs=1)
     assert len(list(folder.glob("deployed-*/metrics.json"))) == 2
     # a second-order base is refused (by the model check, not silently measured)
     with pytest.raises(ValueError, match="first-order base"):
-        floored_records([{**second, "method": "first_order"}], base="first_order", label="sf", floor=0.3, n_jobs=1)
+        floored_records([replace(second, method="first_order")], base="first_order", label="sf", floor=0.3, n_jobs=1)
 
 
 def test_speed_floor_config_is_checked():

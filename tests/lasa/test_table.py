@@ -8,10 +8,17 @@ import io
 
 import pytest
 
-from geods_cli.lasa.table import lasa_table, stability_note
+from geods_cli.lasa.table import lasa_table as _lasa_table, stability_note
 from geods_cli.tables import published as P
 from geods_cli.config import DirectionalSpec
+from geods_cli.tables.records import JobRecord
 from geods_cli.tables.schema import DeployConfig, ExperimentConfig, SpeedFloorConfig, StabilityConfig
+
+
+def lasa_table(records, *args, **kwargs):
+    """The LASA table of synthetic records given as ``metrics.json`` would hold them (key and experiment filled in)."""
+    return _lasa_table([JobRecord.from_json({"key": "0123abcd", "experiment": "lasa", **r}) for r in records],
+                       *args, **kwargs)
 
 
 def _csv_rows(table):

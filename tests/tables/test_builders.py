@@ -11,6 +11,14 @@ import pytest
 from geods_cli.runs import NUMERICS_NOT_RECORDED
 from geods_cli.tables import builders as B
 from geods_cli.tables import published as P
+from geods_cli.tables.records import JobRecord
+
+
+def _job(**fields):
+    """A synthetic job record: ``fields`` as ``metrics.json`` would hold them (a job key and
+    experiment filled in)."""
+    return JobRecord.from_json({"key": "0123abcd", "experiment": "evaluation", "row": "a", "method": "first_order",
+                                "rep": 0, **fields})
 
 
 def _rec(row, method, rep, status="done", diverged=False, recovered=False, value=1.0, **extra):
@@ -22,7 +30,7 @@ def _rec(row, method, rep, status="done", diverged=False, recovered=False, value
                 r[f"{m}_{c}"] = value * (10 if c == "paper_code" else 1)
         r.update(final_loss=1e-3 * value, seconds_per_epoch=0.01 * value, epochs=100, converged=True, train_seconds=1.0)
     r.update(extra)
-    return r
+    return _job(**r)
 
 
 def _records():
@@ -32,12 +40,12 @@ def _records():
             for rep in range(3):
                 recs.append(_rec(row, method, rep, value=base * (1 + rep)))
     # row c, EF: one repetition recovered after a divergence, one diverged on every attempt
-    recs = [r for r in recs if not (r["row"] == "c" and r["method"] == "euclideanizing_flow" and r["rep"] > 0)]
+    recs = [r for r in recs if not (r.row == "c" and r.method == "euclideanizing_flow" and r.rep > 0)]
     recs.append(_rec("c", "euclideanizing_flow", 1, diverged=True, recovered=True, value=0.5))
     recs.append(_rec("c", "euclideanizing_flow", 2, status="diverged", diverged=True))
     # row f, second order: one job failed (missing)
-    recs = [r for r in recs if not (r["row"] == "f" and r["method"] == "second_order" and r["rep"] == 2)]
-    recs.append({"row": "f", "method": "second_order", "rep": 2, "status": "error", "error": "boom"})
+    recs = [r for r in recs if not (r.row == "f" and r.method == "second_order" and r.rep == 2)]
+    recs.append(_job(row="f", method="second_order", rep=2, status="error", error="boom"))
     return recs
 
 
@@ -134,8 +142,8 @@ def test_ablation_table_grid_and_units():
     for l in P.ABLATION_LAYERS:
         for w in P.ABLATION_WIDTHS:
             for rep in range(2):
-                recs.append({"row": f"L{l}-W{w}", "method": "second_order", "rep": rep, "status": "done",
-                             "final_loss": 1e-4 * l * (1 + rep), "test_mse": 2e-4 * l})
+                recs.append(_job(row=f"L{l}-W{w}", method="second_order", rep=rep, status="done",
+                                 final_loss=1e-4 * l * (1 + rep), test_mse=2e-4 * l))
     t = B.ablation_table(recs)
     rows = _csv_rows(t)
     assert len(rows) == 36 * 2
@@ -212,8 +220,8 @@ def test_numerics_names_torch_its_kernels_the_cpu_vendor_and_the_threads(monkeyp
 
 def test_numerics_note_says_when_a_tables_jobs_ran_under_different_numerics():
     a, b = "torch 2.13.0+cpu, AVX2 kernels, AuthenticAMD, 1 thread", "torch 2.13.0+cpu, AVX512 kernels, GenuineIntel, 1 thread"
-    recs = [{"status": "done", "numerics": a}, {"status": "done", "numerics": a}, {"status": "done", "numerics": b},
-            {"status": "done"}, {"status": "diverged", "numerics": b}, {"status": "error"}]
+    recs = [_job(status="done", numerics=a), _job(status="done", numerics=a), _job(status="done", numerics=b),
+            _job(status="done"), _job(status="diverged", numerics=b), _job(status="error")]
     counts = B.numerics_counts(recs)
     assert counts == {a: 2, b: 1, NUMERICS_NOT_RECORDED: 1} and list(counts)[0] == a  # finished jobs only, most frequent first
     note = B.numerics_note(counts)
@@ -224,6 +232,7 @@ def test_numerics_note_says_when_a_tables_jobs_ran_under_different_numerics():
 
 
 def test_regressed_is_the_one_rule_for_the_mark_and_the_retry():
-    r = {"loss_regression": 50.0}
+    r = _job(status="done", loss_regression=50.0)
     assert B.regressed(r) and B.regressed(r, 20.0) and not B.regressed(r, 100.0)
-    assert not B.regressed(r, None) and not B.regressed({"loss_regression": None}) and not B.regressed({})
+    assert not B.regressed(r, None) and not B.regressed(_job(status="done", loss_regression=None))
+    assert B.loss_regressed(50.0, 20.0) and not B.loss_regressed(None) and not B.loss_regressed(float("nan"))

@@ -11,7 +11,8 @@ import pytest
 
 from geods_cli.tables.experiment import compose_train, expand_rows, experiment_jobs
 from geods_cli.tables.jobs import is_complete, read_record, run_job, run_job_safe
-from geods_cli.tables.jobspec import FORMAT, job_dir, job_key, make_spec
+from geods_cli.tables.jobspec import FORMAT, JobSpec, SpecError, job_dir, job_key, make_spec
+from geods_cli.tables.records import JobRecord, RecordError
 from geods_cli.tables.sweep import launch, pending
 from geods_cli.tables.schema import ExperimentConfig, GridConfig, SweepConfig
 
@@ -29,32 +30,88 @@ def _spec(cfg, **kw):
     return make_spec("t", "a", "first_order", 0, cfg, evaluate=False, recovery=RECOVERY, **kw)
 
 
+def _record(spec, **fields):
+    """A finished record of ``spec``'s job as ``metrics.json`` holds it (``fields`` added)."""
+    return {"format": FORMAT, "key": spec.key, "experiment": spec.experiment, "row": spec.row, "method": spec.method,
+            "rep": spec.rep, "status": "done", **fields}
+
+
+#: A spec's JSON as the code before the typed specs wrote it (volatile keys included), and its key then.
+PINNED = {
+    "format": 2, "experiment": "evaluation", "row": "a", "method": "first_order", "rep": 3,
+    "train": {"dataset": "arm2_demo1", "seed": 3, "run_dir": "/somewhere", "name": "x", "resume": None,
+              "data": {"root": "datasets", "n_points": 100, "split_index": None},
+              "model": {"kind": "first_order", "psi": {"hidden": [16, 16]}},
+              "train": {"lr": 0.01, "max_epochs": 40, "threads": 1, "checkpoint_every": 20, "compile": False}},
+    "evaluate": True, "eval": {"dt": 0.02, "horizon": 10.0}, "test_mse": False,
+    "stability": {"enabled": True, "grid": 4, "margin": 0.3, "tol": 0.01, "horizon": 20.0, "dt": 0.02, "method": None},
+    "recovery": {"retries": 1, "lr_factor": 0.5, "grad_clip": 1.0, "soft_factor": 1.0, "regression_factor": 10.0},
+    "info": {"length_scale": 0.1, "shape": "Angle"},
+}
+
+
+def test_the_key_of_a_fixed_spec_is_the_one_the_dict_specs_gave():
+    """The typed spec serialises to the JSON the plain-dict specs wrote, so its key (and every job
+    folder's name) is unchanged bit for bit; a spec read back keeps its key and JSON."""
+    assert job_key(PINNED) == "1c71fc95"
+    spec = JobSpec.from_json({**PINNED, "key": "1c71fc95"})
+    assert spec.key == "1c71fc95" and spec.to_json() == {**PINNED, "key": "1c71fc95"}
+    fresh = JobSpec(**{k: getattr(spec, k) for k in ("experiment", "row", "method", "rep", "train", "evaluate", "eval",
+                                                     "test_mse", "stability", "recovery", "info")})
+    assert fresh.key == "1c71fc95" and fresh.stability.grid == 4 and fresh.recovery.regression_factor == 10.0
+    bare = {**PINNED, "stability": None, "info": {},
+            "recovery": {"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": None, "regression_factor": None}}
+    assert job_key(bare) == "418e9229"
+    assert JobSpec("evaluation", "a", "first_order", 3, PINNED["train"], eval=spec.eval).key == "418e9229"
+    with pytest.raises(SpecError, match=r"plan\.json, job 0: not a job spec: 'rep' is '3'"):
+        JobSpec.from_json({**PINNED, "key": "1c71fc95", "rep": "3"}, "plan.json, job 0")
+
+
+def test_a_malformed_record_is_one_error_naming_its_file(tmp_path):
+    folder = tmp_path / "job"
+    folder.mkdir()
+    (folder / "metrics.json").write_text(json.dumps({"status": "done", "key": "0123abcd", "row": "a", "rep": "0",
+                                                     "final_loss": "low"}))
+    with pytest.raises(RecordError) as err:
+        read_record(folder)
+    msg = str(err.value)
+    assert msg.startswith(str(folder / "metrics.json") + ": not a job record: ")
+    assert "no 'experiment'" in msg and "no 'method'" in msg and "'rep' is '0'" in msg and "'final_loss' is 'low'" in msg
+    with pytest.raises(RecordError, match="is none of done, diverged"):
+        JobRecord.from_json({"key": "k", "experiment": "e", "row": "a", "method": "m", "rep": 0, "status": "finished"})
+    with pytest.raises(RecordError, match="a JSON object expected, got list"):
+        JobRecord.from_json([1], folder / "metrics.json")
+    (folder / "metrics.json").write_text("[1]")
+    with pytest.raises(RecordError, match="metrics.json: not a job record"):
+        is_complete(folder)
+
+
 def test_key_ignores_volatile_settings_and_tracks_results(tiny_cfg):
     a = _spec(tiny_cfg)
     b = _spec(replace(tiny_cfg, run_dir="/elsewhere", name="x", train=replace(tiny_cfg.train, threads=4)))
     c = _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, lr=0.02)))
     d = _spec(replace(tiny_cfg, seed=1))
-    assert a["key"] == b["key"] == job_key(a)
-    assert len({a["key"], c["key"], d["key"]}) == 3
-    assert job_dir(Path("J"), a) == Path("J/t/a/first_order") / f"rep0-{a['key']}"
-    assert _spec(tiny_cfg, info={"shape": "x"})["key"] == a["key"]  # info is bookkeeping only
+    assert a.key == b.key == job_key(a.to_json())
+    assert len({a.key, c.key, d.key}) == 3
+    assert job_dir(Path("J"), a) == Path("J/t/a/first_order") / f"rep0-{a.key}"
+    assert _spec(tiny_cfg, info={"shape": "x"}).key == a.key  # info is bookkeeping only
 
 
 def test_the_key_is_versioned_and_hashes_every_setting_defaults_included(tiny_cfg):
     """A changed option at any depth, a new option (present at its default) and a new format each
     give a new key: a job folder is reused only by the code that would have written it."""
     a = _spec(tiny_cfg)
-    assert a["format"] == FORMAT
+    assert a.format == FORMAT
     changed = [
         _spec(replace(tiny_cfg, data=replace(tiny_cfg.data, settle_tail=0.05))),
         _spec(replace(tiny_cfg, train=replace(tiny_cfg.train, keep_best=not tiny_cfg.train.keep_best))),
         make_spec("t", "a", "first_order", 0, tiny_cfg, evaluate=False, recovery={**RECOVERY, "regression_factor": 100.0}),
     ]
-    assert len({a["key"], *(c["key"] for c in changed)}) == 4
-    older = json.loads(json.dumps(a))
+    assert len({a.key, *(c.key for c in changed)}) == 4
+    older = json.loads(json.dumps(a.to_json()))
     del older["train"]["data"]["settle_tail"]  # a spec written before the option existed
-    assert job_key(older) != a["key"]
-    assert job_key({**a, "format": FORMAT - 1}) != a["key"]
+    assert job_key(older) != a.key
+    assert job_key({**a.to_json(), "format": FORMAT - 1}) != a.key
 
 
 def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, tiny_cfg, workdir):
@@ -68,25 +125,25 @@ def test_a_cached_job_that_blew_up_is_retried_from_its_cached_attempt(tmp_path, 
     train.mkdir(parents=True)
     (train / "history.csv").write_text("epoch,loss,lr,seconds\n1,1.0,0.01,0\n2,0.001,0.01,1\n3,0.5,0.01,2\n")
     (train / "metrics.json").write_text(json.dumps({"final_loss": 0.5, "epochs": 3, "diverged": False}))
-    old = {"status": "done", "key": spec["key"], "final_loss": 0.5, "train_run": str(train), "attempts": 1}
+    old = _record(spec, final_loss=0.5, train_run=str(train), attempts=1)
     (folder / "metrics.json").write_text(json.dumps(old))  # no loss_regression: computed from the history
     measured = [folder / "eval", folder / "deployed-0123abcd", folder / "followup-0123abcd", folder / "exact-0123abcd"]
     for m in measured:  # measured from attempt 0's model: stale once the job is redone
         m.mkdir()
         (m / "metrics.json").write_text("{}")
     (folder / "stability.npz").write_bytes(b"")
-    assert not is_complete(folder, spec["key"], 10.0) and is_complete(folder, spec["key"], None)
-    assert is_complete(folder, spec["key"], 1000.0)
+    assert not is_complete(folder, spec.key, 10.0) and is_complete(folder, spec.key, None)
+    assert is_complete(folder, spec.key, 1000.0)
     assert pending([(spec, folder)]) == [0]
     rec = run_job(spec, folder)
-    log = json.loads(rec["attempt_log"])
+    log = json.loads(rec.attempt_log)
     assert log[0]["diverged"] and "500 x the lowest of the run" in log[0]["reason"] and log[0]["epochs"] == 3
     assert json.loads((train / "metrics.json").read_text())["epochs"] == 3  # attempt 0 not retrained
     assert not any(m.exists() for m in measured) and not (folder / "stability.npz").exists()
     assert not log[1]["diverged"] and log[1]["lr"] == pytest.approx(0.5 * tiny_cfg.train.lr)
-    assert rec["status"] == "done" and rec["recovered"] and rec["attempts"] == 2
-    assert rec["train_run"].endswith("train-retry1") and rec["loss_regression"] <= 10.0
-    assert is_complete(folder, spec["key"], 10.0) and pending([(spec, folder)]) == []
+    assert rec.status == "done" and rec.recovered and rec.attempts == 2
+    assert rec.train_run.endswith("train-retry1") and rec.loss_regression <= 10.0
+    assert is_complete(folder, spec.key, 10.0) and pending([(spec, folder)]) == []
 
 
 def test_loss_regression_from_the_history_and_filled_in_for_older_records(tmp_path):
@@ -98,10 +155,12 @@ def test_loss_regression_from_the_history_and_filled_in_for_older_records(tmp_pa
     assert loss_regression(run, 3.0) == pytest.approx(60.0)
     assert loss_regression(run, 0.05) == pytest.approx(1.0)  # a kept best iterate
     assert loss_regression(tmp_path / "nowhere", 3.0) is None and loss_regression(run, None) is None
-    old = {"status": "done", "train_run": str(run), "final_loss": 3.0}
-    assert with_loss_regression(old)["loss_regression"] == pytest.approx(60.0) and "loss_regression" not in old
-    assert with_loss_regression({**old, "loss_regression": 2.0})["loss_regression"] == 2.0
-    assert "loss_regression" not in with_loss_regression({"status": "diverged"})
+    job = {"key": "0123abcd", "experiment": "t", "row": "a", "method": "first_order", "rep": 0}
+    old = JobRecord.from_json({**job, "status": "done", "train_run": str(run), "final_loss": 3.0})
+    assert with_loss_regression(old).loss_regression == pytest.approx(60.0) and old.loss_regression is None
+    assert with_loss_regression(replace(old, loss_regression=2.0)).loss_regression == 2.0
+    assert with_loss_regression(JobRecord.from_json({**job, "status": "diverged"})).loss_regression is None
+    assert "loss_regression" not in JobRecord.from_json({**job, "status": "diverged"}).to_json()
 
 
 def test_an_evaluation_of_another_attempts_model_is_not_reused(tmp_path, monkeypatch):
@@ -119,7 +178,7 @@ def test_an_evaluation_of_another_attempts_model_is_not_reused(tmp_path, monkeyp
         (Path(cfg.run_dir) / "metrics.json").write_text(json.dumps({"dtwd_paper_code": 0.5}))
 
     monkeypatch.setattr("geods_cli.tasks.run_evaluate", fake_evaluate)
-    spec = {"eval": {"dt": 0.01, "horizon": 20.0}}
+    spec = JobSpec("t", "a", "first_order", 0, {})
     assert J._evaluate(Path("job/train"), folder, spec)["dtwd_paper_code"] == 4.8 and calls == []  # its own: reused
     assert J._evaluate(Path("job/train-retry1"), folder, spec)["dtwd_paper_code"] == 0.5
     assert calls == ["job/train-retry1"]
@@ -129,13 +188,13 @@ def test_finished_record_is_reused_without_training(tmp_path, tiny_cfg):
     spec = _spec(tiny_cfg)
     folder = job_dir(tmp_path, spec)
     folder.mkdir(parents=True)
-    (folder / "metrics.json").write_text(json.dumps({"status": "done", "key": spec["key"], "final_loss": 0.5}))
-    assert is_complete(folder, spec["key"]) and not is_complete(folder, "other")
-    assert run_job(spec, folder)["final_loss"] == 0.5
+    (folder / "metrics.json").write_text(json.dumps(_record(spec, final_loss=0.5)))
+    assert is_complete(folder, spec.key) and not is_complete(folder, "other")
+    assert run_job(spec, folder).final_loss == 0.5
     assert not (folder / "train").exists()
     assert pending([(spec, folder)]) == []
     # a record of another key (changed settings) or an error is not complete
-    (folder / "metrics.json").write_text(json.dumps({"status": "done", "key": "deadbeef"}))
+    (folder / "metrics.json").write_text(json.dumps({**_record(spec), "key": "deadbeef"}))
     assert pending([(spec, folder)]) == [0]
     (folder / "metrics.json").write_text("{not json")
     assert read_record(folder) is None
@@ -146,23 +205,23 @@ def test_job_trains_once_then_reuses_and_recovers_from_divergence(tmp_path, tiny
     spec = _spec(cfg, test_mse=True)
     folder = job_dir(tmp_path / "jobs", spec)
     rec = run_job(spec, folder)
-    log = json.loads(rec["attempt_log"])
-    assert rec["status"] == "done" and rec["diverged"] and rec["recovered"] and rec["attempts"] == 2
+    log = json.loads(rec.attempt_log)
+    assert rec.status == "done" and rec.diverged and rec.recovered and rec.attempts == 2
     assert log[0]["diverged"] and not log[1]["diverged"]
     assert log[1]["lr"] == pytest.approx(0.1) and log[1]["grad_clip"] == 1.0
     assert (folder / "train" / "metrics.json").is_file() and (folder / "train-retry1" / "checkpoint.pt").is_file()
-    assert rec["test_mse"] > 0 and rec["final_loss"] < rec["first_loss"]
-    assert rec["loss_regression"] >= 1.0  # the last iterate's loss over the lowest of the run
+    assert rec.test_mse > 0 and rec.final_loss < rec.first_loss
+    assert rec.loss_regression >= 1.0  # the last iterate's loss over the lowest of the run
     from geods_cli.runs import numerics
 
-    assert rec["numerics"] == numerics()  # trained in this process, under its threads
+    assert rec.numerics == numerics()  # trained in this process, under its threads
     stamp = (folder / "metrics.json").stat().st_mtime_ns
     assert run_job(spec, folder) == rec and (folder / "metrics.json").stat().st_mtime_ns == stamp
     # lost job record and lost train metrics (killed after the last checkpoint): trained again, same result
     (folder / "metrics.json").unlink()
     (folder / "train-retry1" / "metrics.json").unlink()
     again = run_job(spec, folder)
-    assert again["final_loss"] == pytest.approx(rec["final_loss"], rel=1e-6)
+    assert again.final_loss == pytest.approx(rec.final_loss, rel=1e-6)
 
 
 def test_every_attempt_diverging_is_reported_not_averaged(tmp_path, tiny_cfg, workdir):
@@ -170,18 +229,18 @@ def test_every_attempt_diverging_is_reported_not_averaged(tmp_path, tiny_cfg, wo
     spec = make_spec("t", "a", "first_order", 0, cfg, evaluate=False,
                      recovery={"retries": 0, "lr_factor": 0.5, "grad_clip": None, "soft_factor": 1.0})
     rec = run_job(spec, job_dir(tmp_path, spec))
-    assert rec["status"] == "diverged" and rec["final_loss"] is None and not rec["recovered"]
-    assert is_complete(job_dir(tmp_path, spec), spec["key"])  # final: not retried on the next run
+    assert rec.status == "diverged" and rec.final_loss is None and not rec.recovered
+    assert is_complete(job_dir(tmp_path, spec), spec.key)  # final: not retried on the next run
 
 
 def test_a_failing_job_is_recorded_and_retried(tmp_path, tiny_cfg):
     spec = _spec(replace(tiny_cfg, dataset="no_such_dataset"))
     folder = job_dir(tmp_path, spec)
     rec = run_job_safe(spec, folder)
-    assert rec["status"] == "error" and "no_such_dataset" in rec["error"]
+    assert rec.status == "error" and "no_such_dataset" in rec.error
     assert (folder / "error.txt").is_file() and not is_complete(folder)
     res = launch([(spec, folder)], SweepConfig(launcher="inline"), tmp_path / "plan.json", tmp_path / "hydra")
-    assert res[0]["status"] == "error"
+    assert res[0].status == "error"
     assert json.loads((tmp_path / "plan.json").read_text())["jobs"][0]["dir"] == str(folder)
 
 
@@ -191,9 +250,9 @@ def test_rows_grid_and_experiment_jobs(tmp_path, data_root):
     rows = expand_rows(exp)
     assert rows == {"L1-W8": ["model.psi.hidden=[8]"], "L3-W8": ["model.psi.hidden=[8,8,8]"]}
     jobs = experiment_jobs(exp, tmp_path, str(data_root))
-    assert [(s["row"], s["rep"]) for s, _ in jobs] == [("L1-W8", 0), ("L3-W8", 0), ("L1-W8", 1), ("L3-W8", 1)]
-    assert jobs[1][0]["train"]["model"]["psi"]["hidden"] == [8, 8, 8]
-    assert [s["train"]["seed"] for s, _ in jobs] == [0, 0, 1, 1]
+    assert [(s.row, s.rep) for s, _ in jobs] == [("L1-W8", 0), ("L3-W8", 0), ("L1-W8", 1), ("L3-W8", 1)]
+    assert jobs[1][0].train["model"]["psi"]["hidden"] == [8, 8, 8]
+    assert [s.train["seed"] for s, _ in jobs] == [0, 0, 1, 1]
     assert len({d for _, d in jobs}) == 4
 
 
@@ -207,9 +266,9 @@ def test_exhaustive_splits_set_the_split_index(tmp_path, data_root):
               evaluate=False)
     rand = experiment_jobs(ExperimentConfig(**kw), tmp_path, str(data_root))
     exh = experiment_jobs(ExperimentConfig(**kw, splits="exhaustive", seed_offset=10), tmp_path, str(data_root))
-    assert [s["train"]["data"]["split_index"] for s, _ in rand] == [None] * 3
-    assert [s["train"]["data"]["split_index"] for s, _ in exh] == [0, 1, 2]
-    assert [s["train"]["seed"] for s, _ in exh] == [10, 11, 12]
+    assert [s.train["data"]["split_index"] for s, _ in rand] == [None] * 3
+    assert [s.train["data"]["split_index"] for s, _ in exh] == [0, 1, 2]
+    assert [s.train["seed"] for s, _ in exh] == [10, 11, 12]
     assert len({d for _, d in rand + exh}) == 6
     with pytest.raises(ConfigError, match=r"ev.splits = 'all' is not one of random, exhaustive"):
         check_experiment(ExperimentConfig(**kw, splits="all"), "ev")
@@ -226,7 +285,8 @@ def test_the_evaluation_table_says_what_its_repetitions_are():
     assert exh.startswith("mean ± std over 35 repetitions, repetition k trained on the k-th of all train/test splits")
     assert "k = 0–34" in exh and "model seeds 2–36" in exh
     assert describe_repetitions(ExperimentConfig(reps=1)).endswith("(seed 0)")
-    rec = {"row": "a", "method": "first_order", "rep": 0, "status": "done", "dtwd_paper_code": 0.1}
+    rec = JobRecord.from_json({"key": "0123abcd", "experiment": "t", "row": "a", "method": "first_order", "rep": 0,
+                               "status": "done", "dtwd_paper_code": 0.1})
     t = B.evaluation_table([rec], rows={"a": "arm2_demo1"}, methods=["first_order"], protocol=exh)
     assert t.markdown.startswith("# Evaluation results\n\n" + exh + ".\n")
     assert "mean $\\pm$ std over 35 repetitions" in t.latex and "k = 0--34" in t.latex and "–" not in t.latex
@@ -256,16 +316,16 @@ def test_reproduce_configs_compose(data_root):
         assert profile.speed_floor.rho == 0.02 if profile is full.lasa else profile.speed_floor.rho == 0.1
     jobs = experiment_jobs(full.evaluation, Path("J"), str(data_root))
     assert len(jobs) == 6 * 4 * 5  # EF, first, second (Theorem 1), second (Euclidean damping)
-    ef = next(s for s, _ in jobs if s["method"] == "euclideanizing_flow")["train"]
+    ef = next(s for s, _ in jobs if s.method == "euclideanizing_flow").train
     assert (ef["model"]["n_layers"], ef["model"]["n_features"], ef["model"]["lengthscale"]) == (10, 200, 1.5)
     assert ef["train"]["lr"] == 0.01 and ef["train"]["max_epochs"] == 5000
     for s, _ in jobs:  # the manifold methods start flat (the paper's text), the authors' network otherwise
-        if s["method"] != "euclideanizing_flow":
-            assert s["train"]["model"]["psi"]["init"] == "near_zero" and s["train"]["model"]["psi"]["hidden"] == [64, 64]
+        if s.method != "euclideanizing_flow":
+            assert s.train["model"]["psi"]["init"] == "near_zero" and s.train["model"]["psi"]["hidden"] == [64, 64]
     abl = experiment_jobs(replace(full.ablation, reps=1), Path("J"), str(data_root))
-    assert len(abl) == 36 and abl[-1][0]["train"]["model"]["psi"]["hidden"] == [256] * 6
-    assert not abl[0][0]["train"]["model"]["stiffness"]["learnable"]
-    assert abl[0][0]["train"]["model"]["damping"]["structure"] == "spherical"
+    assert len(abl) == 36 and abl[-1][0].train["model"]["psi"]["hidden"] == [256] * 6
+    assert not abl[0][0].train["model"]["stiffness"]["learnable"]
+    assert abl[0][0].train["model"]["damping"]["structure"] == "spherical"
     with pytest.raises(ConfigError, match=r"tables\[0\] = 'nope' is not one of evaluation, training, ablation, lasa"):
         check_reproduce(replace(full, tables=["nope"]))
     # every setting of the LASA deployment columns can be overridden on the command line, in both profiles
@@ -326,8 +386,8 @@ def test_a_table_of_jobs_cached_under_different_numerics_says_so(tmp_path, data_
     def cache(numerics):
         for (spec, folder), num in zip(jobs, numerics):
             folder.mkdir(parents=True, exist_ok=True)
-            rec = {"format": 1, "status": "done", "key": spec["key"], "experiment": spec["experiment"], "row": "a",
-                   "method": "first_order", "rep": spec["rep"], "diverged": False, "recovered": False, "attempts": 1,
+            rec = {"format": 1, "status": "done", "key": spec.key, "experiment": spec.experiment, "row": "a",
+                   "method": "first_order", "rep": spec.rep, "diverged": False, "recovered": False, "attempts": 1,
                    "final_loss": 1e-4, "loss_regression": 1.0, "epochs": 10, "dtwd_paper_code": 0.1, "rmse_paper_code": 0.5}
             if num:
                 rec["numerics"] = num

@@ -85,7 +85,7 @@ def test_a_job_another_process_runs_is_skipped_untouched(tmp_path, tiny_cfg):
         with pytest.raises(JobLocked):
             run_job(spec, folder)
         rec = run_job_safe(spec, folder)
-        assert rec["status"] == "locked" and rec["dir"] == str(folder)
+        assert rec.status == "locked" and rec.dir == str(folder)
         assert sorted(p.name for p in folder.iterdir()) == ["lock"]  # no spec, no error, no training
     finally:
         child.kill()
@@ -97,14 +97,15 @@ def test_a_sweep_waits_for_a_job_another_process_finishes(tmp_path, tiny_cfg, ca
     spec = _spec(tiny_cfg)
     folder = job_dir(tmp_path, spec)
     folder.mkdir(parents=True)
-    record = {"status": "done", "key": spec["key"], "final_loss": 0.25}
+    record = {"format": 2, "key": spec.key, "experiment": spec.experiment, "row": spec.row, "method": spec.method,
+              "rep": spec.rep, "status": "done", "final_loss": 0.25}
     finish = (f"import json, os, time; time.sleep(1.0)\n"
               f"open({str(folder / 'm.tmp')!r}, 'w').write({json.dumps(json.dumps(record))})\n"
               f"os.replace({str(folder / 'm.tmp')!r}, {str(folder / 'metrics.json')!r})\n")
     child = _holder(folder / "lock", finish)
     res = launch([(spec, folder)], SweepConfig(launcher="inline"), tmp_path / "plan.json", tmp_path / "hydra")
     child.wait(timeout=30)
-    assert res[0]["status"] == "done" and res[0]["final_loss"] == 0.25
+    assert res[0].status == "done" and res[0].final_loss == 0.25
     assert not (folder / "train").exists()
     assert "waiting for 1 jobs another process is running" in capsys.readouterr().err
 
@@ -119,7 +120,7 @@ def test_a_sweep_runs_a_job_whose_holder_died(tmp_path, tiny_cfg, workdir):
     res = launch([(spec, folder)], SweepConfig(launcher="inline"), tmp_path / "plan.json", tmp_path / "hydra")
     child.wait(timeout=30)
     assert child.returncode == -signal.SIGKILL
-    assert res[0]["status"] == "done" and is_complete(folder, spec["key"])
+    assert res[0].status == "done" and is_complete(folder, spec.key)
     assert json.loads((folder / "train" / "metrics.json").read_text())["epochs"] == 20
 
 
@@ -138,18 +139,18 @@ def test_a_training_with_a_cut_history_is_not_finished(tmp_path, tiny_cfg, workd
     (folder / "metrics.json").unlink()
     again = run_job(spec, folder)
     assert (train / "history.csv").read_text().count("\n") == 21
-    assert again["final_loss"] == rec["final_loss"] and again["first_loss"] == rec["first_loss"]
-    assert again["loss_regression"] == rec["loss_regression"]
-    assert is_complete(folder, spec["key"])
+    assert again.final_loss == rec.final_loss and again.first_loss == rec.first_loss
+    assert again.loss_regression == rec.loss_regression
+    assert is_complete(folder, spec.key)
     (train / "metrics.json").unlink()
-    assert not is_complete(folder, spec["key"]) and read_record(folder) is not None
-    diverged = {**again, "status": "diverged"}  # a job no attempt of which trained names no run
+    assert not is_complete(folder, spec.key) and read_record(folder) is not None
+    diverged = {**again.to_json(), "status": "diverged"}  # a job no attempt of which trained names no run
     del diverged["train_run"]
     (folder / "metrics.json").write_text(json.dumps(diverged))
-    assert is_complete(folder, spec["key"])
-    (folder / "metrics.json").write_text(json.dumps({**again, "eval_run": str(folder / "eval")}))
+    assert is_complete(folder, spec.key)
+    (folder / "metrics.json").write_text(json.dumps({**again.to_json(), "eval_run": str(folder / "eval")}))
     (train / "metrics.json").write_text(json.dumps({"epochs": 20}))
-    assert not is_complete(folder, spec["key"])  # names an evaluation the folder does not hold
+    assert not is_complete(folder, spec.key)  # names an evaluation the folder does not hold
 
 
 def test_an_evaluation_counts_once_renamed_into_place(tmp_path, monkeypatch):
