@@ -42,9 +42,11 @@ grid_check:                # the grid check against a reference on every LASA sh
   margin: null
   tol: null
   horizon: null
-  dt: null
+  dt: 0.01                 # the fixed step of geods evaluate's check (eval.dt); the protocol's 0.002 is 5 x its cost
   accuracy: 1.0e-4         # the default check's tolerance, a share of the threshold
   reference_accuracy: 1.0e-7   # the reference's (the same integrator, every start to the horizon)
+  reference_certified: [second_order_deployed]   # forms whose reference keeps the early exit (the arrival certificate):
+                           # directional dissipation switches direction near x*, too fine for the tolerance to the horizon
 sweep:
   launcher: joblib         # joblib (cores of this machine) | basic (sequential) | slurm | submitit_local | inline (no Hydra)
   n_jobs: 2                # joblib workers; each job trains with train.threads=1 (see the experiments)

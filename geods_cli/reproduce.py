@@ -317,17 +317,16 @@ def _grid_check_table(cfg: ReproduceConfig, out: Path, machine: dict) -> dict:
     (:func:`geods_cli.lasa.grid_agreement.run_grid_check`; trainings and checks cached under
     ``jobs_dir/grid_check/``), the table in ``out/grid_check/``; with ``docs_dir`` its results page.
     Returns the summary's counts."""
-    from geods_cli.lasa.grid_agreement import REFERENCE_NOTE, run_grid_check, shape_row, summary_rows
+    from geods_cli.lasa.grid_agreement import reference_note, run_grid_check, shape_row, summary_rows
     from geods_cli.results_page import command_line, machine_line, write_results_page
 
     g = cfg.grid_check
     folder, results, settings = run_grid_check(g, cfg.lasa.stability, Path(cfg.jobs_dir), out / "grid_check")
     runs.setup_logging(out)
     if cfg.docs_dir and results:
-        note = REFERENCE_NOTE.format(reference=g.reference_accuracy, accuracy=g.accuracy)
         page = write_results_page(Path(cfg.docs_dir), "grid_check", "Grid check against a reference",
                                   command_line("geods reproduce (from Python)"), machine_line(machine),
-                                  [("The reference", note),
+                                  [("The reference", reference_note(g)),
                                    (f"LASA, seed {g.seed}, train=fast: new and fixed-step check against the reference",
                                     (folder / "grid_check.md").read_text(encoding="utf-8"))], run_dir=folder)
         runs.log.info("wrote %s", page)

@@ -46,7 +46,8 @@ FORM_LABEL = {"first_order": "first order (trained)", "first_order_deployed": "f
 CHECKS = ("new", "reference", "fixed")
 SETTINGS = ("grid", "margin", "tol", "horizon", "dt")
 SHAPE_COLUMNS = ("shape", "form", "starts", "threshold", "failed_reference", "failed_new", "failed_fixed",
-                 "new_vs_reference", "fixed_vs_reference", "reference_fixed_step_starts", "seconds_new",
+                 "new_vs_reference", "fixed_vs_reference", "reference_fixed_step_starts", "reference_fixed_step_from",
+                 "seconds_new",
                  "seconds_reference", "seconds_fixed")
 """``grid_check_shapes.csv``: one row per (shape, form), in this order."""
 CASE_COLUMNS = ("check", "shape", "form", "start", "x0", "y0", "verdict", "reference_verdict", "distance",
@@ -64,12 +65,26 @@ REFERENCE_NOTE = (
 """The page's statement of what the reference is (formatted with the two accuracies)."""
 
 
+def reference_note(cfg) -> str:
+    """What the reference of ``cfg`` (a :class:`~geods_cli.tables.schema.GridCheckTableConfig`) is, for the page."""
+    text = REFERENCE_NOTE.format(reference=cfg.reference_accuracy, accuracy=cfg.accuracy)
+    if cfg.reference_certified:
+        forms = ", ".join(FORM_LABEL[f] for f in cfg.reference_certified)
+        text += (f" Except for the {forms}: its reference keeps the early exit (a start stops once its Lyapunov "
+                 "certificate proves arrival, a proof for the exact flow), because its field switches direction near "
+                 "x*, where an error-controlled integrator at this tolerance needs steps too small to reach the "
+                 "horizon within the check's step budget; for it the comparison tests the new check's tolerance, "
+                 "not its certificate.")
+    return text
+
+
 @dataclass(frozen=True)
 class FormChecks:
     """The three checks of one (shape, form): per check, the per-start verdicts (``failed``, True =
     not within the threshold at the horizon), the final distances to x* and the seconds;
     ``reference_fixed_step``: starts the reference's integrator ran out of steps on and finished at
-    the fixed step (:func:`geods_cli.stability.stability_check`'s fallback)."""
+    the fixed step (:func:`geods_cli.stability.stability_check`'s fallback), from the time
+    ``reference_fixed_step_from`` (s; inf when none)."""
 
     shape: str
     form: str
@@ -79,10 +94,12 @@ class FormChecks:
     distance: dict          # check -> (S,) float
     seconds: dict           # check -> float
     reference_fixed_step: int = 0
+    reference_fixed_step_from: float = float("inf")
 
     def to_npz(self) -> dict:
         out = {"starts": self.starts, "threshold": np.float64(self.threshold),
-               "reference_fixed_step": np.int64(self.reference_fixed_step)}
+               "reference_fixed_step": np.int64(self.reference_fixed_step),
+               "reference_fixed_step_from": np.float64(self.reference_fixed_step_from)}
         for c in CHECKS:
             out[f"failed_{c}"], out[f"distance_{c}"] = self.failed[c], self.distance[c]
             out[f"seconds_{c}"] = np.float64(self.seconds[c])
@@ -93,7 +110,8 @@ class FormChecks:
         return cls(shape, form, np.asarray(z["starts"]), float(z["threshold"]),
                    {c: np.asarray(z[f"failed_{c}"], bool) for c in CHECKS},
                    {c: np.asarray(z[f"distance_{c}"], float) for c in CHECKS},
-                   {c: float(z[f"seconds_{c}"]) for c in CHECKS}, int(z["reference_fixed_step"]))
+                   {c: float(z[f"seconds_{c}"]) for c in CHECKS}, int(z["reference_fixed_step"]),
+                   float(z["reference_fixed_step_from"]))
 
 
 def check_settings(cfg, protocol) -> dict:
@@ -150,13 +168,13 @@ def trained_run(shape: str, model: str, cfg, root: Path) -> Path:
 @contextmanager
 def _count_fixed_step_finish(counter: list):
     """Count the starts :func:`geods_cli.stability.stability_check`'s adaptive integrator hands to
-    the fixed step (out of steps) while the block runs."""
+    the fixed step (out of steps) while the block runs: (how many, from which time) per call."""
     from geods_cli import stability
 
     original = stability._finish_fixed
 
     def counting(field, order, out, left, *args, **kw):
-        counter.append(int(np.count_nonzero(left)))
+        counter.append((int(np.count_nonzero(left)), float(out.stop_time[left].min())))
         return original(field, order, out, left, *args, **kw)
 
     stability._finish_fixed = counting
@@ -167,8 +185,10 @@ def _count_fixed_step_finish(counter: list):
 
 
 def run_checks(system, points: np.ndarray, settings: dict, accuracy: float, reference_accuracy: float,
-               shape: str = "", form: str = "") -> FormChecks:
-    """The new, reference and fixed-step grid checks of ``system`` on the data ``points``, one torch thread."""
+               shape: str = "", form: str = "", certified: bool = False) -> FormChecks:
+    """The new, reference and fixed-step grid checks of ``system`` on the data ``points``, one torch
+    thread; ``certified``: the reference keeps the early exit (a start stops once its Lyapunov
+    certificate proves arrival) instead of running every start to the horizon."""
     import torch
 
     from geods_cli.stability import stability_check
@@ -177,7 +197,7 @@ def run_checks(system, points: np.ndarray, settings: dict, accuracy: float, refe
     kw = dict(grid=settings["grid"], margin=settings["margin"], tol=settings["tol"], horizon=settings["horizon"],
               dt=settings["dt"])
     variants = {"new": dict(accuracy=accuracy),
-                "reference": dict(accuracy=reference_accuracy, early_exit=False),
+                "reference": dict(accuracy=reference_accuracy, early_exit=bool(certified)),
                 "fixed": dict(method="fixed", early_exit=False)}
     failed, distance, seconds, handed = {}, {}, {}, []
     threads = torch.get_num_threads()
@@ -195,7 +215,8 @@ def run_checks(system, points: np.ndarray, settings: dict, accuracy: float, refe
             failed[check], distance[check] = np.asarray(res.failed, bool), np.where(np.isfinite(d), d, np.inf)
     finally:
         torch.set_num_threads(threads)
-    return FormChecks(shape, form, np.asarray(res.starts), float(res.threshold), failed, distance, seconds, sum(handed))
+    return FormChecks(shape, form, np.asarray(res.starts), float(res.threshold), failed, distance, seconds,
+                      sum(n for n, _ in handed), min((t for _, t in handed), default=float("inf")))
 
 
 def disagreements(checks: FormChecks, check: str) -> list[dict]:
@@ -220,6 +241,7 @@ def shape_row(checks: FormChecks) -> dict:
             "failed_fixed": int(f["fixed"].sum()), "new_vs_reference": int((f["new"] != f["reference"]).sum()),
             "fixed_vs_reference": int((f["fixed"] != f["reference"]).sum()),
             "reference_fixed_step_starts": int(checks.reference_fixed_step),
+            "reference_fixed_step_from": checks.reference_fixed_step_from,
             "seconds_new": s["new"], "seconds_reference": s["reference"], "seconds_fixed": s["fixed"]}
 
 
@@ -235,6 +257,7 @@ def summary_rows(rows: Sequence[dict]) -> list[dict]:
         for k in ("new_vs_reference", "fixed_vs_reference", "failed_reference", "failed_new", "failed_fixed",
                   "reference_fixed_step_starts"):
             s[k] = sum(r[k] for r in sel)
+        s["reference_fixed_step_from"] = min(r["reference_fixed_step_from"] for r in sel)
         for c in CHECKS:
             times = [r[f"seconds_{c}"] for r in sel]
             s[f"total_{c}"], s[f"median_{c}"] = float(sum(times)), float(statistics.median(times))
@@ -298,8 +321,12 @@ def write_table(results: Sequence[FormChecks], out: Path, settings: dict, accura
             f"reference: {reference_accuracy:g}. Seconds are wall seconds of each check in one process on one thread.",
             ""]
     if handed:
-        text += [f"The reference's integrator ran out of steps on {handed} starts and finished them at the fixed step "
-                 "(reference_fixed_step_starts in grid_check_shapes.csv): those verdicts are not error-controlled.", ""]
+        parts = [f"{FORM_LABEL[s['form']]}: {s['reference_fixed_step_starts']} of {s['starts']} starts, from "
+                 f"t = {s['reference_fixed_step_from']:.3g} s on" for s in summary if s["reference_fixed_step_starts"]]
+        text += ["The reference's integrator ran out of steps (the check's cap: half the horizon's fixed steps) on some "
+                 "starts and finished them at the fixed step from where it stopped; past that time those verdicts are "
+                 "not error-controlled (reference_fixed_step_starts and _from in grid_check_shapes.csv): "
+                 + "; ".join(parts) + ".", ""]
     text += ["### New check vs reference", "",
              "None: every verdict of the new check is the reference's." if not new_cases else _verdicts_md(new_cases),
              "", "### Fixed-step check vs reference", "",
@@ -337,11 +364,12 @@ def shape_checks(shape: str, cfg, settings: dict, root: Path) -> list[FormChecks
     first, second = (trained_run(shape, m, cfg, root) for m in ("first_order", "second_order"))
     key = _key({"runs": [first.name, second.name], "settings": settings, "accuracy": cfg.accuracy,
                 "reference_accuracy": cfg.reference_accuracy})
+    certified = set(cfg.reference_certified)
     folder = root / shape / f"checks-{key}"
     folder.mkdir(parents=True, exist_ok=True)
     out, systems = [], None
     for form in FORMS:
-        path = folder / f"{form}.npz"
+        path = folder / (f"{form}_certified.npz" if form in certified else f"{form}.npz")
         if path.is_file():
             with np.load(path) as z:
                 out.append(FormChecks.from_npz(shape, form, z))
@@ -349,7 +377,7 @@ def shape_checks(shape: str, cfg, settings: dict, root: Path) -> list[FormChecks
         systems = systems or {name: (run, system) for name, run, system in _systems(first, second)}
         run, system = systems[form]
         pts = np.concatenate([t.x for t in (*run.train.trajectories, *run.test.trajectories)])
-        res = run_checks(system, pts, settings, cfg.accuracy, cfg.reference_accuracy, shape, form)
+        res = run_checks(system, pts, settings, cfg.accuracy, cfg.reference_accuracy, shape, form, form in certified)
         write_atomic(path, lambda fh, res=res: np.savez(fh, **res.to_npz()))
         out.append(res)
     return out

@@ -230,6 +230,10 @@ class GridCheckTableConfig:
     dt: Optional[Positive] = None
     accuracy: Positive = 1e-4                       # the default check's tolerance (share of the threshold)
     reference_accuracy: Positive = 1e-7             # the reference's
+    # forms whose reference keeps the early exit (a start stops once its Lyapunov certificate proves arrival) instead
+    # of running every start to the horizon
+    reference_certified: list[Literal["first_order", "first_order_deployed", "second_order_deployed"]] = field(
+        default_factory=list)
 
 
 RobotController = Literal["operational_space", "qp_ik", "qp_id"]

@@ -79,7 +79,7 @@ def test_settings_left_null_are_the_lasa_protocols():
     from geods_cli.lasa.grid_agreement import check_settings
     from geods_cli.tables.schema import ReproduceConfig
 
-    cfg = typed(ReproduceConfig, compose("reproduce", ["grid_check.horizon=50"]))
+    cfg = typed(ReproduceConfig, compose("reproduce", ["grid_check.horizon=50", "grid_check.dt=null"]))
     s = check_settings(cfg.grid_check, cfg.lasa.stability)
     assert s == {"grid": 10, "margin": 0.3, "tol": 0.01, "horizon": 50.0, "dt": cfg.lasa.stability.dt}
     assert "grid_check" not in cfg.tables and cfg.grid_check.reference_accuracy == 1e-7  # not a default table
@@ -95,7 +95,8 @@ def test_quick_profile_end_to_end_and_rerun_reuses_the_cache(tmp_path, workdir):
         return run_reproduce(typed(ReproduceConfig, compose("reproduce", [
             "profile=quick", "tables=[grid_check]", f"jobs_dir={tmp_path / 'jobs'}", f"out_dir={tmp_path / name}",
             f"docs_dir={tmp_path / 'docs'}", "grid_check.shapes=[Angle]", "grid_check.grid=3",
-            'grid_check.train=["train.max_epochs=15","data.n_points=60"]', "grid_check.horizon=5"])))
+            'grid_check.train=["train.max_epochs=15","data.n_points=60"]', "grid_check.horizon=5",
+            "grid_check.reference_certified=[second_order_deployed]"])))
 
     out = run("first")
     rows = list(csv.DictReader((out / "grid_check" / "grid_check_shapes.csv").open()))
@@ -104,11 +105,11 @@ def test_quick_profile_end_to_end_and_rerun_reuses_the_cache(tmp_path, workdir):
     assert m["grid_check_shapes"] == 1 and "grid_check_new_vs_reference" in m
     page = (tmp_path / "docs" / "grid_check.md").read_text()
     assert page.startswith("<!-- written by: geods reproduce") and "Machine: " in page and "Date: " in page
-    assert "## The reference" in page and "1e-07 × the threshold" in page
+    assert "## The reference" in page and "1e-07 × the threshold" in page and "Except for the second order" in page
     trained = sorted((tmp_path / "jobs" / "grid_check" / "Angle").glob("*_order-*"))
     assert [p.name.split("-")[0] for p in trained] == ["first_order", "second_order"]
     checks = sorted((tmp_path / "jobs" / "grid_check" / "Angle").glob("checks-*/*.npz"))
-    assert [p.stem for p in checks] == sorted(FORMS)
+    assert [p.stem for p in checks] == ["first_order", "first_order_deployed", "second_order_deployed_certified"]
     stamps = [p.stat().st_mtime_ns for p in (*trained, *checks)]
     again = run("second")
     assert [p.stat().st_mtime_ns for p in (*trained, *checks)] == stamps  # nothing retrained nor rechecked
