@@ -21,6 +21,10 @@ EXEMPT = {
     ("config.py", "meta"): "the range metadata of an annotation (annotated_types)",
     ("config.py", "tp"): "the name of an annotated type",
     ("robot/report.py", "ep"): "reflection on a dataclass's fields (an episode's recorded arrays)",
+    ("tables/records.py", "self"): "reflection on a dataclass's fields (a job record's columns by name)",
+    ("lasa/experiment.py", "record"): "reflection on a dataclass's fields (a job record's quadratic columns)",
+    ("lasa/grid_agreement.py", "cfg"): "reflection on a dataclass's fields (the grid check's settings by name)",
+    ("lasa/grid_agreement.py", "protocol"): "reflection on a dataclass's fields (the LASA protocol's settings)",
     ("data/lasa.py", "_package()[0].DataSet"): "a library's data, named by the shape",
     ("data/folder.py", "err"): "the attributes of a library's exception (PyYAML's marks)",
 }
