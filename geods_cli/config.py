@@ -22,6 +22,7 @@ from typing import Annotated, Any, Literal, Optional, Union
 
 from annotated_types import Ge, Gt, Interval, Le, Lt
 from omegaconf import DictConfig, ListConfig, OmegaConf
+from pydantic import Discriminator
 from omegaconf.errors import OmegaConfBaseException
 
 from geods_cli.errors import ConfigError
@@ -50,7 +51,6 @@ MISSING = "???"
 
 # ------------------------------------------------------------------------------ geods generate / train / evaluate
 
-ModelKind = Literal["first_order", "second_order", "euclideanizing_flow", "latent_first_order", "latent_second_order"]
 SPDStructure = Literal["spherical", "diagonal", "full", "eigen"]
 SPD_STRUCTURES = typing.get_args(SPDStructure)
 
@@ -73,24 +73,98 @@ class SPDConfig:
     learnable: bool = True
 
 
+def _second_order_damping(damping: SPDConfig) -> None:
+    if damping.init_mode == "descent":
+        raise ConfigError("model.damping.init_mode=descent is for the stiffness only (D follows K: 2√K); "
+                          "use fixed or random")
+
+
 @dataclass
-class ModelConfig:
-    kind: ModelKind = "second_order"
+class FirstOrderConfig:
+    """``model=first_order``: the gradient flow ẋ = −G⁻¹K(x − x*) on the graph of ψ."""
+
+    kind: Literal["first_order"] = "first_order"
     psi: PsiConfig = field(default_factory=PsiConfig)
     stiffness: SPDConfig = field(default_factory=SPDConfig)
-    damping: SPDConfig = field(default_factory=lambda: SPDConfig(init=None))
+
+
+@dataclass
+class SecondOrderConfig:
+    """``model=second_order``: the damped oscillator ẍ = −G⁻¹(K(x − x*) + Dẋ) − Ξẋ on the graph of ψ
+    (Theorem 1; ``damping_mode=euclidean``: the authors' code, Dẋ outside G⁻¹)."""
+
+    kind: Literal["second_order"] = "second_order"
+    psi: PsiConfig = field(default_factory=PsiConfig)
+    stiffness: SPDConfig = field(default_factory=SPDConfig)
+    damping: SPDConfig = field(default_factory=lambda: SPDConfig(init=None))  # init null: D = 2√K
     damping_mode: Literal["riemannian", "euclidean"] = "riemannian"
-    # Euclideanizing-flow baseline (model=euclideanizing_flow) and the coupling layers of the latent models
-    # (model=latent_first_order, latent_second_order); ignored by the manifold models
+
+    def __post_init__(self) -> None:
+        _second_order_damping(self.damping)
+
+
+@dataclass
+class FlowConfig:
+    """``model=euclideanizing_flow``: the Euclideanizing Flows baseline, ẋ = −J_Φ(x)⁻¹(Φ(x) − Φ(x*)),
+    Φ a chain of ``n_layers`` affine coupling layers on ``n_features`` random Fourier features."""
+
+    kind: Literal["euclideanizing_flow"] = "euclideanizing_flow"
     variant: Literal["paper", "rana"] = "paper"
     n_layers: PositiveInt = 10
     n_features: PositiveInt = 200
     lengthscale: Positive = 1.5
 
+
+@dataclass
+class LatentFirstOrderConfig:
+    """``model=latent_first_order``: the first order on the graph of ψ in learned coordinates
+    y = Φ(x) (a coupling chain as the flow's, Φ(x*) = 0)."""
+
+    kind: Literal["latent_first_order"] = "latent_first_order"
+    n_layers: PositiveInt = 4
+    n_features: PositiveInt = 64
+    lengthscale: Positive = 1.5
+    psi: PsiConfig = field(default_factory=lambda: PsiConfig(init="near_zero"))
+    stiffness: SPDConfig = field(default_factory=SPDConfig)
+
+
+@dataclass
+class LatentSecondOrderConfig:
+    """``model=latent_second_order``: the second order on the graph of ψ in learned coordinates."""
+
+    kind: Literal["latent_second_order"] = "latent_second_order"
+    n_layers: PositiveInt = 4
+    n_features: PositiveInt = 64
+    lengthscale: Positive = 1.5
+    psi: PsiConfig = field(default_factory=lambda: PsiConfig(init="near_zero"))
+    stiffness: SPDConfig = field(default_factory=SPDConfig)
+    damping: SPDConfig = field(default_factory=lambda: SPDConfig(init=None))
+    damping_mode: Literal["riemannian", "euclidean"] = "riemannian"
+
     def __post_init__(self) -> None:
-        if self.damping.init_mode == "descent":
-            raise ConfigError("model.damping.init_mode=descent is for the stiffness only (D follows K: 2√K); "
-                              "use fixed or random")
+        _second_order_damping(self.damping)
+
+
+#: The config of each model kind (``model.kind``), one dataclass each.
+MODEL_CONFIGS: dict[str, type] = {c.kind: c for c in (FirstOrderConfig, SecondOrderConfig, FlowConfig,
+                                                        LatentFirstOrderConfig, LatentSecondOrderConfig)}
+ModelConfig = Annotated[Union[FirstOrderConfig, SecondOrderConfig, FlowConfig, LatentFirstOrderConfig,
+                              LatentSecondOrderConfig], Discriminator("kind")]
+"""A model's config: the dataclass of its ``kind`` (:data:`MODEL_CONFIGS`)."""
+DAMPED = (SecondOrderConfig, LatentSecondOrderConfig)
+"""The model configs with a damping (the second orders)."""
+
+
+def saved_train_config(raw: dict) -> dict:
+    """A train run's saved config (``config.yaml`` as a dict) with its model config's keys of other
+    kinds dropped: runs written when one config held every kind's fields carry them. A key that no
+    kind has is kept, for :func:`typed` to refuse."""
+    model = raw.get("model")
+    if not isinstance(model, dict) or model.get("kind") not in MODEL_CONFIGS:
+        return raw
+    own = {f.name for f in dataclasses.fields(MODEL_CONFIGS[model["kind"]])}
+    foreign = {f.name for c in MODEL_CONFIGS.values() for f in dataclasses.fields(c)} - own
+    return {**raw, "model": {k: v for k, v in model.items() if k not in foreign}}
 
 
 @dataclass
@@ -149,7 +223,7 @@ class TrainConfig:
     dataset: str = "arm2_demo1"
     seed: NonNegativeInt = 0
     data: DataConfig = field(default_factory=DataConfig)
-    model: ModelConfig = field(default_factory=ModelConfig)
+    model: ModelConfig = field(default_factory=SecondOrderConfig)
     train: TrainSettings = field(default_factory=TrainSettings)
     # where the training starts (geods_cli.models.resolve_start): auto picks it from init_from, train.warm_start
     # and model.stiffness.init_mode; a run's config.yaml records the start it ran
@@ -399,9 +473,27 @@ def _locate(schema: type, loc: tuple) -> tuple[str, Any, Optional[type]]:
         elif origin is dict:
             tp = typing.get_args(inner)[1]
             key = _join(key, str(part))
-        else:  # a union's member tags (or anything else): the key is reached
+        elif _tagged(inner, part) is not None:  # a tagged union's member (a model's kind): the key stays
+            tp = _tagged(inner, part)
+        else:  # a plain union's member tags (or anything else): the key is reached
             break
     return key, tp, holder
+
+
+def _tagged(tp: Any, tag: Any) -> Optional[type]:
+    """The dataclass member of the union ``tp`` whose ``kind`` is ``tag`` (a discriminated union's
+    error location names it), else None."""
+    for member in _members(tp):
+        if dataclasses.is_dataclass(member) and any(f.name == "kind" and f.default == tag
+                                                    for f in dataclasses.fields(member)):
+            return member
+    return None
+
+
+def _tagged_names(tp: Any) -> list[str]:
+    """The ``kind`` of each dataclass member of the union ``tp``."""
+    return [f.default for m in _members(_strip(tp)) if dataclasses.is_dataclass(m)
+            for f in dataclasses.fields(m) if f.name == "kind"]
 
 
 def _bounds(tp: Any) -> dict[str, float]:
@@ -433,7 +525,7 @@ def _describe(tp: Any) -> str:
     if typing.get_origin(tp) is Annotated:
         tp = typing.get_args(tp)[0]
     if len(_members(tp)) > 1:
-        return " or ".join(_describe(m) for m in _members(tp))
+        return " or ".join(dict.fromkeys(_describe(m) for m in _members(tp)))  # each once (a model's kinds: a mapping)
     if typing.get_origin(tp) is Literal:
         choices = typing.get_args(tp)
         return repr(choices[0]) if len(choices) == 1 else "one of " + ", ".join(map(str, choices))
@@ -455,6 +547,12 @@ def _message(schema: type, error: dict, prefix: str) -> str:
         known = ", ".join(f.name for f in dataclasses.fields(holder)) if holder else ""
         parent = key.rpartition(".")[0]
         return f"unknown key {key}; the keys of {parent} are {known}" if parent else f"unknown key {key}; the keys are {known}"
+    if error["type"] in ("union_tag_invalid", "union_tag_not_found"):  # a model config's kind
+        tag = error.get("ctx", {}).get("discriminator", "kind").strip("'")
+        choices = ", ".join(m for m in (_tagged_names(tp) or []))
+        given = value.get(tag) if isinstance(value, dict) else None
+        return (f"{_join(key, tag)} = {given!r} is not one of {choices}" if given is not None
+                else f"{_join(key, tag)} is not set; choose one of {choices}")
     bounds = _bounds(tp)
     if error["type"] in RANGE_ERRORS and bounds:
         return f"{key} = {value!r} is out of range (must be {_range_text(bounds)})"

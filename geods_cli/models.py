@@ -21,7 +21,7 @@ from typing import Callable, Literal
 
 import torch
 
-from geods_cli.config import ModelConfig
+from geods_cli.config import DAMPED, ModelConfig
 from geods_cli.dynamics.spd import SPDMatrix, random_spd, spd_sqrt
 from geods_cli.dynamics.systems import DynamicalSystem, FirstOrderDS, SecondOrderDS
 from geods_cli.errors import ConfigError
@@ -50,12 +50,17 @@ def critical_damping(stiffness: SPDMatrix, dtype: torch.dtype) -> torch.Tensor:
         return (2.0 * spd_sqrt(stiffness().double())).to(dtype)
 
 
+def damping_config(model_cfg):
+    """The damping config (``model.damping``) of a second order's model config, None for the others."""
+    return model_cfg.damping if isinstance(model_cfg, DAMPED) else None
+
+
 def critically_damp(model, damping) -> None:
     """A second-order ``model`` whose damping config ``damping`` asks for the default start
     (``init`` null, ``init_mode: fixed``) gets D = 2√K of its current K, in place, with D's
     configured structure and learnability; any other D (an explicit ``init``, the authors' random
-    draw) and a first-order model are left as they are."""
-    if model.order != 2 or not isinstance(model, SecondOrderDS):
+    draw), a first-order model and ``damping`` None are left as they are."""
+    if model.order != 2 or not isinstance(model, SecondOrderDS) or damping is None:
         return
     if damping.init is not None or damping.init_mode != "fixed":
         return

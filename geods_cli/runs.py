@@ -420,7 +420,7 @@ def _unscale(model, scale: float) -> None:
 
 def load_run(run_dir: str | Path) -> LoadedRun:
     """Rebuild a trained run (model, split, metrics) from its directory."""
-    from geods_cli.config import TrainConfig, typed
+    from geods_cli.config import TrainConfig, saved_train_config, typed
     from geods_cli.data import load_dataset
     from geods_cli.models import build_model
 
@@ -431,7 +431,7 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     if raw.get("command") != "train":
         raise RunError(f"{path} is a '{raw.get('command')}' run, not a train run; pass a train run directory")
     raw.pop("command")
-    cfg = typed(TrainConfig, raw)
+    cfg = typed(TrainConfig, saved_train_config(raw))
     ck = load_checkpoint(path)
     train = load_dataset(path / DATA / "train")
     test = load_dataset(path / DATA / "test")

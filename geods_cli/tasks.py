@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from geods_cli import runs
-from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, to_dict, typed
+from geods_cli.config import EvaluateConfig, GenerateConfig, TrainConfig, saved_train_config, to_dict, typed
 from geods_cli.errors import ConfigError, DataError, Interrupted, RunError, TrainingDiverged
 from geods_cli.report import write_tables
 from geods_cli.training import DTYPES, History, TrainData, TrainState, fit, use_threads
@@ -92,13 +92,13 @@ def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> tup
     """``start=warm_start`` (:func:`geods_cli.models.warm_start`): the first-order flow on the same ψ
     and K fitted under the run's settings, as a first-order run with them would be. Interrupted
     here, nothing is saved yet: the command is simply rerun."""
-    from geods_cli.models import warm_start
+    from geods_cli.models import damping_config, warm_start
 
     settings = replace(cfg.train, warm_start=False, checkpoint_every=0)  # as a first-order run with these settings
     runs.log.info("warm start: first order on the same psi and K")
     try:
         return warm_start(model, lambda first: _fit_with_progress(first, TrainData(data.x, data.v), settings, None,
-                                                                  None, progress), cfg.model.damping)
+                                                                  None, progress), damping_config(cfg.model))
     except KeyboardInterrupt:
         raise Interrupted("training interrupted during the first-order warm start (nothing saved yet); "
                           "rerun the same command") from None
@@ -107,13 +107,14 @@ def _warm_start(model, data: TrainData, cfg: TrainConfig, progress: bool) -> tup
 def _start(model, kind: str, data: TrainData, cfg: TrainConfig, scale: float, progress: bool):
     """Start ``model`` (in training units, ×``scale``) as ``kind`` says (geods_cli.models); returns the
     warm start's history and first-order model, or (None, None)."""
-    from geods_cli.models import descent_start, start_from
+    from geods_cli.models import damping_config, descent_start, start_from
 
+    damping = damping_config(cfg.model)
     if kind == "from_run":  # (loading the source run builds a model: the seed is set again after it)
-        start_from(model, runs.load_run(cfg.init_from).model, cfg.init_from, cfg.model.damping, scale)
+        start_from(model, runs.load_run(cfg.init_from).model, cfg.init_from, damping, scale)
     torch.manual_seed(cfg.seed)  # the fit (and a warm start's) draws from the run's seed, whatever the start
     if kind == "descent" or (kind == "warm_start" and cfg.model.stiffness.init_mode == "descent"):
-        descent_start(model, data.x, data.v, cfg.model.stiffness, cfg.model.damping)
+        descent_start(model, data.x, data.v, cfg.model.stiffness, damping)
         runs.log.info("stiffness start from the demonstrations' descent: eigenvalues %s",
                       [round(float(e), 4) for e in torch.linalg.eigvalsh(model.stiffness().detach().double())])
     return _warm_start(model, data, cfg, progress) if kind == "warm_start" else (None, None)
@@ -145,7 +146,7 @@ def run_train(cfg: TrainConfig, progress: bool = True) -> Path:
         saved = runs.read_yaml(run_dir / runs.CONFIG)
         if saved.pop("command", None) != "train":
             raise RunError(f"{run_dir} is not a train run; pass the directory of an interrupted geods train")
-        cfg = typed(TrainConfig, saved)
+        cfg = typed(TrainConfig, saved_train_config(saved))
         ck = runs.load_checkpoint(run_dir)
         state, stop = ck.state, ck.state.history.get("stop_reason")
         if stop in ("converged", "stalled", "max_epochs") and state.epoch >= 1:

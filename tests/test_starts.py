@@ -10,19 +10,19 @@ import torch
 
 from geods_cli import runs
 from geods_cli.commands import run_command
-from geods_cli.config import ModelConfig, SPDConfig, TrainConfig, TrainSettings
+from geods_cli.config import FirstOrderConfig, FlowConfig, SecondOrderConfig, SPDConfig, TrainConfig, TrainSettings
 from geods_cli.errors import ConfigError
 from geods_cli.models import build_model, critically_damp, resolve_start, start_from
 
 
 def _cfg(**kw) -> TrainConfig:
-    model = kw.pop("model", ModelConfig())
+    model = kw.pop("model", SecondOrderConfig())
     train = kw.pop("train", TrainSettings())
     return TrainConfig(model=model, train=train, **kw)
 
 
 def test_auto_picks_the_start_the_other_settings_select_and_explicit_starts_are_checked():
-    second, first = ModelConfig(kind="second_order"), ModelConfig(kind="first_order")
+    second, first = SecondOrderConfig(), FirstOrderConfig()
     assert resolve_start(_cfg(model=second)) == "warm_start"      # the default training warm-starts a second order
     assert resolve_start(_cfg(model=second, train=TrainSettings(warm_start=False))) == "fresh"
     assert resolve_start(_cfg(model=second, train=TrainSettings(warm_start=True))) == "warm_start"
@@ -35,7 +35,7 @@ def test_auto_picks_the_start_the_other_settings_select_and_explicit_starts_are_
     for cfg, match in [(_cfg(start="from_run"), "needs init_from"),
                        (_cfg(start="fresh", init_from="r"), "use start=from_run"),
                        (_cfg(model=first, start="warm_start"), "needs model=second_order"),
-                       (_cfg(model=ModelConfig(kind="euclideanizing_flow"), start="descent"), "manifold model")]:
+                       (_cfg(model=FlowConfig(), start="descent"), "manifold model")]:
         with pytest.raises(ConfigError, match=match):
             resolve_start(cfg)
 
@@ -44,7 +44,7 @@ def test_critical_damping_is_one_rule_that_keeps_an_explicit_or_random_damping()
     """D follows K (2√K) only for the default damping start; the authors' random draw and an explicit
     init survive a start from a first-order run (they were overwritten there before)."""
     torch.manual_seed(0)
-    source = build_model(ModelConfig(kind="first_order", psi=ModelConfig().psi), 2).double()
+    source = build_model(FirstOrderConfig(), 2).double()
     with torch.no_grad():
         source.stiffness.raw.add_(0.3)   # a K other than the built one
     k = source.stiffness().detach()
@@ -53,7 +53,7 @@ def test_critical_damping_is_one_rule_that_keeps_an_explicit_or_random_damping()
     for damping, follows in [(SPDConfig(init=None), True), (SPDConfig(init=None, init_mode="random"), False),
                              (SPDConfig(init=3.0), False)]:
         torch.manual_seed(1)
-        model = build_model(ModelConfig(kind="second_order", damping=damping), 2).double()
+        model = build_model(SecondOrderConfig(damping=damping), 2).double()
         before = model.damping().detach().clone()
         start_from(model, source, "src", damping)
         assert torch.allclose(model.stiffness(), k)
@@ -61,7 +61,7 @@ def test_critical_damping_is_one_rule_that_keeps_an_explicit_or_random_damping()
             assert torch.allclose(model.damping(), crit, atol=1e-10)
         else:
             assert torch.equal(model.damping().detach(), before)
-    first = build_model(ModelConfig(kind="first_order"), 2)
+    first = build_model(FirstOrderConfig(), 2)
     before = {k: v.clone() for k, v in first.state_dict().items()}
     critically_damp(first, SPDConfig(init=None))   # a first order has no D: left as it is
     assert all(torch.equal(v, first.state_dict()[k]) for k, v in before.items())

@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from geods_cli.config import ModelConfig, PsiConfig, TrainSettings
+from geods_cli.config import MODEL_CONFIGS, PsiConfig, TrainSettings
 from geods_cli.errors import TrainingDiverged
 from geods_cli.models import build_model
 from geods_cli.training import TrainData, TrainState, fit
@@ -21,7 +21,7 @@ def _data(order=2, n=200, seed=0):
 
 def _model(kind="second_order", seed=0):
     torch.manual_seed(seed)
-    return build_model(ModelConfig(kind=kind, psi=PsiConfig(hidden=[8, 8])), 2)
+    return build_model(MODEL_CONFIGS[kind](psi=PsiConfig(hidden=[8, 8])), 2)
 
 
 SET = TrainSettings(max_epochs=40, checkpoint_every=10, dtype="float64")

@@ -10,9 +10,3 @@ stiffness:
   init: 1.0
   init_mode: fixed         # fixed: init * I | random: the authors' draw, eigenvalues init * e^u, u ~ U(0, 1)
   learnable: true
-damping:                   # unused by first order (kept so incremental learning shares one schema)
-  structure: full
-  init: null
-  init_mode: fixed         # fixed: init * I | random: the authors' draw, eigenvalues init * e^u, u ~ U(0, 1)
-  learnable: true
-damping_mode: riemannian

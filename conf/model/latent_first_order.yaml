@@ -16,9 +16,3 @@ stiffness:
   init: 1.0
   init_mode: fixed
   learnable: true
-damping:                   # unused by the first order (one schema with the second)
-  structure: full
-  init: null
-  init_mode: fixed
-  learnable: true
-damping_mode: riemannian

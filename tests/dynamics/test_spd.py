@@ -5,7 +5,7 @@ import math
 import pytest
 import torch
 
-from geods_cli.config import ConfigError, ModelConfig, SPDConfig, TrainConfig, typed
+from geods_cli.config import ConfigError, FirstOrderConfig, ModelConfig, SPDConfig, TrainConfig, typed
 from geods_cli.dynamics.spd import SPDMatrix, random_spd
 from geods_cli.models import build_model
 from geods_cli.tables.jobspec import job_key
@@ -73,7 +73,7 @@ def test_random_spd_first_eigenvector_and_scale():
 
 def _model(seed, **stiffness):
     torch.manual_seed(seed)
-    return build_model(ModelConfig(kind="first_order", stiffness=SPDConfig(**stiffness)), 2, torch.zeros(2))
+    return build_model(FirstOrderConfig(stiffness=SPDConfig(**stiffness)), 2, torch.zeros(2))
 
 
 def test_random_start_is_seeded_and_leaves_psi_as_in_fixed_mode():
