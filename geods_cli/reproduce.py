@@ -152,6 +152,7 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
             except Exception as err:  # noqa: BLE001 - a figure must not lose the tables
                 log.warning("LASA figures failed: %s", err)
     write_jobs_csv(records, out / "jobs.csv")
+    summary.update(_sweep_time(records, out))
     if cfg.docs_dir:
         _results_pages(tables, cfg, machine, out)
     if "obstacles" in wanted:
@@ -190,6 +191,22 @@ def run_reproduce(cfg: ReproduceConfig) -> Path:
         raise RunError(f"{len(errors)} of {len(records)} jobs did not finish (see {out / 'errors.md'}); the tables in {out} "
                        "mark them missing; rerun the same command to retry them, finished jobs are reused")
     return out
+
+
+def _sweep_time(records: Sequence[JobRecord], out: Path) -> dict:
+    """``sweep_time.md``: the sweep's job seconds, its longest job and what N workers would take
+    (:mod:`geods_cli.tables.critical_path`), from the records that carry their job's seconds."""
+    from geods_cli.tables.critical_path import estimates, markdown
+
+    timed = {f"{r.experiment}/{r.row}/{r.method}/rep{r.rep}": r.job_seconds for r in records
+             if r.finished and r.job_seconds is not None}
+    est = estimates(timed)
+    note = (f"From the {est['jobs']} of {len(records)} jobs that recorded their seconds (the jobs of this sweep; "
+            "a cached job keeps the seconds of the run that finished it, on its machine). Post-sweep measurements "
+            "(the LASA table's deployed columns) and the tables outside the sweep come on top.\n")
+    (out / "sweep_time.md").write_text(markdown(est) + "\n" + note)
+    return {"sweep_job_seconds": est["total"], "sweep_longest_job_seconds": est["longest"],
+            "sweep_longest_job": est["longest_job"]}
 
 
 def _row_datasets(jobs: Sequence[tuple[JobSpec, Path]]) -> dict[str, str]:

@@ -40,6 +40,7 @@ import json
 import math
 import os
 import shutil
+import time
 import traceback
 from dataclasses import replace
 from pathlib import Path
@@ -353,6 +354,7 @@ def run_job(spec: JobSpec, folder: Path) -> JobRecord:
 
 def _run_locked(spec: JobSpec, folder: Path) -> JobRecord:
     """:func:`run_job`'s work, in a folder whose lock this process holds."""
+    t0 = time.perf_counter()
     old = read_record(folder)
     if old is not None and old.key == spec.key and old.finished:
         _drop_measurements(folder)  # a finished record redone (its model regressed): its measurements go with it
@@ -381,7 +383,7 @@ def _run_locked(spec: JobSpec, folder: Path) -> JobRecord:
     if train_dir is None:
         last = attempts[-1]
         record = JobRecord(**job, status="diverged", recovered=False, reason=last["reason"], final_loss=None,
-                           epochs=last["epochs"])
+                           epochs=last["epochs"], job_seconds=time.perf_counter() - t0)
         _write_record(folder, record)
         return record
     trained = {k: train_metrics.get(k) for k in ("final_loss", "epochs", "train_seconds", "seconds_per_epoch",
@@ -402,7 +404,8 @@ def _run_locked(spec: JobSpec, folder: Path) -> JobRecord:
     record = JobRecord(**job, status="done", recovered=job["diverged"], train_run=str(train_dir),
                        first_loss=_first_loss(train_dir), lr=attempts[-1]["lr"], grad_clip=attempts[-1]["grad_clip"],
                        **trained, converged=train_metrics.get("stop_reason") == "converged",
-                       loss_regression=loss_regression(train_dir, trained["final_loss"]), **measured)
+                       loss_regression=loss_regression(train_dir, trained["final_loss"]), **measured,
+                       job_seconds=time.perf_counter() - t0)
     _write_record(folder, record)
     return record
 

@@ -38,7 +38,7 @@ TRAINING = ("train_run", "first_loss", "lr", "grad_clip", "final_loss", "epochs"
             "stop_reason", "n_parameters", "n_train_points", "order", "dim", "numerics", "converged", "loss_regression")
 #: Fields written only when set (a measurement asked for, a deployment's settings).
 OPTIONAL = ("kept_epoch", "eval_run", "test_mse", "deployed_from", "reference_method", "reference_run", "speed_floor",
-            "eval_substeps")
+            "eval_substeps", "job_seconds")
 _METRICS = ("rmse_", "cs_", "dtwd_")
 
 _STR, _NUM, _INT, _BOOL = (str,), (int, float), (int,), (bool,)
@@ -49,7 +49,7 @@ _TYPES = {
     "final_loss": _NUM, "epochs": _INT, "train_seconds": _NUM, "seconds_per_epoch": _NUM, "stop_reason": _STR,
     "n_parameters": _INT, "n_train_points": _INT, "order": _INT, "dim": _INT, "numerics": _STR, "converged": _BOOL,
     "kept_epoch": _INT, "loss_regression": _NUM, "test_mse": _NUM, "deployed_from": _STR, "reference_method": _STR,
-    "reference_run": _STR, "speed_floor": _NUM, "eval_substeps": _INT, "error": _STR, "dir": _STR,
+    "reference_run": _STR, "speed_floor": _NUM, "eval_substeps": _INT, "job_seconds": _NUM, "error": _STR, "dir": _STR,
 }
 _REQUIRED = ("key", "experiment", "row", "method", "rep", "status")
 
@@ -100,6 +100,7 @@ class JobRecord:
     reference_run: str | None = None
     speed_floor: float | None = None
     eval_substeps: int | None = None
+    job_seconds: float | None = None  # wall seconds of the run that finished the job (its trainings and measurements)
     error: str | None = None  # status error: the message
     dir: str | None = None  # status error or locked: the job folder
     metrics: dict = field(default_factory=dict)

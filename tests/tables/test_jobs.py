@@ -212,6 +212,7 @@ def test_job_trains_once_then_reuses_and_recovers_from_divergence(tmp_path, tiny
     assert (folder / "train" / "metrics.json").is_file() and (folder / "train-retry1" / "checkpoint.pt").is_file()
     assert rec.test_mse > 0 and rec.final_loss < rec.first_loss
     assert rec.loss_regression >= 1.0  # the last iterate's loss over the lowest of the run
+    assert rec.job_seconds > 0  # both attempts and the test MSE, for the sweep's time on N workers
     from geods_cli.runs import numerics
 
     assert rec.numerics == numerics()  # trained in this process, under its threads
@@ -365,6 +366,21 @@ def test_tables_from_finished_jobs_only_train_nothing(tmp_path, data_root, workd
     rows = list(csv.DictReader((out / "evaluation.csv").open()))
     assert rows and all(r["mean"] == "" and r["n"] == "0" and r["missing"] == "2" for r in rows)
     assert not list((tmp_path / "jobs").rglob("train"))
+    assert "No job recorded its seconds" in (out / "sweep_time.md").read_text()
+
+
+def test_the_sweep_time_is_estimated_from_the_records_seconds(tmp_path):
+    """sweep_time.md: the finished records' job seconds, the longest job named, N workers' bounds."""
+    from geods_cli.reproduce import _sweep_time
+    from geods_cli.tables.records import JobRecord
+
+    recs = [JobRecord(key=f"k{i}", experiment="evaluation", row="a", method="ef", rep=i, status="done", job_seconds=s)
+            for i, s in enumerate((600.0, 300.0, 300.0))]
+    recs.append(JobRecord(key="k9", experiment="evaluation", row="b", method="ef", rep=0, status="error"))
+    summary = _sweep_time(recs, tmp_path)
+    page = (tmp_path / "sweep_time.md").read_text()
+    assert summary["sweep_longest_job"] == "evaluation/a/ef/rep0" and summary["sweep_job_seconds"] == 1200.0
+    assert "3 of 4 jobs" in page and "| 2 | 10.0 min | 10.0 min |" in page and "| 1 | 20.0 min |" in page
 
 
 def test_a_table_of_jobs_cached_under_different_numerics_says_so(tmp_path, data_root, workdir, capsys):
