@@ -38,6 +38,7 @@ import logging
 import math
 import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -176,7 +177,10 @@ def loss_and_backward(model: torch.nn.Module, data: TrainData, kind: str, compil
         if state["fn"] is not None:
             return state["fn"]()
         try:
-            out = compiled()
+            with warnings.catch_warnings():  # inductor's own use of a torch API it deprecated, once per compile
+                warnings.filterwarnings("ignore", message=r"`torch\._prims_common\.check` is deprecated",
+                                        category=FutureWarning)
+                out = compiled()
             state["fn"] = compiled
         except Exception as err:  # noqa: BLE001 — any compiler failure: eager is always correct
             reason = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__

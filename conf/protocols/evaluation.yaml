@@ -23,7 +23,8 @@ splits: random            # random: rep r's split drawn from seed seed_offset + 
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)
-common: [train=paper, train.threads=1]   # Adam 1e-2, wd 1e-6, plateau 0.5/200, <= 5000 epochs, tol 1e-10
+common: [train=paper, train.threads=1, train.compile=true]   # Adam 1e-2, wd 1e-6, plateau 0.5/200, <= 5000 epochs,
+                          # tol 1e-10; compiled (equal to eager within float32 rounding, the 5000 iterations repay it)
 evaluate: true
 eval_dt: 0.01              # DTWD rollout step (authors: 20 s at dt 0.01 from rest)
 eval_horizon: 20.0

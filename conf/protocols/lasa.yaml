@@ -19,7 +19,8 @@ splits: random            # random: rep r's split drawn from seed seed_offset + 
 seed_offset: 0
 only_rows: []             # a subset of the rows (empty: all); finished jobs stay reusable
 only_methods: []          # a subset of the methods (empty: all)
-common: [train=paper, train.threads=1]
+common: [train=paper, train.threads=1, train.compile=true]   # compiled: equal to eager within float32 rounding,
+                                                          # the 5000 iterations repay the compile (cached on disk)
 evaluate: true
 eval_dt: 0.01
 eval_horizon: 20.0         # LASA demonstrations last 2-8 s
