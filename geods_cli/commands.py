@@ -51,7 +51,7 @@ HELP: dict[str, str] = {
     "export": "A train run as one checked policy file: run=<train run dir> format=onnx|torchscript (see conf/export.yaml).",
     "reproduce": "The paper's tables (evaluation, training, ablation) under runs/tables/<stamp>/: profile=full|quick "
                  "(see conf/reproduce.yaml); finished jobs are reused.",
-    "lasa": "The LASA benchmark (30 shapes x EF/1st/2nd x 3 seeds, grid stability): profile=full|quick (see conf/lasa.yaml).",
+    "lasa": "The LASA benchmark (30 shapes x EF/1st/2nd/latent 1st x 3 seeds, grid stability): profile=full|quick (see conf/lasa.yaml).",
 }
 """The one-line help of the commands whose task lives outside :mod:`geods_cli.tasks` (the command
 line documents generate, train and evaluate itself)."""

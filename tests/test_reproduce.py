@@ -67,10 +67,11 @@ def test_lasa_quick_profile_end_to_end(tmp_path, workdir):
         assert (out / "figures" / "lasa" / f"{shape}.png").is_file()
     for method in ("second_order", "second_order_dd", "first_order_sf"):
         assert (out / "figures" / "lasa" / f"overview_{method}.png").is_file()
-    methods = ("euclideanizing_flow", "first_order", "second_order", "first_order_sf", "second_order_dd")
+    methods = ("euclideanizing_flow", "first_order", "second_order", "latent_first_order", "first_order_sf",
+               "second_order_dd")
     assert {r["method"] for r in stab} == set(methods)
     m = json.loads((out / "metrics.json").read_text())
-    assert m["jobs"] == 6 and m["jobs_failed"] == 0  # the deployment columns train nothing
+    assert m["jobs"] == 8 and m["jobs_failed"] == 0  # the deployment columns train nothing
     assert sum(m[f"lasa_{k}_dtwd_wins"] for k in methods) == pytest.approx(2)
     assert len(list((tmp_path / "jobs").rglob("deployed-*/metrics.json"))) == 4  # 2 shapes x 2 deployments
     # same paths, never slower: the speed floor fails on no more starts than the trained first order

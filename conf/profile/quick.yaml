@@ -53,6 +53,7 @@ lasa:
     euclideanizing_flow: [model=euclideanizing_flow, model.n_layers=4, model.n_features=32]
     first_order: [model=first_order, "model.psi.hidden=[16,16]"]
     second_order: [model=second_order, "model.psi.hidden=[16,16]", data.settle_tail=0.05]
+    latent_first_order: [model=latent_first_order, model.n_layers=2, model.n_features=16, "model.psi.hidden=[16,16]"]
   reps: 1
   common: *tiny_budget
   eval_dt: 0.02

@@ -1,4 +1,4 @@
-# LASA handwriting benchmark (not in the paper): all 30 shapes, EF / first / second order,
+# LASA handwriting benchmark (not in the paper): all 30 shapes, EF / first / second / latent first order,
 # 3 seeds (each a fresh 4/3 split), the evaluation metrics in mm, and the CONDOR-style grid
 # stability check. Trained in centimetres (length_scale 0.1): see geods_cli/lasa/experiment.py.
 defaults:
@@ -14,6 +14,7 @@ methods:
   first_order: [model=first_order]
   second_order: [model=second_order, data.settle_tail=0.05]   # the recordings stop while moving: the last 5 % of each
                            # training path retimed to come to rest (geods_cli.data.preprocess.settle_tail)
+  latent_first_order: [model=latent_first_order]   # the first order in learned coordinates (dynamics/latent.py)
 reps: 3
 splits: random            # random: rep r's split drawn from seed seed_offset + r; exhaustive: rep r = the r-th of all C(7, 4) = 35 train sets
 seed_offset: 0
@@ -31,8 +32,10 @@ stability:
   margin: 0.3              # over the bounding box enlarged by 30 %
   tol: 0.01                # fail: final distance > 1 % of the data's extent (largest box side)
   horizon: 300.0           # s from each start (2nd order from rest; demos last 2-8 s)
-  dt: 0.002                # semi-implicit Euler at 0.01 blows up where psi is steep
-  method: null             # integrator of the grid rollouts: null = Euler (1st) / semi-implicit Euler (2nd); rk4
+  dt: 0.002                # the fixed step (method=fixed: semi-implicit Euler at 0.01 blows up where psi is steep);
+                           # the adaptive integrator's first step
+  method: null             # null: adaptive (Dormand-Prince 5(4) under error control, certified arrivals out early;
+                           # geods_cli/stability.py) | fixed: Euler (1st) / semi-implicit Euler (2nd) at dt | rk4
 recovery:
   retries: 2
   lr_factor: 0.5
