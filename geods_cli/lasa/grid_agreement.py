@@ -318,11 +318,17 @@ def write_table(results: Sequence[FormChecks], out: Path, settings: dict, accura
             f"Grid {settings['grid']}×{settings['grid']}, margin {settings['margin']:g}, threshold "
             f"{settings['tol']:g} × the data's extent, horizon {settings['horizon']:g} s, dt {settings['dt']:g} s (the "
             f"fixed step; the adaptive integrator's first step); new check: accuracy {accuracy:g} of the threshold, "
-            f"reference: {reference_accuracy:g}. Seconds are wall seconds of each check in one process on one thread.",
+            f"reference: {reference_accuracy:g}. Seconds are wall seconds of each check on one thread; fixed / new is the "
+            "ratio of their totals. A final distance is the distance to x* at the horizon, or, for a check that takes "
+            "arrived starts out (the new one, a certified reference), at the certified arrival.",
             ""]
     if handed:
-        parts = [f"{FORM_LABEL[s['form']]}: {s['reference_fixed_step_starts']} of {s['starts']} starts, from "
-                 f"t = {s['reference_fixed_step_from']:.3g} s on" for s in summary if s["reference_fixed_step_starts"]]
+        def where(form):
+            return ", ".join(f"{r['shape']} {r['reference_fixed_step_starts']}" for r in rows
+                             if r["form"] == form and r["reference_fixed_step_starts"])
+
+        parts = [f"{FORM_LABEL[s['form']]}: {s['reference_fixed_step_starts']} of {s['starts']} starts ({where(s['form'])}), "
+                 f"from t = {s['reference_fixed_step_from']:.3g} s on" for s in summary if s["reference_fixed_step_starts"]]
         text += ["The reference's integrator ran out of steps (the check's cap: half the horizon's fixed steps) on some "
                  "starts and finished them at the fixed step from where it stopped; past that time those verdicts are "
                  "not error-controlled (reference_fixed_step_starts and _from in grid_check_shapes.csv): "

@@ -54,6 +54,16 @@ def test_an_injected_disagreement_is_reported_with_shape_form_and_start(tmp_path
     assert list(next(csv.reader((out / "grid_check_disagreements.csv").open()))) == list(CASE_COLUMNS)
 
 
+def test_reference_starts_finished_at_the_fixed_step_are_named(tmp_path):
+    from dataclasses import replace
+
+    results = [_checks("Angle", f) for f in FORMS]
+    results[2] = replace(results[2], reference_fixed_step=2, reference_fixed_step_from=1.5)
+    md = (write_table(results, tmp_path, SETTINGS, 1e-4, 1e-7) / "grid_check.md").read_text()
+    assert ("second order, deployed (directional dissipation): 2 of 4 starts (Angle 2), from t = 1.5 s on." in md)
+    assert "ran out of steps" not in (write_table(results[:2], tmp_path, SETTINGS, 1e-4, 1e-7) / "grid_check.md").read_text()
+
+
 def test_no_disagreement_says_so(tmp_path):
     md = (write_table([_checks("Angle", f) for f in FORMS], tmp_path, SETTINGS, 1e-4, 1e-7) / "grid_check.md").read_text()
     assert "at 0 starts, the fixed-step check's at 0." in md
