@@ -308,3 +308,72 @@ def test_the_default_training_is_the_dataclass_defaults_and_paper_differs_only_o
     paper = train("train=paper")
     assert {k for k in paper if paper[k] != asdict(TrainSettings())[k]} == {"stall_window", "keep_best", "warm_start"}
     assert (paper["stall_window"], paper["keep_best"], paper["warm_start"]) == (None, False, False)
+
+
+#: Base-file keys that are presets on purpose, not defaults: (command, dotted key) → why.
+BASE_PRESETS = {
+    ("lasa", "tables"): "geods lasa is geods reproduce with the LASA table alone",
+    ("lasa", "name"): "the LASA run's folder tag",
+}
+
+
+def _base_yaml_drift(command: str) -> list[str]:
+    """The leaves of conf/<command>.yaml (its own keys, not its groups') that are no field of the
+    command's dataclass, or that differ from the dataclass default."""
+    from pathlib import Path
+
+    import yaml
+
+    from geods_cli.compose import CONF_DIR
+
+    raw = yaml.safe_load(Path(CONF_DIR, f"{command}.yaml").read_text()) or {}
+    raw = {k: v for k, v in raw.items() if k not in ("defaults", "hydra")}
+    schema = {"lasa": ReproduceConfig}.get(command, SCHEMAS.get(command))
+    if command == "obstacles":  # the command's keys and the scenario settings: one dataclass (ObstaclesCommand)
+        from geods_cli.obstacles.task import SCHEMA as schema
+    default = schema(run="???") if "run" in {f.name for f in dataclasses.fields(schema)} else schema()
+    drift = []
+
+    def walk(node: dict, ref: dict, where: str) -> None:
+        for key, value in node.items():
+            name = f"{where}{key}"
+            if (command, name) in BASE_PRESETS:
+                continue
+            if key not in ref:
+                drift.append(f"{name}: no field of {schema.__name__}")
+            elif isinstance(value, dict) and isinstance(ref[key], dict):
+                walk(value, ref[key], name + ".")
+            elif value != ref[key] and not (isinstance(value, list) and list(ref[key] or []) == value):
+                drift.append(f"{name}: yaml {value!r}, dataclass {ref[key]!r}")
+
+    walk(raw, to_dict(default), "")
+    return drift
+
+
+@pytest.mark.parametrize("command", ["generate", "train", "evaluate", "export", "obstacles", "simulate", "reproduce",
+                                     "lasa"])
+def test_a_base_yaml_restates_only_the_dataclass_defaults(command):
+    """One source per default: every key conf/<command>.yaml sets is a field of the command's
+    dataclass, with the dataclass's default as its value (the dataclasses carry Literal and
+    Annotated types, which OmegaConf's structured configs cannot hold, so the YAML is checked
+    against them here instead); a value that differs on purpose is listed in BASE_PRESETS."""
+    assert not _base_yaml_drift(command), _base_yaml_drift(command)
+
+
+def _group_options():
+    from geods_cli.compose import CONF_DIR
+
+    out = []
+    for group, command, extra in (("model", "train", []), ("train", "train", []), ("experiment", "train", []),
+                                  ("eval", "evaluate", ["run=x"]), ("deploy", "evaluate", ["run=x"])):
+        out += [(command, [f"{group}={p.stem}", *extra]) for p in sorted((CONF_DIR / group).glob("*.yaml"))]
+    return out
+
+
+@pytest.mark.parametrize("command,overrides", _group_options())
+def test_every_preset_of_a_group_has_only_dataclass_keys(command, overrides):
+    """Each option of the model, train, experiment, eval and deploy groups composes into its command
+    and validates: a key that no dataclass field holds is refused (pydantic, extra keys forbidden)."""
+    from geods_cli.compose import compose_typed
+
+    compose_typed(SCHEMAS[command], command, overrides)

@@ -227,13 +227,13 @@ class GridCheckTableConfig:
     margin: Optional[NonNegative] = None
     tol: Optional[Positive] = None
     horizon: Optional[Positive] = None
-    dt: Optional[Positive] = None
+    dt: Optional[Positive] = 0.01                   # the fixed step of geods evaluate's check (the protocol's 0.002: 5 x)
     accuracy: Positive = 1e-4                       # the default check's tolerance (share of the threshold)
     reference_accuracy: Positive = 1e-7             # the reference's
     # forms whose reference keeps the early exit (a start stops once its Lyapunov certificate proves arrival) instead
     # of running every start to the horizon
     reference_certified: list[Literal["first_order", "first_order_deployed", "second_order_deployed"]] = field(
-        default_factory=list)
+        default_factory=lambda: ["second_order_deployed"])  # directional dissipation: too fine to the horizon
 
 
 RobotController = Literal["operational_space", "qp_ik", "qp_id"]
@@ -279,7 +279,7 @@ class ReproduceConfig:
     """``geods reproduce`` (and ``geods lasa`` = the same with ``tables=[lasa]``)."""
 
     profile: Literal["full", "quick"] = "full"
-    tables: list[Table] = field(default_factory=lambda: ["evaluation", "training", "ablation"])
+    tables: list[Table] = field(default_factory=lambda: ["evaluation", "training", "ablation", "obstacles", "robot"])
     evaluation: ExperimentConfig = field(default_factory=ExperimentConfig)
     ablation: ExperimentConfig = field(default_factory=ExperimentConfig)
     lasa: ExperimentConfig = field(default_factory=ExperimentConfig)
