@@ -166,7 +166,10 @@ def test_an_evaluation_counts_once_renamed_into_place(tmp_path, monkeypatch):
         if fail:
             raise KeyboardInterrupt  # killed after its metrics, before its tables and rollouts
 
-    folder, spec = tmp_path / "eval", {"eval": {"dt": 0.01, "horizon": 20.0}}
+    folder = tmp_path / "eval"
+    from geods_cli.tables.jobspec import EvalWindow, JobSpec
+
+    spec = JobSpec("t", "a", "first_order", 0, {"dataset": "arm2_demo1"}, eval=EvalWindow(0.01, 20.0))
     monkeypatch.setattr("geods_cli.tasks.run_evaluate", lambda cfg: fake_evaluate(cfg, fail=True))
     with pytest.raises(KeyboardInterrupt):
         J._evaluate(Path("job/train"), folder, spec)
