@@ -10,7 +10,7 @@ evaluated) runs uninterrupted on a fresh jobs folder, and then:
   of ``sweep.launcher=slurm`` on this machine;
 
 and each ends with the same tables, byte for byte (``evaluation.{csv,md,tex}``), and the same job
-records except their timings (``train_seconds``, ``seconds_per_epoch``) and paths.
+records except their timings (``train_seconds``, ``seconds_per_epoch``, ``job_seconds``) and paths.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ pytestmark = [pytest.mark.slow,
 METHOD = ('evaluation.methods.first_order=["model=first_order","model.psi.hidden=[16,16]",'
           '"train.max_epochs=400","train.checkpoint_every=20","train.tol=0"]')
 TABLES = ("evaluation.csv", "evaluation.md", "evaluation.tex")
-VOLATILE = ("train_seconds", "seconds_per_epoch", "train_run", "eval_run")  # timings and paths
+VOLATILE = ("train_seconds", "seconds_per_epoch", "job_seconds", "train_run", "eval_run")  # timings and paths
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MPLBACKEND": "Agg"}
 
 
