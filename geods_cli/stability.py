@@ -72,6 +72,9 @@ class StabilityResult:
     failed : ndarray (S,) of bool
     paths : ndarray (T, S, d)
         Recorded positions (every ``record_every``-th step).
+    fixed_from : ndarray (S,)
+        The adaptive check: the time (s) from which a start was finished at the fixed step, its
+        error control out of steps (inf where it was not); inf everywhere for the other methods.
     """
 
     n_starts: int
@@ -84,6 +87,7 @@ class StabilityResult:
     final: np.ndarray
     failed: np.ndarray
     paths: np.ndarray
+    fixed_from: np.ndarray | None = None
 
     def as_metrics(self, prefix: str = "stability_") -> dict:
         return {
@@ -350,6 +354,7 @@ def stability_check(
         model = model.to(torch.float64).eval()
     steps = int(round(horizon / dt))
     arrived = None
+    fixed_from = np.full(len(starts), np.inf)
     if early_exit and method != "exact":
         cert = arrival_certificate(model, ARRIVAL_RADIUS * threshold, fast)
         if cert is not None:
@@ -391,6 +396,7 @@ def stability_check(
                                atol=accuracy * threshold, h0=dt, arrived=arrived, max_steps=max(1000, steps // 2))
         paths, final = out.x, out.final_x
         left = (out.stop_time < horizon) & ~out.arrived & ~out.blew_up
+        fixed_from = np.where(left, out.stop_time, np.inf)
         if left.any():  # out of steps (a field too rough for the error control): the rest at the fixed step
             out, paths, final = _finish_fixed(field, model.order, out, left, dt, horizon, record_every, arrived)
     dist = np.linalg.norm(final - att, axis=-1)
@@ -409,4 +415,5 @@ def stability_check(
     return StabilityResult(
         n_starts=len(starts), n_failed=int(failed.sum()), n_diverged=int(diverged.sum()), threshold=threshold,
         max_final_distance=float(dist.max()), settle_time=settle, starts=starts, final=final, failed=failed, paths=paths,
+        fixed_from=fixed_from,
     )

@@ -179,3 +179,26 @@ def test_trained_verdicts_equal_the_reference(trained, name):
     ref = stability_check(system, pts, method="rk4", early_exit=False, horizon=30.0, dt=0.0025, record_every=40, **kw)
     np.testing.assert_array_equal(new.failed, ref.failed)
     assert new.n_diverged == ref.n_diverged
+
+
+def test_a_start_the_error_control_cannot_finish_is_handed_to_the_fixed_step_and_said():
+    """Coulomb friction (ẍ = −x − sign(ẋ)) chatters at ẋ = 0: the adaptive steps collapse, the loop
+    runs out of steps and the fixed step finishes those starts; ``fixed_from`` says when, and is
+    inf for a smooth field and for the fixed-step method."""
+
+    from geods_cli.dynamics.systems import Field
+
+    class Friction(Field):
+        order, dim = 2, 1
+        attractor = torch.zeros(1, dtype=torch.float64)
+
+        def __call__(self, x, v):
+            return -x - torch.sign(v)
+
+    pts = np.array([[-3.0], [3.0]])
+    rough = stability_check(Friction(), pts, grid=4, horizon=10.0, dt=0.01, early_exit=False)
+    assert np.isfinite(rough.fixed_from).any() and (rough.fixed_from[np.isfinite(rough.fixed_from)] < 10.0).all()
+    fixed = stability_check(Friction(), pts, grid=4, horizon=10.0, dt=0.01, method="fixed", early_exit=False)
+    assert np.isinf(fixed.fixed_from).all()
+    smooth = stability_check(_first(), np.array([[-1.0, -1.0], [1.0, 1.0]]), grid=3, horizon=20.0, dt=0.01)
+    assert np.isinf(smooth.fixed_from).all()

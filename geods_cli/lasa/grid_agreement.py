@@ -33,7 +33,6 @@ import shutil
 import statistics
 import sys
 import time
-from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
@@ -143,12 +142,15 @@ def trained_run(shape: str, model: str, cfg, root: Path) -> Path:
     if not there. It is trained in a temporary folder beside its place and moved there when
     finished, so the folder exists only for a finished run; the temporary folders of killed runs
     are removed first."""
+    from dataclasses import replace
+
     from geods_cli.compose import compose_typed
-    from geods_cli.config import TrainConfig
+    from geods_cli.config import TrainConfig, to_dict
     from geods_cli.tasks import run_train
 
-    ov = _train_overrides(shape, model, cfg)
-    final = root / shape / f"{model}-{_key(ov)}"
+    train = compose_typed(TrainConfig, "train", _train_overrides(shape, model, cfg))
+    # the key of the whole resolved config, defaults included (as a table job's): other code, another run
+    final = root / shape / f"{model}-{_key(to_dict(replace(train, run_dir=None, name='', resume=None)))}"
     if (final / "metrics.json").is_file():
         return final
     final.parent.mkdir(parents=True, exist_ok=True)
@@ -158,30 +160,11 @@ def trained_run(shape: str, model: str, cfg, root: Path) -> Path:
             shutil.rmtree(stale, ignore_errors=True)
     tmp = final.with_name(f".{final.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    run_train(compose_typed(TrainConfig, "train", [*ov, f"run_dir={tmp}"]), progress=False)
+    run_train(replace(train, run_dir=str(tmp)), progress=False)
     if not (tmp / "metrics.json").is_file():
         raise RuntimeError(f"grid_check: the training of {model} on {shape} left no metrics.json in {tmp}")
     os.replace(tmp, final)
     return final
-
-
-@contextmanager
-def _count_fixed_step_finish(counter: list):
-    """Count the starts :func:`geods_cli.stability.stability_check`'s adaptive integrator hands to
-    the fixed step (out of steps) while the block runs: (how many, from which time) per call."""
-    from geods_cli import stability
-
-    original = stability._finish_fixed
-
-    def counting(field, order, out, left, *args, **kw):
-        counter.append((int(np.count_nonzero(left)), float(out.stop_time[left].min())))
-        return original(field, order, out, left, *args, **kw)
-
-    stability._finish_fixed = counting
-    try:
-        yield
-    finally:
-        stability._finish_fixed = original
 
 
 def run_checks(system, points: np.ndarray, settings: dict, accuracy: float, reference_accuracy: float,
@@ -199,24 +182,22 @@ def run_checks(system, points: np.ndarray, settings: dict, accuracy: float, refe
     variants = {"new": dict(accuracy=accuracy),
                 "reference": dict(accuracy=reference_accuracy, early_exit=bool(certified)),
                 "fixed": dict(method="fixed", early_exit=False)}
-    failed, distance, seconds, handed = {}, {}, {}, []
+    failed, distance, seconds, handed = {}, {}, {}, np.array([])
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         for check, extra in variants.items():
-            counter: list = []
-            with _count_fixed_step_finish(counter):
-                t = time.perf_counter()
-                res = stability_check(system, points, **kw, **extra)
-                seconds[check] = time.perf_counter() - t
-            if check == "reference":
-                handed = counter
+            t = time.perf_counter()
+            res = stability_check(system, points, **kw, **extra)
+            seconds[check] = time.perf_counter() - t
+            if check == "reference":  # the starts its integrator ran out of steps on, finished at the fixed step
+                handed = res.fixed_from[np.isfinite(res.fixed_from)]
             d = np.linalg.norm(res.final - att, axis=-1)
             failed[check], distance[check] = np.asarray(res.failed, bool), np.where(np.isfinite(d), d, np.inf)
     finally:
         torch.set_num_threads(threads)
     return FormChecks(shape, form, np.asarray(res.starts), float(res.threshold), failed, distance, seconds,
-                      sum(n for n, _ in handed), min((t for _, t in handed), default=float("inf")))
+                      int(handed.size), float(handed.min()) if handed.size else float("inf"))
 
 
 def disagreements(checks: FormChecks, check: str) -> list[dict]:
