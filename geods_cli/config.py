@@ -473,27 +473,18 @@ def _locate(schema: type, loc: tuple) -> tuple[str, Any, Optional[type]]:
         elif origin is dict:
             tp = typing.get_args(inner)[1]
             key = _join(key, str(part))
-        elif _tagged(inner, part) is not None:  # a tagged union's member (a model's kind): the key stays
-            tp = _tagged(inner, part)
+        elif part in _tags(inner):  # a tagged union's member (a model's kind): the key stays
+            tp = _tags(inner)[part]
         else:  # a plain union's member tags (or anything else): the key is reached
             break
     return key, tp, holder
 
 
-def _tagged(tp: Any, tag: Any) -> Optional[type]:
-    """The dataclass member of the union ``tp`` whose ``kind`` is ``tag`` (a discriminated union's
-    error location names it), else None."""
-    for member in _members(tp):
-        if dataclasses.is_dataclass(member) and any(f.name == "kind" and f.default == tag
-                                                    for f in dataclasses.fields(member)):
-            return member
-    return None
-
-
-def _tagged_names(tp: Any) -> list[str]:
-    """The ``kind`` of each dataclass member of the union ``tp``."""
-    return [f.default for m in _members(_strip(tp)) if dataclasses.is_dataclass(m)
-            for f in dataclasses.fields(m) if f.name == "kind"]
+def _tags(tp: Any) -> dict[str, type]:
+    """``kind`` → member, for the dataclass members of the union ``tp`` that declare a ``kind``
+    (a discriminated union, whose error locations name the member by it)."""
+    return {f.default: m for m in _members(_strip(tp)) if dataclasses.is_dataclass(m)
+            for f in dataclasses.fields(m) if f.name == "kind"}
 
 
 def _bounds(tp: Any) -> dict[str, float]:
@@ -549,7 +540,7 @@ def _message(schema: type, error: dict, prefix: str) -> str:
         return f"unknown key {key}; the keys of {parent} are {known}" if parent else f"unknown key {key}; the keys are {known}"
     if error["type"] in ("union_tag_invalid", "union_tag_not_found"):  # a model config's kind
         tag = error.get("ctx", {}).get("discriminator", "kind").strip("'")
-        choices = ", ".join(m for m in (_tagged_names(tp) or []))
+        choices = ", ".join(_tags(tp))
         given = value.get(tag) if isinstance(value, dict) else None
         return (f"{_join(key, tag)} = {given!r} is not one of {choices}" if given is not None
                 else f"{_join(key, tag)} is not set; choose one of {choices}")

@@ -169,14 +169,13 @@ def _potential_certificate(model):
     return None
 
 
-def _energy_function(model, fast: bool):
-    """V(x, v) = ½|v|²_G(x) + φ(x) of a second-order manifold DS on (n, d) arrays: its numpy closed
-    form (:class:`~geods_cli.dynamics.fast.NumpyDS`, one ∇ψ sweep) where ``fast`` and it has one,
-    else through torch."""
+def _closed_form(model, fast: bool):
+    """``model``'s numpy closed forms (:class:`~geods_cli.dynamics.fast.NumpyDS`: V, φ with one ∇ψ
+    sweep) where ``fast`` and it has them, else None (the caller goes through torch)."""
     from geods_cli.dynamics.fast import NumpyDS, numpy_face
 
     face = numpy_face(model) if fast else None
-    return face.energy if isinstance(face, NumpyDS) else _numpy(model.energy)
+    return face if isinstance(face, NumpyDS) else None
 
 
 def arrival_certificate(model, radius: float, fast: bool = True) -> Certificate | None:
@@ -204,19 +203,20 @@ def arrival_certificate(model, radius: float, fast: bool = True) -> Certificate 
         what, fn, lam = first
         return Certificate(fn, 0.5 * lam * r2, float(radius), what)
     if type(model) is SecondOrderDS and model.damping_mode == "riemannian":
-        return Certificate(_energy_function(model, fast), 0.5 * _lowest_stiffness(model) * r2, float(radius), "energy V")
+        face = _closed_form(model, fast)
+        energy = face.energy if face is not None else _numpy(model.energy)
+        return Certificate(energy, 0.5 * _lowest_stiffness(model) * r2, float(radius), "energy V")
     if type(model) is DirectionalDissipation:
         base, ref, kappa = model.base, model.reference, model.params.descent_budget
         if (kappa is not None and type(base) is SecondOrderDS and base.damping_mode == "riemannian"
                 and type(ref) is FirstOrderDS and float(kappa) > 0):
             k = float(kappa)
-            energy = _energy_function(base, fast)
-            K1 = ref.stiffness().detach().cpu().double().numpy()
-            x1 = np.asarray(ref.attractor.detach().cpu().double().numpy()).reshape(-1)
+            face, ref_face = _closed_form(base, fast), _closed_form(ref, fast)
+            energy = face.energy if face is not None else _numpy(base.energy)
+            phi1 = ref_face.potential if ref_face is not None else _numpy(ref.potential)
 
-            def fn(x, v):  # W = V + κφ₁, φ₁ = ½(x − x*)ᵀK₁(x − x*)
-                e = x - x1
-                return energy(x, v) + 0.5 * k * ((e @ K1) * e).sum(-1)
+            def fn(x, v):  # W = V + κφ₁
+                return energy(x, v) + k * phi1(x)
             level = 0.5 * (_lowest_stiffness(base) + k * _lowest_stiffness(ref)) * r2
             return Certificate(fn, level, float(radius), "V + kappa phi1")
     return None

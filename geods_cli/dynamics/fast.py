@@ -171,8 +171,7 @@ class NumpyDS(ManifoldField):
             psi, g = psi + k, g - k[:, None] * e / (sig * sig)
             if v is not None:
                 hvv = hvv + k * (((v * e).sum(-1)) ** 2 / sig**4 - (v * v).sum(-1) / (sig * sig))
-        psi, g = np.array(psi), np.array(g)
-        psi.flags.writeable = g.flags.writeable = False
+        psi.flags.writeable = g.flags.writeable = False  # fresh arrays (ψ a view of the last layer's)
         self._memo = (np.array(x), psi, g)
         return psi, g, hvv
 
